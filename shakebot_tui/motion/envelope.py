@@ -27,7 +27,7 @@ class Violation:
     allowed: float
     message: str
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, float | str]:
         return {"limit": self.limit, "value": self.value, "allowed": self.allowed, "message": self.message}
 
 
@@ -37,9 +37,9 @@ class EnvelopeResult:
     violations: list[Violation] = field(default_factory=list)
     max_scale: float = 0.0  # largest amplitude scale of this trajectory that passes from start_m
     start_m: float = 0.0
-    limits: dict = field(default_factory=dict)
+    limits: dict[str, float] = field(default_factory=dict)  # scale_limits: largest scale per limit
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, object]:
         return {"ok": self.ok, "violations": [v.as_dict() for v in self.violations],
                 "max_scale": self.max_scale}
 

@@ -137,21 +137,21 @@ def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: floa
         x = np.concatenate([x, np.zeros(ntail)])
         v = np.concatenate([v, np.zeros(ntail)])
         acc_out = np.concatenate([acc_out, np.zeros(ntail)])
+    pga = float(np.max(np.abs(acc_out)))
     meta = {
         "name": acc.name, "path": acc.path, "units": acc.units,
         "source_dt_s": acc.dt, "source_npts": acc.npts, "source_duration_s": acc.duration_s,
         **source_peaks(acc),
         "scale": k, "time_scale": lam, "lowpass_hz": lp, "highpass_hz": hp,
-        "pga_mps2": float(np.max(np.abs(acc_out))), "pgv_mps": float(np.max(np.abs(v))),
-        "pgd_m": float(np.max(np.abs(x))),
+        "pga_mps2": pga, "pgv_mps": float(np.max(np.abs(v))), "pgd_m": float(np.max(np.abs(x))),
+        "pga_g": pga / G,
     }
-    meta["pga_g"] = meta["pga_mps2"] / G
     t = np.arange(x.size) * dt
     return Trajectory(t, x, v, acc_out, "record", meta)
 
 
 def fit_record(acc: Accelerogram, mechanics: Mechanics, *, start_m: float | None = None,
-               specimen_mass_kg: float = 0.0, **kwargs) -> Trajectory:
+               specimen_mass_kg: float = 0.0, **kwargs: float) -> Trajectory:
     """The record at the largest amplitude scale that passes the envelope (start re-centred
     when start_m is None). Peaks scale linearly, so the scale is found in closed form from the
     unit-scale trajectory and then verified by envelope.fit_scale."""

@@ -86,14 +86,13 @@ def _is_at2(lines: list[str]) -> bool:
 
 
 def _read_at2(path: Path, lines: list[str], units: str | None) -> Accelerogram:
-    hdr = None
+    hdr, mt = -1, None
     for i, ln in enumerate(lines[:10]):
         mt = _NPTS_DT.search(ln)
         if mt:
             hdr = i
             break
-    assert hdr is not None
-    mt = _NPTS_DT.search(lines[hdr])
+    assert mt is not None  # the caller checked _is_at2(lines)
     npts = int(mt.group(1))
     try:
         dt = _float(mt.group(2))

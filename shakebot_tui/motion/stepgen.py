@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from shakebot_tui.motion.trajectory import Trajectory, cubic_extrema
 
@@ -28,6 +29,8 @@ MERGE_S = 2e-6  # s: opposite steps closer than this cancel (a reversal grazing 
 MAX_STEPS = 20_000_000  # a schedule holding more is refused (~1 h at the 0.5 m/s step rate)
 _U_TOL = 1e-10  # solver tolerance in the interval variable u (x 1 ms = 0.1 ps)
 _F_TOL = 1e-9   # solver tolerance in steps
+
+FloatArray = NDArray[np.float64]
 
 
 class StepLimitError(ValueError):
@@ -82,15 +85,17 @@ class StepSchedule:
         return StepSchedule(self.times_s[i:j], self.dirs[i:j], self.step_m)
 
 
-def _cubic(c0, c1, c2, c3, u):
+def _cubic(c0: FloatArray, c1: FloatArray, c2: FloatArray, c3: FloatArray,
+           u: FloatArray) -> FloatArray:
     return c0 + u * (c1 + u * (c2 + u * c3))
 
 
-def _dcubic(c1, c2, c3, u):
+def _dcubic(c1: FloatArray, c2: FloatArray, c3: FloatArray, u: FloatArray) -> FloatArray:
     return c1 + u * (2.0 * c2 + u * 3.0 * c3)
 
 
-def _solve(c0, c1, c2, c3, level, lo, hi, rising):
+def _solve(c0: FloatArray, c1: FloatArray, c2: FloatArray, c3: FloatArray, level: FloatArray,
+           lo: FloatArray, hi: FloatArray, rising: NDArray[np.bool_]) -> FloatArray:
     """u in [lo, hi] with cubic(u) = level, the cubic monotonic on [lo, hi].
 
     Three plain Newton steps from the chord's guess on the whole array (quadratic convergence:
@@ -112,7 +117,9 @@ def _solve(c0, c1, c2, c3, level, lo, hi, rising):
     return u
 
 
-def _solve_bracketed(c0, c1, c2, c3, level, lo, hi, rising):
+def _solve_bracketed(c0: FloatArray, c1: FloatArray, c2: FloatArray, c3: FloatArray,
+                     level: FloatArray, lo: FloatArray, hi: FloatArray,
+                     rising: NDArray[np.bool_]) -> FloatArray:
     """Bracketed Newton with bisection fallback (robust near extrema where the slope -> 0)."""
     u = 0.5 * (lo + hi)
     active = np.arange(u.size)
@@ -138,7 +145,8 @@ def _solve_bracketed(c0, c1, c2, c3, level, lo, hi, rising):
     return u
 
 
-def _cancel_grazing_pairs(times: np.ndarray, dirs: np.ndarray, merge_s: float):
+def _cancel_grazing_pairs(times: np.ndarray, dirs: np.ndarray,
+                          merge_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Drop +1/-1 pairs closer than merge_s (a reversal grazing a half-step boundary)."""
     while times.size >= 2:
         cand = np.nonzero((dirs[1:] != dirs[:-1]) & (np.diff(times) < merge_s))[0]

@@ -134,7 +134,7 @@ class Trajectory:
         c3 = 2.0 * x0 + m0 - 2.0 * x1 + m1
         return x0, m0, c2, c3
 
-    def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _locate(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         h = self.dt
         tt = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.t[-1])
         i = np.minimum((tt / h).astype(np.int64), self.t.size - 2)
@@ -149,8 +149,9 @@ class Trajectory:
         m0, m1 = self.v[i] * h, self.v[i + 1] * h
         u2 = u * u
         u3 = u2 * u
-        return ((2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0
-                + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1)
+        x: np.ndarray = ((2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0
+                         + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1)
+        return x
 
     def velocity(self, t: np.ndarray | float) -> np.ndarray:
         """dx/dt of the interpolant, m/s (0 outside [0, T])."""
