@@ -51,7 +51,7 @@ def _open_quietly(kind: str, target: int | str) -> Any:
             return cv2.VideoCapture(target, api)
         return cv2.VideoCapture(target)
     finally:
-        if old is not None:
+        if log is not None and old is not None:
             log.setLogLevel(old)
 
 
@@ -66,7 +66,7 @@ class CvCamera(Camera):
         self.source = str(source)
         self.pace = pace
         if capture is None:
-            if self.kind == "file" and not Path(self.target).exists():
+            if self.kind == "file" and isinstance(self.target, str) and not Path(self.target).exists():
                 raise DriverError(f"camera: video file {self.target!r} not found "
                                   "(fix: set camera.source to a device index, a /dev/video path or a file)")
             if self.kind == "device" and isinstance(self.target, str) and not Path(self.target).exists():

@@ -29,7 +29,7 @@ def connect_pigpio(host: str | None = None, port: int | None = None) -> Any:
     except ImportError:
         raise DriverError("pigpio step output: the pigpio Python library is not installed "
                           "(fix: pip install -e \".[pi]\" on the Raspberry Pi)") from None
-    kwargs = {}
+    kwargs: dict[str, str | int] = {}
     if host is not None:
         kwargs["host"] = host
     if port is not None:

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Mapping, overload
 
 from drivers.validate import ConfigError, Section, load_toml
 
@@ -130,7 +130,12 @@ def _mechanics(s: Section) -> Mechanics:
     return m
 
 
+@overload
+def _pin(s: Section, name: str, default: int) -> int: ...
+@overload
+def _pin(s: Section, name: str, default: None) -> int | None: ...
 def _pin(s: Section, name: str, default: int | None) -> int | None:
+    """The BCM pin `name` (TOML has no null: with an int default the result is an int)."""
     v = s.raw(name, default)
     if v is None:
         return None

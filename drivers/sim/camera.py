@@ -195,7 +195,8 @@ def pixel_rays(K: np.ndarray, dist: np.ndarray, width: int, height: int) -> np.n
         xs, ys = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
         pts = np.stack([xs.ravel(), ys.ravel()], 1).reshape(-1, 1, 2)
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
-        n = cv2.undistortPointsIter(pts, K, np.asarray(dist, float), None, None, crit)
+        # cv2's stubs omit None for R and P, which OpenCV takes as "no rectification, normalised"
+        n = cv2.undistortPointsIter(pts, K, np.asarray(dist, float), None, None, crit)  # type: ignore[call-overload]
         rays = n.reshape(height, width, 2)
         if len(_RAY_CACHE) > 4:
             _RAY_CACHE.clear()
@@ -447,7 +448,7 @@ class SimCamera(Camera):
             sub = np.array([-exp / 3, 0.0, exp / 3])  # mid-points of three equal slices
             xs = np.asarray(self.bed_position((seen[:, None] + sub).ravel()), dtype=float).reshape(-1, 3)
             for k, t, xr, pick in zip(ks, ts, xs, picks):
-                acc = sum(self.scene.render(xi - c, occl).astype(np.uint16) for xi in xr)
+                acc = np.sum([self.scene.render(xi - c, occl).astype(np.uint16) for xi in xr], axis=0)
                 img = ((acc + 1) // 3).astype(np.uint8)
                 frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick)))
         else:
@@ -507,7 +508,7 @@ def _board_texture(kind: str, pattern_size: tuple[int, int], square_px: int, mar
     nx, ny = c + 1, r + 1
     margin = square_px
     if kind == "chessboard":
-        img = np.full((ny * square_px + 2 * margin, nx * square_px + 2 * margin), 235, np.uint8)
+        img: np.ndarray = np.full((ny * square_px + 2 * margin, nx * square_px + 2 * margin), 235, np.uint8)
         for j in range(ny):
             for i in range(nx):
                 if (i + j) % 2 == 0:
@@ -554,7 +555,7 @@ def render_board_views(n: int, seed: int = 0, *, camera_cfg: CameraConfig | None
     centre = outline.mean(0)
     rays = pixel_rays(truth.K, truth.dist, truth.width, truth.height)
     rng = np.random.default_rng(seed)
-    images = []
+    images: list[np.ndarray] = []
     tilt = math.radians(max_tilt_deg)
     while len(images) < n:
         for _ in range(200):
@@ -586,5 +587,5 @@ def render_board_views(n: int, seed: int = 0, *, camera_cfg: CameraConfig | None
             noise = np.round(rng.normal(0, sigma_n, img.shape)).astype(np.int16)
             img = cv2.add(img, noise, dtype=cv2.CV_8U)
         images.append(img)
-    return BoardViews(images=images, kind=kind, pattern_size=tuple(pattern_size), square_m=square_m,
+    return BoardViews(images=images, kind=kind, pattern_size=(c, r), square_m=square_m,
                       marker_m=marker_ratio * square_m, width=truth.width, height=truth.height)

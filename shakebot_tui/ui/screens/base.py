@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from textual import getters
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.screen import Screen
@@ -10,9 +13,15 @@ from textual.widgets import Footer
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.widgets.header import ShellHeader
 
+if TYPE_CHECKING:
+    from shakebot_tui.ui.app import ShakebotApp
+
 
 class ConsoleScreen(Screen):
     """Subclasses implement body() and may override on_telemetry(snap)."""
+
+    if TYPE_CHECKING:  # self.app is the console (Textual's idiom; no run-time check added)
+        app = getters.app(ShakebotApp)
 
     TITLE_TEXT = ""
     BINDINGS = [Binding("escape", "back", "Back")]
