@@ -71,8 +71,10 @@ class SearchLine:
         if isinstance(obj, SearchLine):
             return obj
         get = obj.get if isinstance(obj, dict) else (lambda k, d=None: getattr(obj, k, d))
-        kw = {k: get(k) for k in ("pgv_pga_s", "pga_min_g", "pga_max_g", "tolerance_g", "max_trials")
-              if get(k) is not None}
+        # values of any object's fields: __post_init__ checks them
+        kw: dict[str, Any] = {k: get(k) for k in ("pgv_pga_s", "pga_min_g", "pga_max_g",
+                                                  "tolerance_g", "max_trials")
+                              if get(k) is not None}
         return cls(**kw)
 
 

@@ -43,7 +43,7 @@ class Axis:
         return self.lo + frac * (self.hi - self.lo)
 
 
-def axis_for(values: Sequence[float], *, log: bool = True, pad: float = 0.05) -> Axis:
+def axis_for(values: Sequence[float] | np.ndarray, *, log: bool = True, pad: float = 0.05) -> Axis:
     """An axis spanning the finite (positive when log) values with a little padding."""
     v = np.asarray([x for x in np.asarray(values, dtype=float).ravel()
                     if math.isfinite(x) and (x > 0 or not log)])

@@ -5,6 +5,7 @@ PnP and the paper's per-tag IPPE method, with all tags and with one tag occluded
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -82,13 +83,13 @@ def _run(quick: bool) -> list[BenchResult]:
     res = [BenchResult("detection.sim_render_fps", n / render_s, "frames/s", "camera rate", cam.fps,
                        n / render_s / cam.fps, f"{n} frames 1280x1024 rendered (one cv2 thread)")]
 
-    best = None
+    best = math.inf
     for _ in range(1 if quick else 2):
         tracker = TagTracker(cam.cfg.tag_ids)
         t0 = time.perf_counter()
         dets = [tracker.detect(f.image, f.t) for f in frames]
         dt = time.perf_counter() - t0
-        best = dt if best is None else min(best, dt)
+        best = min(best, dt)
     full = make_detector()
     sub = frames[:: max(1, n // (20 if quick else 60))]
     t0 = time.perf_counter()

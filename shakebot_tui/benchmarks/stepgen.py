@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Callable, TypeVar
 
 import numpy as np
 from scipy.optimize import brentq
@@ -101,10 +102,15 @@ def hold_method_steps(traj: Trajectory, step_m: float, *, hold_s: float = HOLD_S
     return StepSchedule(times, dirs, step_m)
 
 
-def _best_time(fn, repeats: int) -> tuple[float, object]:
-    best = math.inf
-    out = None
-    for _ in range(repeats):
+T = TypeVar("T")
+
+
+def _best_time(fn: Callable[[], T], repeats: int) -> tuple[float, T]:
+    """(the shortest wall time of max(1, repeats) calls of fn, s; the last call's result)."""
+    t0 = time.perf_counter()
+    out = fn()
+    best = time.perf_counter() - t0
+    for _ in range(repeats - 1):
         t0 = time.perf_counter()
         out = fn()
         best = min(best, time.perf_counter() - t0)

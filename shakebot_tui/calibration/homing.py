@@ -200,7 +200,7 @@ class _Driver:
             while True:
                 st = rig.inputs.state()
                 now = clock.now()
-                if until is not None and bool(getattr(st, until[0])) == until[1]:
+                if until is not None and watch is not None and bool(getattr(st, until[0])) == until[1]:
                     rig.steps.stop()
                     edge_t = watch.t if watch.t is not None else (0.5 * (t_prev + now) if now > t_start else now)
                     n_edge = int(np.searchsorted(times, edge_t, side="right"))
@@ -259,6 +259,7 @@ class _Driver:
         if not slow.triggered:
             raise HomingError(f"the {side} limit switch did not trigger again within {backoff_m * 3 * 1e3:.0f} mm "
                               f"on the slow approach (it tripped on the fast one): intermittent switch")
+        assert fast.edge_steps is not None and slow.edge_steps is not None  # both triggered
         return int(fast.edge_steps), int(slow.edge_steps)
 
     def move_by(self, distance_m: float, speed_mps: float, label: str) -> None:

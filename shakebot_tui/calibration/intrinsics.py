@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -106,7 +106,7 @@ def detect_chessboard(image: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     """Sub-pixel inner corners (N, 1, 2) float32, or None when the whole board is not found."""
     g = _gray(image)
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    ok, corners = cv2.findChessboardCorners(g, tuple(board.pattern_size), flags)
+    ok, corners = cv2.findChessboardCorners(g, tuple(board.pattern_size), flags=flags)
     if not ok:
         return None
     return cv2.cornerSubPix(g, corners, (5, 5), (-1, -1), _SUBPIX)
@@ -202,6 +202,12 @@ def calibrate_from_points(object_points: Sequence[np.ndarray], image_points: Seq
                             rvecs=tuple(rvecs), tvecs=tuple(tvecs))
 
 
+def _image_of(item: Any) -> np.ndarray:
+    """A drivers.base.Frame's image, or the item itself (an image)."""
+    image: np.ndarray = getattr(item, "image", item)
+    return image
+
+
 def calibrate_intrinsics(images: str | Path | Sequence, board: BoardSpec | None = None, *,
                          min_views: int = MIN_VIEWS, tolerance_px: float = INTRINSICS_TOLERANCE_PX,
                          min_tilt_spread_deg: float = MIN_TILT_SPREAD_DEG, min_coverage: float = MIN_COVERAGE,
@@ -214,7 +220,7 @@ def calibrate_intrinsics(images: str | Path | Sequence, board: BoardSpec | None 
     if isinstance(images, (str, Path)):
         imgs = load_images(images)
     else:
-        imgs = [getattr(im, "image", im) for im in images]
+        imgs = [_image_of(im) for im in images]
     if not imgs:
         raise CalibrationError("intrinsics: no images given")
     sizes = {(int(np.asarray(i).shape[1]), int(np.asarray(i).shape[0])) for i in imgs}

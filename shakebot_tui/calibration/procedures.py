@@ -64,7 +64,7 @@ def steps_for(what: str) -> tuple[str, ...]:
     return _ORDER if what == "all" else (what,)
 
 
-def board_images(rig: Rig, settings: CalibrationSettings) -> tuple[list, BoardSpec]:
+def board_images(rig: Rig, settings: CalibrationSettings) -> tuple[str | Path | Sequence, BoardSpec]:
     """Board views: the given images, else (sim rig) views rendered through the true camera."""
     board = settings.board
     if settings.images is not None:

@@ -115,7 +115,7 @@ class IntrinsicsFit:
     def from_arrays(cls, K: np.ndarray, dist: np.ndarray, rms_px: float, width: int, height: int,
                     views: int, tolerance_px: float = INTRINSICS_TOLERANCE_PX) -> "IntrinsicsFit":
         k = np.asarray(K, dtype=float).reshape(3, 3)
-        return cls(K=tuple(tuple(float(v) for v in row) for row in k),
+        return cls(K=tuple((float(r[0]), float(r[1]), float(r[2])) for r in k),
                    dist=tuple(float(v) for v in np.asarray(dist, dtype=float).ravel()),
                    rms_px=float(rms_px), width=int(width), height=int(height), views=int(views),
                    tolerance_px=float(tolerance_px))
@@ -332,7 +332,7 @@ def _intrinsics(s: Section) -> IntrinsicsFit:
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in dist)):
         raise ConfigError(s.source, s.key("dist"), dist, "must be 4, 5, 8, 12 or 14 finite numbers")
     fit = IntrinsicsFit(
-        K=tuple(tuple(float(v) for v in r) for r in K), dist=tuple(float(v) for v in dist),
+        K=tuple((float(r[0]), float(r[1]), float(r[2])) for r in K), dist=tuple(float(v) for v in dist),
         rms_px=s.number("rms_px", 0.0, 100.0, unit="px"),
         tolerance_px=s.number("tolerance_px", 0.0, MAX_TOLERANCE_PX, INTRINSICS_TOLERANCE_PX, lo_open=True, unit="px"),
         width=s.integer("width", 1, 100_000), height=s.integer("height", 1, 100_000),

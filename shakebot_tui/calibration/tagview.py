@@ -52,8 +52,10 @@ class TagView:
     def grab(self) -> list[dict[int, np.ndarray]]:
         """Tag detections of ``frames`` fresh frames (bounded wait: 1 s + 3 frame periods each)."""
         rig = self.rig
-        fps = max(1.0, float(getattr(rig.camera, "fps", rig.config.camera.fps)))
-        rig.camera.read()                       # drop frames taken while the bed moved
+        camera = rig.camera
+        assert camera is not None  # __init__ refused a rig without one
+        fps = max(1.0, float(getattr(camera, "fps", rig.config.camera.fps)))
+        camera.read()                           # drop frames taken while the bed moved
         self.tracker.reset()
         out: list[dict[int, np.ndarray]] = []
         deadline = rig.clock.now() + 1.0 + 3.0 * self.frames / fps
@@ -62,7 +64,7 @@ class TagView:
             if self.stop_event is not None and self.stop_event.is_set():
                 raise CalibrationStopped("stopped by the operator; nothing saved")
             rig.clock.sleep(1.0 / fps)
-            for f in rig.camera.read():
+            for f in camera.read():
                 seen += 1
                 out.append(self.tracker.detect(f.image, f.t))
         if seen == 0:
