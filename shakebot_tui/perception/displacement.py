@@ -157,31 +157,34 @@ class DisplacementEstimator:
 
     def measure(self, tags: dict[int, np.ndarray]) -> tuple[float, int] | None:
         """(sigma * displacement along the axis in m, number of tags used), or None if no known tag."""
-        if self.model is None:
+        model = self.model
+        if model is None:
             raise RuntimeError("set_reference() must be called before measure()")
-        ids = [i for i in tags if i in self.model.corners]
+        ids = [i for i in tags if i in model.corners]
         if not ids:
             return None
+        d: np.ndarray | None
         if self.method == "per_tag":
             d = self._per_tag(tags, ids)
         elif self.method == "joint":
-            d = self._joint(tags, ids)
+            d = self._joint(model, tags, ids)
         else:
-            d = self._plane(tags, ids)
+            d = self._plane(model, tags, ids)
         if d is None:
             return None
         self.last_translation = d
         return self.sigma * float(d @ self.axis), len(ids)
 
-    def _per_tag(self, tags, ids) -> np.ndarray:
+    def _per_tag(self, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray:
         ds = []
         for i in ids:
             Hrel = np.linalg.inv(self._ref_tag_H[i]) @ tag_pose(tags[i], self.intr, self.size)
             ds.append([Hrel[0, 3], -Hrel[1, 3]])  # tag frame y up -> plane y down
         return np.mean(ds, 0)
 
-    def _joint(self, tags, ids) -> np.ndarray | None:
-        P = np.concatenate([self.model.corners[i] for i in ids])
+    def _joint(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray | None:
+        assert self._rt is not None  # set with the model
+        P = np.concatenate([model.corners[i] for i in ids])
         obj = np.column_stack([P, np.zeros(len(P))])
         img = np.concatenate([np.asarray(tags[i], float) for i in ids]).reshape(-1, 1, 2)
         rvec, tvec = (v.copy() for v in self._rt)
@@ -190,12 +193,12 @@ class DisplacementEstimator:
         if not ok:
             return None
         self._rt = (rvec, tvec)
-        d = self.model.R.T @ (tvec.reshape(3) - self.model.t)
+        d = model.R.T @ (tvec.reshape(3) - model.t)
         return d[:2]
 
-    def _plane(self, tags, ids) -> np.ndarray:
-        R, t = self.model.R, self.model.t
-        P = np.concatenate([self.model.corners[i] for i in ids])
+    def _plane(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray:
+        R, t = model.R, model.t
+        P = np.concatenate([model.corners[i] for i in ids])
         n = self.intr.undistort_points(np.concatenate([np.asarray(tags[i], float) for i in ids]))
         X0 = P[:, :1] * R[:, 0] + P[:, 1:2] * R[:, 1] + t
         r1, r2 = R[:, 0], R[:, 1]

@@ -65,7 +65,9 @@ class CameraIntrinsics:
         if p.shape[0] == 0:
             return np.zeros((0, 2))
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
-        return cv2.undistortPointsIter(p, self.K, self.dist, None, None, crit).reshape(-1, 2)
+        # cv2's stubs omit None for R and P, which OpenCV takes as "no rectification, normalised"
+        n = cv2.undistortPointsIter(p, self.K, self.dist, None, None, crit)  # type: ignore[call-overload]
+        return n.reshape(-1, 2)
 
     def as_dict(self) -> dict[str, Any]:
         return {"camera_matrix": self.K.tolist(), "dist_coeffs": self.dist.tolist(),

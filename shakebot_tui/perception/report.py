@@ -10,12 +10,15 @@ records, the 5 %-damped pseudo-acceleration spectra of the achieved and commande
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
+from drivers.base import AccelSample
 from drivers.rigconfig import G
 from shakebot_tui.perception.accel import lowpass, process_acceleration
 from shakebot_tui.perception.fusion import kalman_velocity, paper_velocity
+from shakebot_tui.perception.reader import Displacement
 from shakebot_tui.perception.spectra import DEFAULT_PERIODS_S, response_spectrum
 
 
@@ -81,7 +84,8 @@ class AchievedReport:
 
 
 def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, *,
-                    camera: tuple[np.ndarray, np.ndarray], accel: tuple[np.ndarray, np.ndarray],
+                    camera: tuple[np.ndarray, np.ndarray] | Sequence[Displacement],
+                    accel: tuple[np.ndarray, np.ndarray] | Sequence[AccelSample],
                     t0: float = 0.0, kind: str = "pulse", rotation: np.ndarray | None = None,
                     latency_s: float | None = None, cam_noise_m: float = 5e-5, damping: float = 0.05,
                     periods_s: np.ndarray | None = None, spectra: bool | None = None,
@@ -132,6 +136,7 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     kf = kalman_velocity(t_cam, x_cam, t_acc, a_bed, latency_s=latency_s, cam_noise_m=cam_noise_m)
     kwin = (kf.t >= t0) & (kf.t <= t_end + settle_s)
     i_pk = int(np.argmax(np.abs(np.where(kwin, kf.v, 0.0))))
+    assert kf.v_std is not None  # the Kalman smoother always gives its sigma
     pgv, pgv_std = float(abs(kf.v[i_pk])), float(kf.v_std[i_pk])
     try:
         pp = paper_velocity(t_cam, x_cam, t_acc, a_bed, order=poly_order, window=(t0, t_end))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import AbstractSet
 
 import cv2
 import numpy as np
@@ -49,8 +50,8 @@ def detect_tags(detector: cv2.aruco.ArucoDetector, image: np.ndarray,
     out: dict[int, np.ndarray] = {}
     if ids is None:
         return out
-    for c, i in zip(corners, ids.ravel()):
-        i = int(i)
+    for c, raw_id in zip(corners, ids.ravel()):
+        i = int(raw_id)
         if wanted is None or i in wanted:
             out[i] = c.reshape(4, 2).astype(np.float64)
     return out
@@ -100,7 +101,7 @@ class TagTracker:
     def _predict(self, tr: _Track, t: float) -> np.ndarray:
         return tr.corners + tr.vel * (t - tr.t)
 
-    def _update(self, found: dict[int, np.ndarray], t: float, reacquired: set[int] = frozenset()) -> None:
+    def _update(self, found: dict[int, np.ndarray], t: float, reacquired: AbstractSet[int] = frozenset()) -> None:
         for i, c in found.items():
             old = self.tracks.get(i)
             if old is not None and t > old.t and i not in reacquired:
@@ -125,9 +126,9 @@ class TagTracker:
         """Tags visible in `image` (grey uint8) taken at time t (s)."""
         self.stats.frames += 1
         if not self.tracking or not self.tracks:
-            found = self._full(image, t)
-            self._update(found, t)
-            return found
+            full = self._full(image, t)
+            self._update(full, t)
+            return full
         h, w = image.shape[:2]
         found: dict[int, np.ndarray] = {}
         lost = False
