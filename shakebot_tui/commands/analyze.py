@@ -108,7 +108,7 @@ def _f(v) -> float | None:
 
 def analyze(args: argparse.Namespace) -> dict:
     """Everything `analyze` reports, as a JSON-ready dict (raises OutcomeError / ValueError)."""
-    responses = []
+    responses: list[str] = []
     for item in args.response_column or [DEFAULT_RESPONSE_COLUMN]:
         responses.extend(c.strip() for c in item.split(",") if c.strip())
     if args.folds < 2:

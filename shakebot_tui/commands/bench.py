@@ -94,13 +94,14 @@ def run(args) -> int:
         print(json.dumps({"machine": machine_info(), "quick": bool(args.quick), "benchmarks": rows},
                          indent=2))
         return 0
-    from rich.console import Console
+    from rich.console import Console, JustifyMethod
     from rich.table import Table
 
     table = Table(title="shakebot bench" + (" (quick)" if args.quick else ""))
-    for col, just in (("benchmark", "left"), ("value", "right"), ("unit", "left"),
+    columns: tuple[tuple[str, JustifyMethod], ...] = (("benchmark", "left"), ("value", "right"), ("unit", "left"),
                       ("baseline", "left"), ("baseline value", "right"), ("ratio", "right"),
-                      ("note", "left")):
+                      ("note", "left"))
+    for col, just in columns:
         table.add_column(col, justify=just)
     for r in results:
         table.add_row(r.name, _fmt(r.value), r.unit, r.baseline, _fmt(r.baseline_value),

@@ -77,6 +77,8 @@ class ProfilePlan:
             self._unanswered += 1
             return
         self._unanswered = 0
+        if motion.pgv_pga_s is None or motion.pga_g is None:  # the search's motions have both
+            raise ValueError(f"{motion.describe()} is not the plan's next motion")
         self._search.observe(motion.pgv_pga_s, motion.pga_g, response == "toppled")
 
     def skip(self) -> None:

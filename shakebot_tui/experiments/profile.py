@@ -159,18 +159,17 @@ def _specimen(s: Section) -> SpecimenInfo:
 
 
 def _adaptive(s: Section) -> AdaptiveLine:
-    kw = dict(
-        pgv_pga_s=s.number("pgv_pga_s", 0.0, 5.0, lo_open=True, unit="s"),
-        pga_min_g=s.number("pga_min_g", 0.0, 5.0, 0.05, lo_open=True, unit="g"),
-        pga_max_g=s.number("pga_max_g", 0.0, 5.0, 1.2, lo_open=True, unit="g"),
-        tolerance_g=s.number("tolerance_g", 0.001, 1.0, 0.02, unit="g"),
-        max_trials=s.integer("max_trials", 2, 100, 8),
-    )
+    pgv_pga_s = s.number("pgv_pga_s", 0.0, 5.0, lo_open=True, unit="s")
+    pga_min_g = s.number("pga_min_g", 0.0, 5.0, 0.05, lo_open=True, unit="g")
+    pga_max_g = s.number("pga_max_g", 0.0, 5.0, 1.2, lo_open=True, unit="g")
+    tolerance_g = s.number("tolerance_g", 0.001, 1.0, 0.02, unit="g")
+    max_trials = s.integer("max_trials", 2, 100, 8)
     s.finish()
-    if kw["pga_max_g"] <= kw["pga_min_g"]:
-        raise ConfigError(s.source, s.key("pga_max_g"), kw["pga_max_g"],
-                          f"must be greater than pga_min_g ({kw['pga_min_g']:g})")
-    return AdaptiveLine(**kw)
+    if pga_max_g <= pga_min_g:
+        raise ConfigError(s.source, s.key("pga_max_g"), pga_max_g,
+                          f"must be greater than pga_min_g ({pga_min_g:g})")
+    return AdaptiveLine(pgv_pga_s=pgv_pga_s, pga_min_g=pga_min_g, pga_max_g=pga_max_g,
+                        tolerance_g=tolerance_g, max_trials=max_trials)
 
 
 def _tables(root: Section, name: str) -> list[Section]:

@@ -74,13 +74,19 @@ def file_responder(path: str | Path) -> Responder:
         except ValueError as exc:
             raise ValueError(f"{p}:{i}: {exc}") from None
         answers.append("unknown" if v is None else ("toppled" if v else "balanced"))
-    it = iter(answers)
+    return _ScriptedResponder(answers)
 
-    def respond(row: dict, report: Any) -> str:
-        return next(it, "unknown")
 
-    respond.count = len(answers)  # type: ignore[attr-defined]  (checked against the trials played)
-    return respond
+class _ScriptedResponder:
+    """A Responder giving `answers` in order, then 'unknown'; `count` (how many the file held) is
+    checked against the trials played."""
+
+    def __init__(self, answers: list[str]) -> None:
+        self.count = len(answers)
+        self._it = iter(answers)
+
+    def __call__(self, row: dict, report: Any) -> str:
+        return next(self._it, "unknown")
 
 
 def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Callable[[str], None]):
