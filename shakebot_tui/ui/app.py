@@ -9,6 +9,7 @@ from typing import Any, Callable, Iterable
 from textual import events
 from textual.app import App, SystemCommand
 from textual.binding import Binding
+from textual.notifications import SeverityLevel
 from textual.screen import Screen
 
 from shakebot_tui.engine import api
@@ -99,8 +100,10 @@ class ShakebotApp(App):
         self.call_after_refresh(self._mark_started)
 
     def _open_rig(self) -> None:
+        connect = self._connect
+        assert connect is not None  # on_mount starts this worker only with a connect()
         try:
-            rig, engine = self._connect()
+            rig, engine = connect()
         except Exception as exc:  # noqa: BLE001 - shown on the home screen; the console stays up
             self.call_from_thread(self._rig_failed, str(exc))
             return
@@ -194,7 +197,8 @@ class ShakebotApp(App):
         if isinstance(ev, api.Refused):
             self.notify(ev.reason, title="Refused", severity="warning", timeout=6)
         elif isinstance(ev, api.Message):
-            sev = {"warning": "warning", "error": "error"}.get(ev.level, "information")
+            levels: dict[str, SeverityLevel] = {"warning": "warning", "error": "error"}
+            sev = levels.get(ev.level, "information")
             self.notify(ev.text, severity=sev)
         elif isinstance(ev, api.Faulted):
             self._show_fault(ev.fault)

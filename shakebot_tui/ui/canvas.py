@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable
 
 from rich.text import Text
 
@@ -82,7 +82,7 @@ class Canvas:
         self._bits[cy][cx] |= _BRAILLE_BITS[py % 4][px % 2]
         self._style[cy][cx] = style
 
-    def plot(self, xs: Sequence[float], ys: Sequence[float], style: str = "") -> None:
+    def plot(self, xs: Iterable[float], ys: Iterable[float], style: str = "") -> None:
         """Draw the polyline through the points (points outside the axes are skipped)."""
         prev: tuple[int, int] | None = None
         for xv, yv in zip(xs, ys):

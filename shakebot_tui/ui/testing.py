@@ -7,6 +7,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from textual.screen import Screen
+
 from shakebot_tui.ui.app import ShakebotApp
 
 
@@ -71,7 +73,7 @@ async def wait_for(pilot: Any, cond: Callable[[], bool], timeout: float = 20.0, 
     return cond()
 
 
-async def on_screen(pilot: Any, cls: type, timeout: float = 20.0) -> Any:
+async def on_screen(pilot: Any, cls: type[Screen], timeout: float = 20.0) -> Any:
     """Wait until the active screen is a cls with its widgets mounted; return it (None on timeout)."""
     app = pilot.app
     ok = await wait_for(pilot, lambda: isinstance(app.screen, cls) and app.screen.is_mounted

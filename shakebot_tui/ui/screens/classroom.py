@@ -88,7 +88,7 @@ class ClassroomScreen(ConsoleScreen):
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
-        self.open_lesson(self.files[int(event.option.id)])
+        self.open_lesson(self.files[event.option_index])
 
     def open_lesson(self, path: Path) -> None:
         from shakebot_tui.experiments.profile import load_profile
@@ -173,6 +173,7 @@ class ClassroomScreen(ConsoleScreen):
                 return
             self.stage = "shaking"
             self.query_one(ContentSwitcher).current = "run"
+            assert self.runner is not None  # made in on_mount
             self.runner.start(st.motion, sp, caps=self.lesson.classroom)
 
         said = f"You predicted: {self.prediction}.\n\n" if self.prediction else ""

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+from textual import getters
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
@@ -11,9 +14,15 @@ from textual.widgets import Button, Label, Static
 from shakebot_tui.engine.api import Acknowledge, Fault, State, TelemetrySnapshot
 from shakebot_tui.ui.text import fault_advice, fault_title
 
+if TYPE_CHECKING:
+    from shakebot_tui.ui.app import ShakebotApp
+
 
 class FaultScreen(ModalScreen):
     """Stays up until the engine leaves FAULTED after an Acknowledge (refusals are shown)."""
+
+    if TYPE_CHECKING:  # self.app is the console (as in ConsoleScreen)
+        app = getters.app(ShakebotApp)
 
     BINDINGS = [Binding("enter,k", "acknowledge", "Acknowledge", priority=False)]
 

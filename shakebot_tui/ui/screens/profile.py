@@ -99,12 +99,12 @@ class ProfileScreen(ConsoleScreen):
     def on_option_list_option_highlighted(self, event: OptionList.OptionHighlighted) -> None:
         event.stop()
         if self.plan is None:
-            self.choose(self.files[int(event.option.id)])
+            self.choose(self.files[event.option_index])
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
         if self.plan is None:
-            self.choose(self.files[int(event.option.id)])
+            self.choose(self.files[event.option_index])
             self.start()
 
     def choose(self, path: Path) -> None:
@@ -162,6 +162,7 @@ class ProfileScreen(ConsoleScreen):
                 self._finish(stopped=True)
                 return
             self.query_one(ContentSwitcher).current = "run"
+            assert self.runner is not None  # made in on_mount
             self.runner.start(self.motion, sp, caps=self.profile.classroom)
 
         self.app.push_screen(ConfirmScreen(

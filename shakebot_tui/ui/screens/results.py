@@ -74,11 +74,11 @@ class ResultsScreen(ConsoleScreen):
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
-        self.open_session(self.sessions[int(event.option.id)])
+        self.open_session(self.sessions[event.option_index])
 
     def on_option_list_option_highlighted(self, event: OptionList.OptionHighlighted) -> None:
         event.stop()
-        self.open_session(self.sessions[int(event.option.id)])
+        self.open_session(self.sessions[event.option_index])
 
     def open_session(self, path: Path) -> None:
         from shakebot_tui.storage.session import read_trials

@@ -53,7 +53,7 @@ def parse_specimen(values: dict[str, str]) -> tuple[api.SpecimenInfo | None, lis
                           hi=360.0)
     if e:
         errors.append(e)
-    geo = []
+    geo: list[float | None] = []  # b, h in m (None: not given)
     for fid, label in (("spec-b", "Half-width b"), ("spec-h", "Half-height h")):
         txt = values.get(fid, "").strip()
         if not txt:
@@ -67,6 +67,7 @@ def parse_specimen(values: dict[str, str]) -> tuple[api.SpecimenInfo | None, lis
         errors.append("give both b and h (or neither) for the rocking prediction")
     if errors:
         return None, errors
+    assert mass is not None and yaw is not None  # parse_number gave no error, so a value
     try:
         return api.SpecimenInfo(name=name, mass_kg=mass, yaw_deg=yaw, half_width_m=geo[0],
                                 half_height_m=geo[1]), []
@@ -189,6 +190,7 @@ class SessionScreen(ConsoleScreen):
         if errors:
             box.update("\n".join(f"✗ {e}" for e in errors))
             return False
+        assert spec is not None  # parse_specimen gave no error, so a specimen
         m = self.app.mechanics
         if spec.mass_kg > m.max_specimen_mass_kg:
             box.update(f"✗ Mass: {spec.mass_kg:g} kg exceeds the rig's {m.max_specimen_mass_kg:g} kg")
@@ -268,6 +270,7 @@ class SessionScreen(ConsoleScreen):
         cmd = api.RunTrial(api.MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa),
                            self.specimen or api.SpecimenInfo(), accept_nominal=nominal)
         snap = self.app.snapshot
+        assert p.amplitude_m is not None  # a pulse preview that passed has its amplitude
         body = (f"Place the PBR '{self.specimen.name if self.specimen else ''}' on the bed, upright, "
                 f"then confirm.\n\nMotion: pulse PGA {pga:g} g, PGV/PGA {kappa:g} s "
                 f"(A {p.amplitude_m * 1000:.1f} mm, {p.duration_s:.2f} s).")
