@@ -1,9 +1,8 @@
-"""Trial planning and bookkeeping: MotionRequest -> Trajectory, the preflight, the trial row and the
+"""Trial planning and bookkeeping: the preflight's plan (motion.plan), the trial row and the
 achieved-motion report. Pure functions of their inputs (no threads, no waiting)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -12,11 +11,13 @@ from typing import Any
 import numpy as np
 
 from drivers.rigconfig import G, RigConfig
-from shakebot_tui.engine.api import MotionRequest, SpecimenInfo
+from shakebot_tui.motion.plan import Plan, PlanError, plan_motion
+from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
 
 
-class PreflightError(ValueError):
-    """The trial may not run; the message says why and what to do. Nothing has moved."""
+class PreflightError(PlanError):
+    """The trial may not run; the message says why and what to do. Nothing has moved.
+    `plan`: the planner's Plan when the motion was planned but does not fit."""
 
 
 @dataclass(frozen=True)
@@ -30,67 +31,19 @@ class TrialPlan:
     start_m: float               # bed x the motion starts from
     scale: float                 # amplitude scale actually used (fit resolved)
     info: dict = field(default_factory=dict)  # amplitude_m, frequency_hz, ... for the row
-
-
-def build_trajectory(req: MotionRequest, rig_cfg: RigConfig, specimen: SpecimenInfo,
-                     gamma: float = 1.0) -> tuple[Any, float, dict]:
-    """The desired trajectory for `req`, the amplitude scale used and descriptive info."""
-    from shakebot_tui.motion.envelope import fit_scale
-
-    info: dict[str, Any] = {}
-    if req.kind == "pulse":
-        from shakebot_tui.motion.pulses import cosine_parameters, cosine_pulse
-
-        p = cosine_parameters(req.pga_g, req.pgv_pga_s)
-        info.update(amplitude_m=p["amplitude_m"], frequency_hz=p["frequency_hz"])
-        return cosine_pulse(req.pga_g, req.pgv_pga_s), 1.0, info
-    from shakebot_tui.motion.processing import record_trajectory
-    from shakebot_tui.motion.records import read_record
-
-    path = Path(str(req.record_path))
-    if not path.is_file():
-        raise PreflightError(f"record file not found: {path}")
-    try:
-        acc = read_record(path, units=req.units, dt=req.dt)
-    except (ValueError, OSError) as exc:
-        raise PreflightError(f"cannot read record {path.name}: {exc}") from None
-    info["record"] = path.name
-    base = record_trajectory(acc, scale=1.0, time_scale=req.time_scale)
-    scale = req.scale
-    if req.fit:
-        try:
-            k = fit_scale(base.scaled(gamma), rig_cfg.mechanics, specimen_mass_kg=specimen.mass_kg)
-        except ValueError as exc:
-            raise PreflightError(f"the record cannot be fitted to this rig: {exc}") from None
-        scale = k * 0.999
-    traj = base if scale == 1.0 else base.scaled(scale)
-    return traj, scale, info
+    plan: Plan | None = None     # the planner's full answer (verdict, max scale)
 
 
 def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float) -> TrialPlan:
-    """Build the motion and check the envelope from the start position it will be played from.
+    """The planner's verdict for `req` from the start it will be played from (motion.plan).
     Raises PreflightError naming every violated limit (and the largest scale that fits)."""
-    from shakebot_tui.motion.envelope import check_envelope, start_position_for
-
-    mech = rig_cfg.mechanics
-    if specimen.mass_kg > mech.max_specimen_mass_kg:
-        raise PreflightError(f"specimen mass {specimen.mass_kg:g} kg exceeds this rig's maximum "
-                             f"{mech.max_specimen_mass_kg:g} kg")
     try:
-        desired, scale, info = build_trajectory(req, rig_cfg, specimen, gamma)
-    except PreflightError:
-        raise
-    except ValueError as exc:  # the motion maths refused the request (absurd scale, too many steps...)
-        raise PreflightError(f"cannot plan {req.describe()}: {exc}") from None
-    commanded = desired.scaled(gamma) if gamma != 1.0 else desired
-    start = start_position_for(commanded, mech)
-    env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=specimen.mass_kg)
-    if not env.ok:
-        why = "; ".join(v.message for v in env.violations)
-        hint = f" (largest scale that fits: {env.max_scale * scale:.3g})" if math.isfinite(env.max_scale) else ""
-        raise PreflightError(f"the motion does not fit the rig: {why}{hint}")
-    info["duration_s"] = desired.duration_s
-    return TrialPlan(req, specimen, desired, commanded, start, scale, info)
+        p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg)
+    except PlanError as exc:
+        raise PreflightError(str(exc)) from None
+    if not p.ok:
+        raise PreflightError(p.refusal or "the motion does not fit the rig", plan=p)
+    return TrialPlan(req, specimen, p.desired, p.commanded, p.start_m, p.scale, dict(p.info), p)
 
 
 def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: SpecimenInfo,

@@ -1,0 +1,215 @@
+"""The one planner: MotionRequest + rig + calibration -> Plan (desired, commanded, start, verdict).
+
+Every caller plans through `plan_motion`: the engine's preflight (engine.trial.plan_trial), the
+console's previews (ui.preview), record playback, `shakebot plan` and the profile runner. A preview
+is therefore the engine's verdict computed early.
+
+- desired: the ground motion the trial is about (a cosine pulse, or a record processed to a
+  rest-to-rest trajectory at the request's scale; `fit` resolved as below);
+- commanded: gamma x desired, what the steps realise (the velocity factor from calibration); the
+  envelope is checked on it, from the start it is played from;
+- fit: scale = FIT_MARGIN x the largest scale at which gamma x the record passes;
+- max_scale: the largest factor on the desired amplitude at which the commanded still passes
+  (start re-centred when the planner chooses it), so max_pga_g is the largest desired PGA that fits.
+
+Pure: no threads; the only I/O is reading the record file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drivers.rigconfig import G, Mechanics
+from shakebot_tui.motion.envelope import (
+    EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
+)
+from shakebot_tui.motion.request import MotionRequest
+from shakebot_tui.motion.stepgen import MERGE_S, StepLimitError, StepSchedule, generate_steps
+from shakebot_tui.motion.trajectory import Trajectory
+
+FIT_MARGIN = 0.999  # a fitted record plays at this fraction of the largest scale that passes
+
+
+class PlanError(ValueError):
+    """No plan can be made (record missing or unreadable, the motion maths refuses the request, a
+    record that cannot be fitted). `plan`: the Plan when the request was planned but refused."""
+
+    def __init__(self, message: str, plan: "Plan | None" = None) -> None:
+        super().__init__(message)
+        self.plan = plan
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Everything decided before anything moves (SI; bed coordinate x = 0 at the left switch).
+
+    scale: the amplitude scale used (records, fit resolved; 1 for pulses). envelope: the check of
+    `commanded` from `start_m` with `mechanics` (caps applied). max_scale: see the module doc
+    (inf when no limit binds). schedule: the step times of gamma x desired (when step_m was given;
+    None if the motion needs more steps than step generation allows, then steps_estimate counts
+    them). info: amplitude_m, frequency_hz (pulses), record (file name), duration_s.
+    """
+
+    request: Any
+    desired: Trajectory
+    commanded: Trajectory
+    gamma: float
+    scale: float
+    start_m: float
+    mass_kg: float
+    mechanics: Mechanics
+    envelope: EnvelopeResult
+    max_scale: float
+    info: dict = field(default_factory=dict)
+    schedule: StepSchedule | None = None
+    steps_estimate: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.envelope.ok)
+
+    @property
+    def violations(self) -> tuple[Violation, ...]:
+        return tuple(self.envelope.violations)
+
+    @property
+    def desired_pga_g(self) -> float:
+        return self.desired.peak_acceleration_mps2 / G
+
+    @property
+    def max_pga_g(self) -> float | None:
+        """The largest desired PGA (g) whose commanded motion fits (None: nothing binds)."""
+        return self.desired_pga_g * self.max_scale if math.isfinite(self.max_scale) else None
+
+    @property
+    def max_request_scale(self) -> float | None:
+        """The largest amplitude scale of the request (records: x the source) that fits."""
+        return self.scale * self.max_scale if math.isfinite(self.max_scale) else None
+
+    @property
+    def span_m(self) -> tuple[float, float]:
+        """Bed coordinates the table moves through, [lo, hi] m (the commanded motion)."""
+        return self.start_m + self.commanded.x_min, self.start_m + self.commanded.x_max
+
+    @property
+    def refusal(self) -> str | None:
+        """Why the engine refuses this plan, in its words (None when the envelope passes)."""
+        if self.ok:
+            return None
+        m = self.mechanics
+        if self.mass_kg > m.max_specimen_mass_kg:
+            return (f"specimen mass {self.mass_kg:g} kg exceeds this rig's maximum "
+                    f"{m.max_specimen_mass_kg:g} kg")
+        why = "; ".join(v.message for v in self.violations)
+        k = self.max_request_scale
+        hint = f" (largest scale that fits: {k:.3g})" if k is not None else ""
+        return f"the motion does not fit the rig: {why}{hint}"
+
+
+def merge_window_s(cfg: Any) -> float:
+    """Opposite steps closer than this (s) are cancelled by step generation: the step drivers need
+    pulse width + DIR setup (+2 us rounding) around a reversal (cfg: a drivers.rigconfig.RigConfig)."""
+    return cfg.stepper.pulse_width_s + cfg.mechanics.dir_setup_s + 3e-6
+
+
+def _mechanics(rig: Any, caps: Any) -> Mechanics:
+    mech = getattr(rig, "mechanics", rig)
+    return caps.apply(mech) if caps is not None else mech
+
+
+def _read(req: MotionRequest) -> Any:
+    from shakebot_tui.motion.records import read_record
+
+    path = Path(str(req.record_path))
+    if not path.is_file():
+        raise PlanError(f"record file not found: {path}")
+    try:
+        return read_record(path, units=req.units, dt=req.dt)
+    except (ValueError, OSError) as exc:
+        raise PlanError(f"cannot read record {path.name}: {exc}") from None
+
+
+def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None, mass_kg: float) -> float:
+    """FIT_MARGIN x the largest scale at which gamma x base passes; 1.0 when a limit allows no
+    scale at all (the verdict then names it). PlanError for a record that does not move."""
+    commanded = base.scaled(gamma)
+    k = min(scale_limits(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg).values())
+    if not math.isfinite(k):
+        raise PlanError("the record cannot be fitted to this rig: the trajectory does not move")
+    if k <= 0.0:
+        return 1.0
+    return fit_scale(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg) * FIT_MARGIN
+
+
+def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg: float = 0.0,
+                   start_m: float | None = None, lowpass_hz: float | None = None,
+                   highpass_hz: float | None = None) -> tuple[Trajectory, float, dict]:
+    """(desired trajectory, amplitude scale used, info) for `req`; a fit is resolved for
+    gamma x the record on `mech` from start_m (re-centred when None). Raises PlanError / ValueError."""
+    if req.kind == "pulse":
+        from shakebot_tui.motion.pulses import cosine_pulse
+
+        traj = cosine_pulse(req.pga_g, req.pgv_pga_s)
+        return traj, 1.0, {"amplitude_m": traj.meta["amplitude_m"], "frequency_hz": traj.meta["frequency_hz"]}
+    from shakebot_tui.motion.processing import record_trajectory
+
+    acc = _read(req)
+    kw = {k: v for k, v in (("lowpass_hz", lowpass_hz), ("highpass_hz", highpass_hz)) if v is not None}
+    base = record_trajectory(acc, scale=1.0, time_scale=req.time_scale, **kw)
+    info = {"record": Path(str(req.record_path)).name}
+    if req.fit:
+        scale = _fit(base, mech, gamma, start_m, mass_kg)
+        return base.scaled(scale, fitted=True), scale, info
+    scale = float(req.scale)
+    return (base if scale == 1.0 else base.scaled(scale)), scale, info
+
+
+def _schedule(desired: Trajectory, step_m: float, gamma: float, merge_s: float | None,
+              ok: bool) -> tuple[StepSchedule | None, float | None]:
+    try:
+        return generate_steps(desired, step_m, gamma=gamma, merge_s=MERGE_S if merge_s is None else merge_s), None
+    except StepLimitError as exc:
+        if ok:
+            raise PlanError(f"the motion needs too many steps: {exc}") from None
+        return None, float(exc.count)  # far outside the envelope: no (huge) schedule
+
+
+def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0,
+                start_m: float | None = None, step_m: float | None = None, merge_s: float | None = None,
+                caps: Any = None, lowpass_hz: float | None = None,
+                highpass_hz: float | None = None) -> Plan:
+    """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
+    with velocity factor `gamma` and a specimen of `mass_kg` kg.
+
+    start_m: where the motion starts (None: the start that centres the commanded excursion).
+    step_m (m): also compute the step schedule the engine streams (merge_s: its reversal window,
+    default stepgen.MERGE_S; the engine uses merge_window_s(rig config)). caps: stricter limits
+    (an object with .apply(mechanics), e.g. engine.api.EnvelopeCaps). lowpass_hz / highpass_hz:
+    record processing corners (None: the processing defaults, which the engine uses).
+
+    Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
+    when nothing can be planned."""
+    mech = _mechanics(rig, caps)
+    g = float(gamma)
+    if not (math.isfinite(g) and g > 0):
+        raise PlanError(f"gamma = {gamma!r}: must be a finite velocity factor > 0")
+    try:
+        desired, scale, info = desired_motion(request, mech, gamma=g, mass_kg=mass_kg, start_m=start_m,
+                                              lowpass_hz=lowpass_hz, highpass_hz=highpass_hz)
+    except PlanError:
+        raise
+    except ValueError as exc:  # the motion maths refused the request (absurd scale, too many samples...)
+        raise PlanError(f"cannot plan {request.describe()}: {exc}") from None
+    commanded = desired.scaled(g) if g != 1.0 else desired
+    start = start_position_for(commanded, mech) if start_m is None else float(start_m)
+    env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=mass_kg)
+    max_scale = env.max_scale
+    if start_m is None:  # the start is the planner's to choose: the largest scale is the re-centred one
+        max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg).values())
+    info["duration_s"] = desired.duration_s
+    sched, estimate = (None, None) if step_m is None else _schedule(desired, step_m, g, merge_s, env.ok)
+    return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
+                info, sched, estimate)
