@@ -171,15 +171,18 @@ def test_far_outside_envelope_plans_without_a_huge_schedule(capsys, tmp_path):
 
 
 def test_max_scale_with_the_default_start_is_what_fit_uses(capsys):
-    """Without --start the start is re-centred, so max_scale x scale is the --fit scale (was 0:
-    the start clipped to the right limit for the over-scaled record)."""
+    """Without --start the start is re-centred, so max_scale x scale is the largest scale that
+    fits, and --fit plays FIT_MARGIN x it, as the engine does (max_scale was 0: the start clipped
+    to the right limit for the over-scaled record; --fit was the unmargined scale)."""
+    from shakebot_tui.motion.plan import FIT_MARGIN
+
     rc, out, _ = run(capsys, "plan", "record", ELC, "--scale", "20", "--json")  # start clips at >= 16x
     assert rc == 2
     over = json.loads(out)
     rc, out, _ = run(capsys, "plan", "record", ELC, "--fit", "--json")
     assert rc == 0
     fit = json.loads(out)
-    assert over["envelope"]["max_scale"] * 20 == pytest.approx(fit["scale"], rel=1e-6)
+    assert FIT_MARGIN * over["envelope"]["max_scale"] * 20 == pytest.approx(fit["scale"], rel=1e-6)
 
 
 def test_steps_out_is_all_or_nothing(tmp_path):

@@ -10,9 +10,13 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from shakebot_tui.commands._args import one_line_errors
+from shakebot_tui.motion.plan import Plan, merge_window_s, plan_motion
+from shakebot_tui.motion.request import MotionRequest
 
 NAME = "plan"
 HELP = "Plan a cosine pulse or a recorded ground motion: envelope check and exact step schedule."
@@ -54,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pr.add_argument("--dt", type=float, default=None, metavar="S", help="sample interval of a one-column file, s")
     g = pr.add_mutually_exclusive_group()
     g.add_argument("--scale", type=float, default=1.0, metavar="X", help="amplitude scale (default 1)")
-    g.add_argument("--fit", action="store_true", help="use the largest amplitude scale that passes the envelope")
+    g.add_argument("--fit", action="store_true", help="scale to the largest that fits the envelope (x 0.999, as the engine plays it)")
     pr.add_argument("--time-scale", type=float, default=1.0, metavar="LAMBDA",
                     help="similitude length scale of the model (model = LAMBDA x prototype, e.g. 0.1 "
                          "for 1:10): time x sqrt(LAMBDA), acceleration x 1")
@@ -74,51 +78,81 @@ def _finite(name: str, v: float, *, lo: float | None = None, open_lo: bool = Fal
         raise ValueError(f"{name} = {v!r}: must be a finite number" + ("" if lo is None else f" {rel} {lo:g}"))
 
 
-def _build(args, mech):
-    """(trajectory, extra JSON fields) for the requested motion."""
-    from shakebot_tui.motion import processing, records
-    from shakebot_tui.motion.envelope import fit_scale
-    from shakebot_tui.motion.pulses import cosine_pulse
+@dataclass(frozen=True)
+class _BeyondEngine:
+    """A motion outside the engine's absurdity bounds (MotionRequest refuses it, e.g. PGV/PGA
+    100 s): `shakebot plan` still says how far outside the rig it is; the engine would refuse it."""
+
+    kind: str
+    pga_g: float | None = None
+    pgv_pga_s: float | None = None
+    record_path: str | None = None
+    units: str | None = None
+    dt: float | None = None
+    scale: float = 1.0
+    fit: bool = False
+    time_scale: float = 1.0
+
+    def describe(self) -> str:
+        return MotionRequest.describe(self)  # type: ignore[arg-type]  (the same fields)
+
+
+def _request(args) -> tuple[Any, str | None]:
+    """(the motion request for the arguments, None) - or, for numbers the engine refuses as
+    absurd but the maths can plan, (a _BeyondEngine, the engine's message). Messages name the flag."""
+    from shakebot_tui.motion import processing
 
     if args.motion == "pulse":
         _finite("--pga", args.pga, lo=0.0, open_lo=True)
         _finite("--pgv-pga", args.pgv_pga, lo=0.0, open_lo=True)
-        traj = cosine_pulse(args.pga, args.pgv_pga)
-        m = traj.meta
-        return traj, {"pga_g": m["pga_g"], "pgv_pga_s": m["pgv_pga_s"]}
-    _finite("--dt", args.dt, lo=0.0, open_lo=True)
-    _finite("--scale", args.scale)
-    if abs(args.scale) > processing.SCALE_MAX:
-        raise ValueError(f"--scale = {args.scale!r}: must be within +/-{processing.SCALE_MAX:g}")
-    _finite("--time-scale", args.time_scale, lo=0.0, open_lo=True)
-    acc = records.read_record(args.file, units=args.units, dt=args.dt)
-    kw = {"time_scale": args.time_scale}
-    if args.lowpass is not None:
-        _finite("--lowpass", args.lowpass, lo=0.0, open_lo=True)
-        kw["lowpass_hz"] = args.lowpass
-    if args.highpass is not None:
-        _finite("--highpass", args.highpass, lo=0.0, open_lo=True)
-        kw["highpass_hz"] = args.highpass
-    unit = processing.record_trajectory(acc, scale=1.0, **kw)
-    if args.fit:
-        try:
-            k = fit_scale(unit.scaled(args.gamma), mech, start_m=args.start, specimen_mass_kg=args.specimen_mass)
-        except ValueError:
-            k = 1.0  # nothing fits: plan at scale 1 and let the envelope say why
-        traj = unit.scaled(k)
+        fields: dict[str, Any] = {"kind": "pulse", "pga_g": args.pga, "pgv_pga_s": args.pgv_pga}
     else:
-        traj = unit.scaled(args.scale)
-    return traj, {"record": acc.name, "file": acc.path, "units": acc.units, "npts": acc.npts,
-                  "dt_s": acc.dt, "fit": bool(args.fit)}
+        _finite("--dt", args.dt, lo=0.0, open_lo=True)
+        _finite("--scale", args.scale)
+        if abs(args.scale) > processing.SCALE_MAX:
+            raise ValueError(f"--scale = {args.scale!r}: must be within +/-{processing.SCALE_MAX:g}")
+        _finite("--time-scale", args.time_scale, lo=0.0, open_lo=True)
+        _finite("--lowpass", args.lowpass, lo=0.0, open_lo=True)
+        _finite("--highpass", args.highpass, lo=0.0, open_lo=True)
+        fields = {"kind": "record", "record_path": str(args.file), "units": args.units, "dt": args.dt,
+                  "scale": 1.0 if args.fit else args.scale, "fit": bool(args.fit), "time_scale": args.time_scale}
+    try:
+        return MotionRequest(**fields), None
+    except ValueError as exc:
+        return _BeyondEngine(**fields), str(exc)
+
+
+def _steps(p: Plan) -> dict:
+    """Step counts, peak step rate and the worst step error of the plan's schedule."""
+    import numpy as np
+
+    from shakebot_tui.motion.stepgen import max_step_error_m
+
+    sched, step = p.schedule, p.mechanics.step_m
+    if sched is None:
+        return {"n_steps": int(round(p.steps_estimate or 0.0)), "net_steps": None,
+                "max_step_rate_hz": p.gamma * p.desired.peak_velocity_mps / step, "max_step_error_m": None}
+    same = np.nonzero(sched.dirs[1:] == sched.dirs[:-1])[0]
+    gaps = np.diff(sched.times_s)
+    rate = float(1.0 / np.min(gaps[same])) if same.size and np.min(gaps[same]) > 0 else 0.0
+    return {"n_steps": len(sched), "net_steps": sched.net_steps, "max_step_rate_hz": rate,
+            "max_step_error_m": max_step_error_m(sched, p.desired, gamma=p.gamma)}
+
+
+def _record_fields(traj) -> dict:
+    m = traj.meta
+    return {"record": m["name"], "file": m["path"], "units": m["units"], "npts": m["source_npts"],
+            "dt_s": m["source_dt_s"], "source_pga_mps2": m["source_pga_mps2"],
+            "source_pgv_mps": m["source_pgv_mps"], "source_pgd_m": m["source_pgd_m"],
+            "commanded_pga_mps2": traj.peak_acceleration_mps2, "commanded_pgv_mps": traj.peak_velocity_mps,
+            "commanded_pgd_m": traj.peak_displacement_m, "scale": m.get("scale", 1.0),
+            "time_scale": m["time_scale"], "lowpass_hz": m["lowpass_hz"], "highpass_hz": m["highpass_hz"]}
 
 
 def plan(args) -> tuple[dict, object, object]:
-    """The plan as a JSON-ready dict, plus (trajectory, schedule)."""
-    import numpy as np
-
+    """The plan (motion.plan.plan_motion, as the engine plans it) as a JSON-ready dict, plus
+    (desired trajectory, step schedule or None)."""
     from drivers.rigconfig import load_rig
-    from shakebot_tui.motion.envelope import check_envelope, scale_limits, start_position_for
-    from shakebot_tui.motion.stepgen import StepLimitError, generate_steps, max_step_error_m
 
     _finite("--specimen-mass", args.specimen_mass, lo=0.0)
     _finite("--start", args.start)
@@ -126,40 +160,22 @@ def plan(args) -> tuple[dict, object, object]:
         raise ValueError(f"--gamma = {args.gamma!r}: must be a velocity factor in "
                          f"[{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}]")
     rig = load_rig(args.rig)
-    mech = rig.mechanics
-    traj, extra = _build(args, mech)
-    # the table plays gamma x the motion (as the engine does): that is what must fit
-    commanded = traj.scaled(args.gamma) if args.gamma != 1.0 else traj
-    start = start_position_for(commanded, mech) if args.start is None else args.start
-    env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=args.specimen_mass)
-    max_scale = env.max_scale
-    if args.start is None:  # the start is ours to choose: the largest scale is the re-centred one
-        max_scale = min(scale_limits(commanded, mech, start_m=None,
-                                     specimen_mass_kg=args.specimen_mass).values())
-    step = mech.step_m
-    try:
-        sched = generate_steps(traj, step, gamma=args.gamma)
-    except StepLimitError as exc:
-        if env.ok:
-            raise
-        sched = None  # far outside the envelope: plan without the (huge) schedule
-        too_many = exc
-    if sched is not None:
-        same = np.nonzero(sched.dirs[1:] == sched.dirs[:-1])[0]
-        gaps = np.diff(sched.times_s)
-        rate = float(1.0 / np.min(gaps[same])) if same.size and np.min(gaps[same]) > 0 else 0.0
-        n_steps, net, err = len(sched), sched.net_steps, max_step_error_m(sched, traj, gamma=args.gamma)
-    else:
-        rate = args.gamma * traj.peak_velocity_mps / step
-        n_steps, net, err = int(round(too_many.count)), None, None
+    req, input_error = _request(args)
+    p = plan_motion(req, rig, gamma=args.gamma, mass_kg=args.specimen_mass, start_m=args.start,
+                    step_m=rig.mechanics.step_m, merge_s=merge_window_s(rig),
+                    lowpass_hz=getattr(args, "lowpass", None), highpass_hz=getattr(args, "highpass", None))
+    traj = p.desired
     m = traj.meta
     if traj.kind == "pulse":
         amp, freq = m["amplitude_m"], m["frequency_hz"]
         pga, pgv = m["pga_mps2"], m["pgv_mps"]
+        extra: dict = {"pga_g": m["pga_g"], "pgv_pga_s": m["pgv_pga_s"]}
     else:
         pga, pgv = traj.peak_acceleration_mps2, traj.peak_velocity_mps
         amp = 0.5 * (traj.x_max - traj.x_min)
         freq = pga / (2 * math.pi * pgv) if pgv > 0 else 0.0  # equivalent pulse: f = 1/(2 pi PGV/PGA)
+        extra = {**_record_fields(traj), "fit": bool(args.fit)}
+    refusal = p.refusal or (f"the engine refuses this request: {input_error}" if input_error else None)
     out = {
         "kind": traj.kind,
         "rig": rig.name,
@@ -172,29 +188,19 @@ def plan(args) -> tuple[dict, object, object]:
         "pgd_m": traj.peak_displacement_m,
         "peak_velocity_mps": traj.peak_velocity_mps,
         "peak_acceleration_mps2": traj.peak_acceleration_mps2,
-        "start_m": start,
-        "x_range_m": [start + commanded.x_min, start + commanded.x_max],
+        "start_m": p.start_m,
+        "x_range_m": list(p.span_m),
         "specimen_mass_kg": args.specimen_mass,
         "gamma": args.gamma,
-        "step_m": step,
-        "n_steps": n_steps,
-        "net_steps": net,
-        "max_step_rate_hz": rate,
-        "max_step_error_m": err,
-        "steps_generated": sched is not None,
-        "envelope": {**env.as_dict(), "max_scale": max_scale if math.isfinite(max_scale) else None},
+        "step_m": rig.mechanics.step_m,
+        **_steps(p),
+        "steps_generated": p.schedule is not None,
+        "envelope": {**p.envelope.as_dict(), "max_scale": p.max_scale if math.isfinite(p.max_scale) else None},
+        "max_pga_g": p.max_pga_g,          # the largest desired PGA whose gamma x motion fits
+        "ok": refusal is None,             # the engine would play it
+        "refusal": refusal,                # else the engine's reason
     }
-    if traj.kind == "record":
-        out.update({
-            "source_pga_mps2": m["source_pga_mps2"], "source_pgv_mps": m["source_pgv_mps"],
-            "source_pgd_m": m["source_pgd_m"],
-            "commanded_pga_mps2": traj.peak_acceleration_mps2,
-            "commanded_pgv_mps": traj.peak_velocity_mps,
-            "commanded_pgd_m": traj.peak_displacement_m,
-            "scale": m.get("scale", 1.0), "time_scale": m["time_scale"],
-            "lowpass_hz": m["lowpass_hz"], "highpass_hz": m["highpass_hz"],
-        })
-    return out, traj, sched
+    return out, traj, p.schedule
 
 
 def write_steps(path: str | Path, sched) -> None:
@@ -243,6 +249,8 @@ def _table(out: dict) -> None:
               + (f" (max scale {ms:.3g}x)" if ms is not None else ""))
     for v in env["violations"]:
         t.add_row("", f"[red]{v['message']}[/]")
+    if env["ok"] and out["refusal"]:
+        t.add_row("engine", f"[red]{out['refusal']}[/]")
     Console(file=sys.stdout).print(t)  # the terminal's width (80 columns over SSH)
 
 
@@ -267,4 +275,4 @@ def run(args) -> int:
         print(json.dumps(out, indent=2))
     else:
         _table(out)
-    return 0 if out["envelope"]["ok"] else 2
+    return 0 if out["ok"] else 2
