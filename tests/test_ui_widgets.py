@@ -33,7 +33,7 @@ def _closed_form_max_pga_g(kappa: float, mass_kg: float) -> float:
 @pytest.mark.parametrize("pga,kappa,mass", [(0.3, 0.1, 0.5), (0.05, 0.4, 0.0), (0.8, 0.03, 2.0),
                                             (1.0, 0.2, 1.0)])
 def test_pulse_preview_matches_closed_form(pga, kappa, mass):
-    p = pulse_preview(f"{pga}", f"{kappa}", MECH, mass_kg=mass)
+    p = pulse_preview(f"{pga}", f"{kappa}", MECH, gamma=1.0, mass_kg=mass)
     f = 1 / (2 * math.pi * kappa)
     amp = pga * G / (4 * math.pi ** 2 * f ** 2)
     assert p.frequency_hz == pytest.approx(f, rel=1e-9)
@@ -48,12 +48,25 @@ def test_pulse_preview_matches_closed_form(pga, kappa, mass):
         assert p.violations and all(isinstance(v, str) and v for v in p.violations)
 
 
+def test_pulse_preview_checks_gamma_x_the_motion():
+    """The table plays gamma x the pulse: 0.5048 g at PGV/PGA 0.1 s is 0.495 m/s desired, but
+    0.515 m/s commanded with a calibrated gamma of 1.04, which the engine refuses (the form said
+    "envelope passes"). The largest PGA is the one whose commanded PGV is the rig's 0.5 m/s."""
+    ok = pulse_preview("0.5048", "0.1", MECH, gamma=1.0)
+    assert ok.ok and ok.max_pga_g == pytest.approx(MECH.max_velocity_mps / (G * 0.1), rel=1e-3)
+    p = pulse_preview("0.5048", "0.1", MECH, gamma=1.04)
+    assert not p.ok and len(p.violations) == 1 and p.violations[0].startswith("velocity: peak 0.515 m/s")
+    assert p.max_pga_g == pytest.approx(MECH.max_velocity_mps / (1.04 * G * 0.1), rel=1e-3)
+    lo, hi = p.span_m  # the bed's excursion is the commanded one: 2 A gamma
+    assert hi - lo == pytest.approx(2 * 1.04 * 0.5048 * G * 0.1 ** 2, rel=1e-3)
+
+
 def test_pulse_preview_names_bad_fields():
-    p = pulse_preview("abc", "0.1", MECH)
+    p = pulse_preview("abc", "0.1", MECH, gamma=1.0)
     assert not p.ok and p.errors == ("PGA: 'abc' is not a number (g)",)
-    p = pulse_preview("0.3", "-1", MECH)
+    p = pulse_preview("0.3", "-1", MECH, gamma=1.0)
     assert not p.ok and p.errors[0].startswith("PGV/PGA must be > 0")
-    p = pulse_preview("", "", MECH)
+    p = pulse_preview("", "", MECH, gamma=1.0)
     assert len(p.errors) == 2
     assert parse_number("1,5", "x", "m") == (1.5, None)   # a decimal comma is accepted
 

@@ -77,6 +77,12 @@ class ShakebotApp(App):
         return self.config.mechanics
 
     @property
+    def gamma(self) -> float:
+        """The velocity factor of the calibration the engine plays with (commanded = gamma x
+        desired; 1 on the nominal calibration): previews plan with it, as the engine does."""
+        return float(getattr(self.calibration, "gamma", 1.0)) if self.calibration is not None else 1.0
+
+    @property
     def rig_label(self) -> str:
         cfg = self.config
         return f"{'SIM' if cfg.simulated else 'REAL'} {cfg.name}"

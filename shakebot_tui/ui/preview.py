@@ -1,4 +1,5 @@
-"""What the trial form shows while the operator types: parse, plan and envelope-check a motion.
+"""What the trial form and record playback show while the operator types: the planner's verdict
+(motion.plan, the engine's own) computed early.
 
 No textual here: the form calls these on every keystroke and renders the result.
 """
@@ -7,16 +8,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
-from drivers.rigconfig import Mechanics
+from shakebot_tui.motion.plan import Plan, plan_motion
+from shakebot_tui.motion.request import MotionRequest
 
 
 @dataclass(frozen=True)
 class Preview:
     """A planned motion and its envelope verdict (SI; pga in g as typed).
 
-    ok: the envelope passes. errors: input problems (nothing planned). violations: envelope
-    messages. max_pga_g: the largest PGA that fits at this PGV/PGA (pulses) / max_scale (records).
+    ok: the envelope passes for gamma x the motion. errors: input problems (nothing planned).
+    violations: envelope messages. max_pga_g: the largest desired PGA whose commanded motion fits;
+    max_scale: the factor on this motion's amplitude that gets there. span_m: the bed's excursion
+    (commanded). plan: the planner's Plan (None with errors).
     """
 
     ok: bool
@@ -33,6 +38,7 @@ class Preview:
     max_pga_g: float | None = None
     max_scale: float | None = None
     trajectory: object = field(default=None, repr=False, compare=False)
+    plan: Plan | None = field(default=None, repr=False, compare=False)
 
     def summary_lines(self) -> list[str]:
         if self.errors:
@@ -64,52 +70,35 @@ def parse_number(text: str, name: str, unit: str, *, lo: float = 0.0, lo_open: b
     return v, None
 
 
-def _motion():
-    """The motion package, or None while it is not installed (the form then says so)."""
+def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0) -> Preview:
+    """The planner's verdict on `request` (motion.plan.plan_motion, as the engine will plan it):
+    rig is the RigConfig or its Mechanics, gamma the calibration's velocity factor."""
     try:
-        from shakebot_tui.motion import envelope, pulses  # noqa: F401
-    except ImportError:
-        return None
-    return pulses, envelope
+        plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg)
+    except ValueError as exc:  # PlanError: nothing could be planned
+        return Preview(ok=False, errors=(str(exc),))
+    d = plan.desired
+    pulse = d.meta if d.kind == "pulse" else {}  # a pulse's closed-form numbers, as typed
+    return Preview(ok=plan.ok, violations=tuple(v.message for v in plan.violations),
+                   amplitude_m=pulse.get("amplitude_m"), frequency_hz=pulse.get("frequency_hz"),
+                   pgv_mps=pulse.get("pgv_mps", d.peak_velocity_mps),
+                   pga_mps2=pulse.get("pga_mps2", d.peak_acceleration_mps2),
+                   peak_disp_m=float(d.peak_displacement_m), duration_s=d.duration_s,
+                   start_m=plan.start_m, span_m=plan.span_m, max_pga_g=plan.max_pga_g,
+                   max_scale=plan.max_scale, trajectory=d, plan=plan)
 
 
-def envelope_verdict(traj, mechanics: Mechanics, *, mass_kg: float = 0.0,
-                     start_m: float | None = None) -> tuple[bool, tuple[str, ...], float, float]:
-    """(ok, violation messages, largest scale that fits with the start re-centred, start_m)."""
-    mod = _motion()
-    if mod is None:
-        return False, ("motion planner not available",), 0.0, start_m or 0.0
-    _, envelope = mod
-    if start_m is None:
-        start_m = float(envelope.start_position_for(traj, mechanics))
-    res = envelope.check_envelope(traj, mechanics, start_m=start_m, specimen_mass_kg=mass_kg)
-    limits = envelope.scale_limits(traj, mechanics, start_m=None, specimen_mass_kg=mass_kg)
-    max_scale = min(limits.values()) if limits else res.max_scale
-    return bool(res.ok), tuple(v.message for v in res.violations), float(max_scale), start_m
-
-
-def pulse_preview(pga_text: str, kappa_text: str, mechanics: Mechanics, *,
-                  mass_kg: float = 0.0) -> Preview:
-    """Validate the typed PGA (g) and PGV/PGA (s), plan the cosine pulse and check the envelope."""
+def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0) -> Preview:
+    """Validate the typed PGA (g) and PGV/PGA (s), then the planner's verdict on the cosine pulse
+    for a calibration with velocity factor gamma (commanded = gamma x desired)."""
     errors = []
     pga, e1 = parse_number(pga_text, "PGA", "g", hi=5.0)
     kappa, e2 = parse_number(kappa_text, "PGV/PGA", "s", hi=5.0)
     errors += [e for e in (e1, e2) if e]
     if errors:
         return Preview(ok=False, errors=tuple(errors))
-    mod = _motion()
-    if mod is None:
-        return Preview(ok=False, errors=("motion planner not available yet",))
-    pulses, _ = mod
     try:
-        p = pulses.cosine_parameters(pga, kappa)
-        traj = pulses.cosine_pulse(pga, kappa)
+        req = MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa)
     except ValueError as exc:
         return Preview(ok=False, errors=(str(exc),))
-    ok, viol, max_scale, start = envelope_verdict(traj, mechanics, mass_kg=mass_kg)
-    return Preview(ok=ok, violations=viol, amplitude_m=p["amplitude_m"],
-                   frequency_hz=p["frequency_hz"], pgv_mps=p["pgv_mps"], pga_mps2=p["pga_mps2"],
-                   peak_disp_m=float(traj.peak_displacement_m), duration_s=p["duration_s"],
-                   start_m=start, span_m=(start + traj.x_min, start + traj.x_max),
-                   max_pga_g=pga * max_scale if math.isfinite(max_scale) else None,
-                   max_scale=max_scale, trajectory=traj)
+    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg)

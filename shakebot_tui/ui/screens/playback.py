@@ -1,5 +1,6 @@
 """Record playback: pick an accelerogram (.AT2 / .csv / .txt), see its source peaks and trace,
-choose scale / fit / time scale, check the commanded trace against the envelope, run it."""
+choose scale / fit / time scale, see the planner's verdict on the commanded trace (the engine's,
+for the calibration's gamma), run it."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from textual.widgets import Button, Checkbox, ContentSwitcher, DirectoryTree, In
 from drivers.rigconfig import G
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
-from shakebot_tui.ui.preview import envelope_verdict, parse_number
+from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.text import MOVING
@@ -177,42 +178,43 @@ class PlaybackScreen(ConsoleScreen):
         if errs:
             self._verdict(Text("\n".join(f"✗ {e}" for e in errs), "bold red"), False)
             return
-        self._plan(self.acc, scale, fit, lam)
+        try:
+            req = self.request()
+        except ValueError as exc:
+            self._verdict(Text(f"✗ {exc}", "bold red"), False)
+            return
+        if req is not None:
+            self._plan(req, self.app.gamma)
 
     @work(thread=True, exclusive=True, group="plan")
-    def _plan(self, acc: Any, scale: float, fit: bool, lam: float) -> None:
-        from shakebot_tui.motion.processing import fit_record, record_trajectory
+    def _plan(self, req: api.MotionRequest, gamma: float) -> None:
+        """The engine's plan of `req` (motion.plan), for the calibration's gamma and no specimen."""
+        p = motion_preview(req, self.app.config, gamma=gamma)
+        self.app.call_from_thread(self._planned, p)
 
-        m = self.app.mechanics
-        try:
-            traj = fit_record(acc, m, time_scale=lam) if fit else record_trajectory(
-                acc, scale=scale, time_scale=lam)
-            ok, viol, max_scale, start = envelope_verdict(traj, m)
-        except ValueError as exc:
-            self.app.call_from_thread(self._verdict, Text(f"✗ {exc}", "bold red"), False)
+    def _planned(self, p: Preview) -> None:
+        if p.plan is None:
+            self._verdict(Text("\n".join(f"✗ {e}" for e in p.errors), "bold red"), False)
             return
-        self.app.call_from_thread(self._planned, traj, ok, viol, max_scale, start)
-
-    def _planned(self, traj: Any, ok: bool, viol: tuple[str, ...], max_scale: float, start: float) -> None:
         self.plans += 1
-        self.traj = traj
+        plan = p.plan
+        traj = self.traj = plan.desired
         meta = traj.meta
         self.query_one("#command-trace", TracePlot).set_series(
-            [Series("commanded x", traj.t, traj.x * 1000.0, "yellow")])
+            [Series("commanded x", plan.commanded.t, plan.commanded.x * 1000.0, "yellow")])
         t = Text()
         t.append(f"table: PGA {meta.get('pga_g', math.nan):.3f} g  PGV {meta.get('pgv_mps', math.nan):.3f} "
-                 f"m/s  PGD {meta.get('pgd_m', math.nan) * 1000:.1f} mm  scale x{meta.get('scale', 1):.3g}"
+                 f"m/s  PGD {meta.get('pgd_m', math.nan) * 1000:.1f} mm  scale x{plan.scale:.3g}"
                  f"  {traj.duration_s:.1f} s\n")
-        if ok:
+        if p.ok:
             t.append("✓ envelope passes", "bold green")
         else:
             t.append("✗ envelope fails: ", "bold red")
-            t.append("; ".join(viol), "red")
-        if math.isfinite(max_scale):
-            cur = float(meta.get("scale", 1.0))
-            t.append(f"   largest scale that fits: x{cur * max_scale:.3g}")
-        self._verdict(t, ok)
-        self.query_one(RunPanel).set_span((start + traj.x_min, start + traj.x_max))
+            t.append("; ".join(p.violations), "red")
+        if plan.max_request_scale is not None:
+            t.append(f"   largest scale that fits: x{plan.max_request_scale:.3g}")
+        self._verdict(t, p.ok)
+        self.query_one(RunPanel).set_span(p.span_m)
 
     def _verdict(self, text: Text, ok: bool) -> None:
         self.ok = ok
