@@ -104,7 +104,8 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             pause = (lambda s: time.sleep(s)) if (args.realtime or not cfg.simulated) else None
             try:
                 result = run_profile(engine, cfg, profile, responder=responder,
-                                     accept_nominal=args.accept_nominal, log=say, pause=pause)
+                                     accept_nominal=args.accept_nominal, log=say, pause=pause,
+                                     gamma=cal.gamma if cal is not None else 1.0)
             except RunError as exc:  # homing failed, the engine stopped: a fault, not bad input
                 _err(str(exc))
                 return 2

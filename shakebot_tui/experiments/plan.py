@@ -10,11 +10,22 @@ from collections import deque
 from dataclasses import dataclass
 
 from drivers.rigconfig import Mechanics
-from shakebot_tui.analysis.adaptive import AdaptiveSearch, SearchLine, pga_limit_for
-from shakebot_tui.engine.api import MotionRequest
+from shakebot_tui.analysis.adaptive import AdaptiveSearch, SearchLine
 from shakebot_tui.experiments.profile import Profile
+from shakebot_tui.motion.plan import plan_motion
+from shakebot_tui.motion.request import MotionRequest
 
 MAX_UNANSWERED = 3  # adaptive trials in a row without a toppled/balanced answer before giving up
+PGA_CAP_MARGIN = 0.999  # adaptive lines stop this far below the planner's largest PGA
+
+
+def largest_pulse_pga_g(mechanics: Mechanics, pgv_pga_s: float, *, gamma: float,
+                        mass_kg: float = 0.0) -> float:
+    """The largest cosine-pulse PGA (g) at this PGV/PGA that the engine plays (motion.plan: gamma x
+    the pulse within every limit, start re-centred); 0 when no pulse fits (a too heavy specimen)."""
+    plan = plan_motion(MotionRequest("pulse", pga_g=1.0, pgv_pga_s=pgv_pga_s), mechanics,
+                       gamma=gamma, mass_kg=mass_kg)
+    return plan.max_pga_g or 0.0
 
 
 @dataclass(frozen=True)
@@ -27,13 +38,14 @@ class LineSummary:
 
 
 class ProfilePlan:
-    """What to play next for `profile` on a rig with `mechanics` (the classroom caps already applied).
+    """What to play next for `profile` on a rig with `mechanics` (its classroom caps are applied here)
+    for a calibration with velocity factor `gamma` (the engine's: commanded = gamma x desired).
 
-    Adaptive lines are capped at the largest PGA the envelope allows on each PGV/PGA line, so the
-    search never proposes a motion the rig would refuse.
+    Adaptive lines are capped just below the largest PGA the planner allows on each PGV/PGA line,
+    so the search never proposes a motion the engine would refuse.
     """
 
-    def __init__(self, profile: Profile, mechanics: Mechanics) -> None:
+    def __init__(self, profile: Profile, mechanics: Mechanics, *, gamma: float = 1.0) -> None:
         self.profile = profile
         self.mechanics = profile.classroom.apply(mechanics) if profile.classroom else mechanics
         self._fixed: deque[MotionRequest] = deque(profile.planned_trials())
@@ -42,8 +54,9 @@ class ProfilePlan:
         if profile.adaptive:
             lines = []
             for a in profile.adaptive:
-                cap = pga_limit_for(self.mechanics, a.pgv_pga_s, profile.specimen.mass_kg) * 0.999
-                hi = min(a.pga_max_g, cap)
+                best = largest_pulse_pga_g(self.mechanics, a.pgv_pga_s, gamma=gamma,
+                                           mass_kg=profile.specimen.mass_kg)
+                hi = min(a.pga_max_g, best * PGA_CAP_MARGIN) if best > 0 else a.pga_max_g
                 lo = min(a.pga_min_g, hi * 0.5)
                 lines.append(SearchLine(a.pgv_pga_s, lo, hi, a.tolerance_g, a.max_trials))
             self._search = AdaptiveSearch(lines)
