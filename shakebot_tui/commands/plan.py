@@ -94,7 +94,8 @@ class _BeyondEngine:
     time_scale: float = 1.0
 
     def describe(self) -> str:
-        return MotionRequest.describe(self)  # type: ignore[arg-type]  (the same fields)
+        # the same fields as a MotionRequest, so the same words
+        return MotionRequest.describe(self)  # type: ignore[arg-type]
 
 
 def _request(args) -> tuple[Any, str | None]:

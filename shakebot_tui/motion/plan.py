@@ -152,6 +152,7 @@ def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg
     if req.kind == "pulse":
         from shakebot_tui.motion.pulses import cosine_pulse
 
+        assert req.pga_g is not None and req.pgv_pga_s is not None  # a pulse request has both
         traj = cosine_pulse(req.pga_g, req.pgv_pga_s)
         return traj, 1.0, {"amplitude_m": traj.meta["amplitude_m"], "frequency_hz": traj.meta["frequency_hz"]}
     from shakebot_tui.motion.processing import record_trajectory
