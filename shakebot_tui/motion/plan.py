@@ -20,9 +20,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
-from drivers.rigconfig import G, Mechanics
+from drivers.rigconfig import G, Mechanics, RigConfig
 from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
 )
@@ -63,7 +63,7 @@ class Plan:
     mechanics: Mechanics
     envelope: EnvelopeResult
     max_scale: float
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
     schedule: StepSchedule | None = None
     steps_estimate: float | None = None
 
@@ -109,15 +109,16 @@ class Plan:
         return f"the motion does not fit the rig: {why}{hint}"
 
 
-def merge_window_s(cfg: Any) -> float:
+def merge_window_s(cfg: RigConfig) -> float:
     """Opposite steps closer than this (s) are cancelled by step generation: the step drivers need
-    pulse width + DIR setup (+2 us rounding) around a reversal (cfg: a drivers.rigconfig.RigConfig)."""
-    return cfg.stepper.pulse_width_s + cfg.mechanics.dir_setup_s + 3e-6
+    pulse width + DIR setup (+2 us rounding) around a reversal, so a reversal grazing a half-step
+    boundary that closely would be refused mid-motion. Cancelling the pair costs under a nanometre."""
+    return float(cfg.stepper.pulse_width_s + cfg.mechanics.dir_setup_s + 3e-6)
 
 
-def _mechanics(rig: Any, caps: Any) -> Mechanics:
-    mech = getattr(rig, "mechanics", rig)
-    return caps.apply(mech) if caps is not None else mech
+def _mechanics(rig: RigConfig | Mechanics, caps: Any) -> Mechanics:
+    mech: Mechanics = rig.mechanics if isinstance(rig, RigConfig) else rig
+    return mech if caps is None else cast(Mechanics, caps.apply(mech))
 
 
 def _read(req: MotionRequest) -> Any:
@@ -146,7 +147,7 @@ def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None,
 
 def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg: float = 0.0,
                    start_m: float | None = None, lowpass_hz: float | None = None,
-                   highpass_hz: float | None = None) -> tuple[Trajectory, float, dict]:
+                   highpass_hz: float | None = None) -> tuple[Trajectory, float, dict[str, Any]]:
     """(desired trajectory, amplitude scale used, info) for `req`; a fit is resolved for
     gamma x the record on `mech` from start_m (re-centred when None). Raises PlanError / ValueError."""
     if req.kind == "pulse":
