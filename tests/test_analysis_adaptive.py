@@ -1,13 +1,13 @@
 """Adaptive boundary search (shakebot_tui/analysis/adaptive.py).
 
-The oracle is the Housner block itself (drivers.sim.rocking, single cosine pulse, noise-free): the
+The oracle is the Housner block itself (drivers.physics.rocking, single cosine pulse, noise-free): the
 truth is a dense 0.005 g scan of the same oracle. The engine-driven version is wired by the lead."""
 
 import numpy as np
 import pytest
 
 from drivers.rigconfig import Mechanics
-from drivers.sim.rocking import G, topples_cosine
+from drivers.physics.rocking import G, topples_cosine
 from shakebot_tui.analysis.adaptive import (
     AdaptiveSearch,
     SearchLine,

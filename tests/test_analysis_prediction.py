@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-import drivers.sim.rocking as rocking
+import drivers.physics.rocking as rocking
 from shakebot_tui.analysis import prediction
 from shakebot_tui.analysis.prediction import rocking_prediction
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.sim.rocking import topples_cosine
+from drivers.physics.rocking import topples_cosine
 from shakebot_tui.cli import main
 
 GRANITE = Path(__file__).parent / "data" / "granite_shake_table_outcomes.csv"

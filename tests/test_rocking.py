@@ -1,4 +1,4 @@
-"""Housner rocking block (drivers/sim/rocking.py) against closed-form theory."""
+"""Housner rocking block (drivers/physics/rocking.py) against closed-form theory."""
 
 import math
 import time
@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from drivers.sim.rocking import (
+from drivers.physics.rocking import (
     G,
     block_geometry,
     cosine_pulse_acceleration,

@@ -48,7 +48,7 @@ def test_pulse_json_is_the_row_on_disk_and_the_sim_specimen_answers(rig_file, tm
     assert read_trials(sdir) == [row]
     # same session name: resumed, numbering continues; 0.45 g, 0.1 s topples it (Housner, far from
     # the boundary)
-    from drivers.sim.rocking import topples_cosine
+    from drivers.physics.rocking import topples_cosine
     assert topples_cosine(0.45, 0.1, b, h) and topples_cosine(0.4, 0.1, b, h)
     rc, out, err = _run(capsys, "pulse", "--pga", "0.45", "--pgv-pga", "0.1", *base)
     assert rc == 0, err

@@ -5,7 +5,7 @@ import dataclasses
 
 from drivers.rig import build_rig
 from drivers.rigconfig import load_rig
-from drivers.sim.rocking import cosine_pulse_overturn_boundary
+from drivers.physics.rocking import cosine_pulse_overturn_boundary
 from shakebot_tui.motion import pulses as motion
 from shakebot_tui.motion import stepgen
 

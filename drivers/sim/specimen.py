@@ -1,7 +1,7 @@
 """The simulated specimen: a Housner rocking block standing on the simulated bed.
 
 It feels the bed's true acceleration (the plant's, not the accelerometer's) since the last reset()
-and answers 'toppled' or 'balanced' through drivers.sim.rocking (the same physics the analysis
+and answers 'toppled' or 'balanced' through drivers.physics.rocking (the same physics the analysis
 uses for its rocking prediction).
 
 Rig TOML (read only here):
@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from drivers.base import Clock, Specimen
-from drivers.sim.rocking import BlockGeometry, RockingResult, block_geometry, rocking_response
+from drivers.physics.rocking import BlockGeometry, RockingResult, block_geometry, rocking_response
 from drivers.validate import ConfigError, Section
 
 BedAcceleration = Callable[[float, float], "tuple[np.ndarray, np.ndarray]"]

@@ -5,5 +5,5 @@
                  bootstrap band, k-fold cross-validated accuracy
 - diagram.py     the response diagram as text (a reusable point -> character-grid mapping)
 - adaptive.py    next-motion suggestion along PGV/PGA lines (robust to noise and safe islands)
-- prediction.py  the Housner rocking-block boundary for cosine pulses (drivers.sim.rocking physics)
+- prediction.py  the Housner rocking-block boundary for cosine pulses (drivers.physics.rocking physics)
 """

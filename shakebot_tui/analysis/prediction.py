@@ -1,6 +1,6 @@
 """Rocking-theory prediction: the Housner overturning boundary for single cosine pulses.
 
-The physics is drivers.sim.rocking (the same code the simulated specimen runs - shared, not
+The physics is drivers.physics.rocking (the same code the simulated specimen runs - shared, not
 copied). A prediction is a band: the nominal block plus geometry toleranced blocks (fatter /
 slimmer by +/- geometry_tolerance on b and h) and the restitution range, the band being the
 lowest and highest boundary PGA among them at each PGV/PGA.
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.sim.rocking import block_geometry, cosine_pulse_overturn_boundary, housner_restitution
+from drivers.physics.rocking import block_geometry, cosine_pulse_overturn_boundary, housner_restitution
 
 
 @dataclass(frozen=True)

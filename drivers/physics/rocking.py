@@ -12,7 +12,8 @@ Each impact at theta = 0 multiplies theta' by the restitution e (Housner's e = 1
 unless given). It overturns when |theta| >= alpha (the centre of mass passes over the pivot).
 
 This module is shared by the simulated specimen (drivers/sim/specimen.py) and the analysis' rocking
-prediction (shakebot_tui/analysis): one physics, never copied.
+prediction (shakebot_tui/analysis/prediction.py): one physics, never copied. It imports nothing of
+the rig, so both may depend on it without the analysis reaching into the simulator.
 """
 
 from __future__ import annotations
