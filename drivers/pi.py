@@ -10,6 +10,7 @@ from typing import Any, Callable
 from drivers.base import Accelerometer, Camera, Clock, DriverError, Inputs, StepOutput
 from drivers.clock import MonotonicClock
 from drivers.rigconfig import RigConfig
+from drivers.rigtypes import Rig
 
 LGPIO_CHIPS = (0, 4)  # Pi 5: the RP1 header GPIOs are gpiochip0 on new kernels, gpiochip4 on old
 
@@ -103,10 +104,8 @@ def open_camera(cfg: RigConfig, clock: Clock) -> Camera | None:
 
 
 def build_pi_rig(cfg: RigConfig, *, clock: Clock | None = None,
-                 openers: dict[str, Callable[[RigConfig, Clock], Any]] | None = None):
+                 openers: dict[str, Callable[[RigConfig, Clock], Any]] | None = None) -> Rig:
     """Open every device of a real rig. Raises one DriverError listing every device that failed."""
-    from drivers.rig import Rig
-
     if cfg.kind != "pi":
         raise DriverError(f"build_pi_rig: rig {cfg.name!r} is kind = {cfg.kind!r}, not \"pi\"")
     clock = clock or MonotonicClock()

@@ -1,48 +1,21 @@
-"""The rig: every driver of one table bundled, built from the rig TOML (`kind = "sim"` or `"pi"`)."""
+"""Build a rig from its TOML (`kind = "sim"` or `"pi"`): the one place that picks the real or the
+simulated drivers. The `Rig` bundle itself is drivers.rigtypes.Rig (re-exported here)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-from drivers.base import Accelerometer, Camera, Clock, Inputs, Specimen, StepOutput
 from drivers.rigconfig import RigConfig, load_rig
+from drivers.rigtypes import Rig
 
-
-@dataclass
-class Rig:
-    config: RigConfig
-    clock: Clock
-    steps: StepOutput
-    inputs: Inputs
-    accel: Accelerometer | None
-    camera: Camera | None
-    specimen: Specimen | None = None
-    sim: Any = None  # the simulated world (drivers.sim), None on a real rig
-
-    @property
-    def simulated(self) -> bool:
-        return self.sim is not None
-
-    def close(self) -> None:
-        """Stop the motor first, then release every device."""
-        try:
-            self.steps.stop()
-        finally:
-            for dev in (self.camera, self.accel, self.inputs, self.steps):
-                if dev is not None:
-                    try:
-                        dev.close()
-                    except Exception:  # noqa: BLE001 - closing must release the rest
-                        pass
+__all__ = ["Rig", "build_rig"]
 
 
 def build_rig(config: RigConfig | str | Path | None = None, *, realtime: bool | None = None) -> Rig:
     """Build the drivers a rig TOML describes. `realtime` overrides the sim clock mode."""
     cfg = config if isinstance(config, RigConfig) else load_rig(config)
     if cfg.kind == "sim":
-        from drivers.sim.world import build_sim_rig
+        from drivers.sim.build import build_sim_rig
 
         return build_sim_rig(cfg, realtime=realtime)
     from drivers.pi import build_pi_rig

@@ -14,7 +14,7 @@ import tomli_w
 
 from drivers.rigconfig import DEFAULT_RIG, load_rig
 from drivers.sim.camera import camera_truth
-from drivers.sim.world import build_sim_rig
+from drivers.sim.build import build_sim_rig
 from shakebot_tui.calibration.homing import home
 from shakebot_tui.calibration.moves import move_to, run_trajectory, settle
 from shakebot_tui.calibration.record import calibrations_dir, load, load_latest

@@ -15,7 +15,7 @@ import pytest
 from drivers.base import Inputs
 from drivers.rigconfig import DEFAULT_RIG, parse_rig
 from drivers.sim.camera import camera_truth
-from drivers.sim.world import build_sim_rig
+from drivers.sim.build import build_sim_rig
 from shakebot_tui.calibration.errors import CalibrationError, HomingError
 from shakebot_tui.calibration.gamma import calibrate_gamma
 from shakebot_tui.calibration.homing import home, measure_travel

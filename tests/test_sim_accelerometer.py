@@ -116,7 +116,7 @@ def _with_baud(frames, baud):
     import tomllib
 
     from drivers.rigconfig import DEFAULT_RIG, parse_rig
-    from drivers.sim.world import build_sim_rig
+    from drivers.sim.build import build_sim_rig
 
     with open(DEFAULT_RIG, "rb") as fh:
         data = copy.deepcopy(tomllib.load(fh))

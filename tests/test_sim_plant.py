@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from drivers.rigconfig import DEFAULT_RIG, parse_rig
-from drivers.sim.world import build_sim_rig
+from drivers.sim.build import build_sim_rig
 from drivers.validate import ConfigError
 
 

@@ -3,12 +3,10 @@ in the rig TOML's `[sim.faults]` table (estop_at_s = 3.0 ...)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from drivers.base import INPUT_NAMES
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
+from drivers.sim.links import FaultSink
 
 _LIMITS = {"left": "left_limit", "left_limit": "left_limit", "right": "right_limit",
            "right_limit": "right_limit"}
@@ -17,7 +15,7 @@ _LIMITS = {"left": "left_limit", "left_limit": "left_limit", "right": "right_lim
 class SimFaults:
     """Every fault the simulated rig can suffer. Methods act at the current clock time."""
 
-    def __init__(self, world: "SimWorld", camera_faults: Any = None) -> None:
+    def __init__(self, world: FaultSink, camera_faults: Any = None) -> None:
         self._world = world
         self.camera = camera_faults          # drivers.sim.camera.CameraFaults (or None)
         self.forced_limits: set[str] = set()

@@ -7,16 +7,13 @@ and the callbacks run right then, from whichever thread advanced the world, with
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING
 
 from drivers.base import InputCallback, Inputs, InputState
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
+from drivers.sim.links import InputSource
 
 
 class SimInputs(Inputs):
-    def __init__(self, world: "SimWorld") -> None:
+    def __init__(self, world: InputSource) -> None:
         self._world = world
         self._callbacks: list[InputCallback] = []
 
@@ -27,7 +24,8 @@ class SimInputs(Inputs):
     def add_callback(self, callback: InputCallback) -> None:
         self._callbacks.append(callback)
 
-    def _fire(self, name: str, active: bool, t: float) -> None:
+    def fire(self, name: str, active: bool, t: float) -> None:
+        """World side: run the callbacks for one edge (name, active, t s)."""
         for cb in list(self._callbacks):
             try:
                 cb(name, active, t)

@@ -8,19 +8,18 @@ queued and the motor stops when the queue runs dry.
 from __future__ import annotations
 
 from collections import deque
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drivers.base import StepOutput
 from drivers.pulses import check_steps
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
+from drivers.sim.links import Timeline
 
 
 class SimStepOutput(StepOutput):
-    def __init__(self, world: "SimWorld") -> None:
+    def __init__(self, world: Timeline, *, pulse_width_s: float, dir_setup_s: float) -> None:
+        """pulse_width_s: the STEP pulse (stepper.pulse_width_s), dir_setup_s: DIR setup before a
+        reversed step (mechanics.dir_setup_s), s: the real outputs' rules this one enforces too."""
         self._world = world
         self._q: deque[tuple[np.ndarray, np.ndarray]] = deque()
         self._last_t = -np.inf      # time of the last step queued (and not discarded)
@@ -33,9 +32,8 @@ class SimStepOutput(StepOutput):
         self._last_dir = 1          # direction of the last step queued
         self._restart = True        # nothing queued since construction or the last stop()
         self.max_ahead_s = 0.0      # most motion ever queued ahead of the clock, s (see queue())
-        st, mech = world.rig_config.stepper, world.rig_config.mechanics
-        self.pulse_width_s = float(st.pulse_width_s)
-        self.dir_setup_s = float(mech.dir_setup_s)
+        self.pulse_width_s = float(pulse_width_s)
+        self.dir_setup_s = float(dir_setup_s)
 
     # ----------------------------------------------------------- StepOutput
     def queue(self, times_s: np.ndarray, dirs: np.ndarray) -> None:
@@ -107,7 +105,7 @@ class SimStepOutput(StepOutput):
         return self._late_steps
 
     # ------------------------------------------------- world side (locked)
-    def _peek(self, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    def peek(self, t_end: float) -> tuple[np.ndarray, np.ndarray]:
         """Queued steps with t <= t_end, without removing them."""
         ts, ds = [], []
         for t, d in self._q:
@@ -124,9 +122,9 @@ class SimStepOutput(StepOutput):
             return ts[0], ds[0]
         return np.concatenate(ts), np.concatenate(ds)
 
-    def _take(self, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    def take(self, t_end: float) -> tuple[np.ndarray, np.ndarray]:
         """Remove and return the queued steps with t <= t_end (they are emitted now)."""
-        t, d = self._peek(t_end)
+        t, d = self.peek(t_end)
         n = len(t)
         left = n
         while left and self._q:

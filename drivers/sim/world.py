@@ -1,5 +1,5 @@
-"""SimWorld: the simulated Shakebot, binding clock, plant, step output, inputs, accelerometer,
-camera and specimen; and build_sim_rig(cfg) -> drivers.rig.Rig.
+"""SimWorld: the simulated Shakebot, binding clock, plant, step output, inputs and fault injection;
+the sensors (accelerometer, camera, specimen) attach to it (drivers.sim.build assembles the rig).
 
 The world advances lazily: every driver query first brings it to clock.now() (sync()), and a
 virtual clock's sleep() advances it too. Advancing executes the emitted steps in the plant, finds
@@ -77,7 +77,8 @@ class SimWorld:
                            start_m=sim.start_position_m, rate_hz=sim.plant_rate_hz,
                            history_s=sim.history_s, torque_force_n=mech.motor_torque_nm / mech.pulley_radius_m,
                            carriage_mass_kg=mech.carriage_mass_kg)
-        self.steps = SimStepOutput(self)
+        self.steps = SimStepOutput(self, pulse_width_s=cfg.stepper.pulse_width_s,
+                                   dir_setup_s=mech.dir_setup_s)
         self.inputs = SimInputs(self)
         self.faults = SimFaults(self, camera_faults)
         lim = self.plant.limits
@@ -175,7 +176,7 @@ class SimWorld:
 
     def _fire(self, events: list[Event]) -> None:
         for name, active, t in events:
-            self.inputs._fire(name, active, t)
+            self.inputs.fire(name, active, t)
 
     # -------------------------------------------------------------- advance
     def add_emitter(self, emit: Callable[[float, float], None]) -> None:
@@ -209,14 +210,14 @@ class SimWorld:
             t1 = max(self._schedule[0][0], t0)
         if self._delayed:  # stop where a delayed input edge reaches the callbacks
             t1 = max(min(t1, min(e[2] for e in self._delayed)), t0)
-        st, sd = self.steps._peek(t1)
+        st, sd = self.steps.peek(t1)
         adv = self.plant.simulate(t1, st, sd)
         cut = self._first_switch_edge(adv.x)
         if cut is not None:
             t1 = float(adv.k[cut]) * self.plant.dt
-            st, sd = self.steps._peek(t1)
+            st, sd = self.steps.peek(t1)
             adv = self.plant.simulate(t1, st, sd)
-        self.steps._take(t1)
+        self.steps.take(t1)
         self.plant.commit(adv)
         if len(adv.x):
             ls, rs = _switch_states(adv.x, self.plant.limits, self._switch["left_limit"],
@@ -295,47 +296,3 @@ def _tick(ref: "weakref.ref[SimWorld]", dt: float, closed: threading.Event) -> N
         except Exception:  # noqa: BLE001 - a failing tick must not kill the world silently forever
             logging.getLogger(__name__).exception("sim world tick failed")
         del world
-
-
-def _optional(module: str) -> Any:
-    """Import a sim module another engineer owns; None if it does not exist (yet)."""
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name == module:
-            return None
-        raise
-
-
-def build_sim_rig(cfg: RigConfig, realtime: bool | None = None):
-    """Build the simulated rig. `realtime` overrides `[sim] realtime` (False: fast virtual clock)."""
-    from drivers.rig import Rig
-
-    sim = parse_sim(cfg.sim, cfg.source, realtime=realtime)
-    cam_mod = _optional("drivers.sim.camera") if cfg.camera.enabled else None
-    cam_faults = cam_mod.CameraFaults() if cam_mod is not None else None
-    if cam_faults is not None:
-        cam_faults.drop_rate = sim.faults.camera_drop_rate
-        if sim.faults.occluded_tag is not None:
-            cam_faults.occluded.add(sim.faults.occluded_tag)
-    world = SimWorld(cfg, sim, cam_faults)
-    accel = camera = specimen = None
-    try:  # a bad [sim.camera] / [sim.specimen] table must not leave a ticking world behind
-        acc_mod = _optional("drivers.sim.accelerometer") if cfg.accelerometer.enabled else None
-        if acc_mod is not None:
-            accel = acc_mod.attach_accelerometer(world)
-        if cam_mod is not None:
-            camera = cam_mod.SimCamera(world.clock, world.true_position, cfg.camera, cfg.sim, faults=cam_faults,
-                                       source=cfg.source)
-        spec_mod = _optional("drivers.sim.specimen")
-        if spec_mod is not None:
-            specimen = spec_mod.SimSpecimen(world.clock, world.true_acceleration, cfg.sim, source=cfg.source)
-    except BaseException:
-        if accel is not None:
-            accel.close()
-        world.close()
-        raise
-    return Rig(config=cfg, clock=world.clock, steps=world.steps, inputs=world.inputs, accel=accel,
-               camera=camera, specimen=specimen, sim=world)

@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from drivers.rigconfig import AccelerometerConfig, CameraConfig, RigConfig, load_rig
-from drivers.sim.world import build_sim_rig
+from drivers.sim.build import build_sim_rig
 from shakebot_tui.benchmarks import BenchResult
 from shakebot_tui.motion.pulses import cosine_pulse
 from shakebot_tui.motion.stepgen import generate_steps

@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from drivers.base import InputState
-from drivers.rig import Rig
+from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationStopped, HomingError
 from shakebot_tui.calibration.moves import earliest_start
 from shakebot_tui.calibration.record import STEP_TOLERANCE_M, Fit

@@ -11,7 +11,7 @@ import threading
 
 import numpy as np
 
-from drivers.rig import Rig
+from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError, CalibrationStopped
 from shakebot_tui.motion.pulses import point_to_point
 from shakebot_tui.motion.stepgen import StepSchedule, generate_steps

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from drivers.rig import Rig
+from drivers.rigtypes import Rig
 from drivers.validate import ConfigError
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.gamma import GammaResult, calibrate_gamma

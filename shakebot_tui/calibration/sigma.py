@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from drivers.rig import Rig
+from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.fit import fit_scale
 from shakebot_tui.calibration.homing import home

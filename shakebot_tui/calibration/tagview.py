@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.rig import Rig
+from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError, CalibrationStopped
 from shakebot_tui.calibration.record import IntrinsicsFit
 from shakebot_tui.perception.displacement import DisplacementEstimator

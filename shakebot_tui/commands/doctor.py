@@ -198,7 +198,7 @@ def _open_pi_devices(cfg: Any) -> tuple[Any, list[Check]]:
     """Open each device of a real rig separately, so each failure is its own row."""
     from drivers import pi  # noqa: PLC0415
     from drivers.clock import MonotonicClock  # noqa: PLC0415
-    from drivers.rig import Rig  # noqa: PLC0415
+    from drivers.rigtypes import Rig  # noqa: PLC0415
 
     clock = MonotonicClock()
     checks: list[Check] = []
