@@ -1,9 +1,14 @@
-"""Layering rules: only shakebot_tui.ui imports textual; drivers never imports shakebot_tui."""
+"""Layering rules: only shakebot_tui.ui imports textual; drivers never imports shakebot_tui; the
+import-linter contracts in pyproject.toml hold; and no module imports itself through a circle
+(imports inside functions and under TYPE_CHECKING count: grimp sees them all)."""
 
 import ast
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
+
+import grimp
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,3 +56,49 @@ def test_core_imports_without_textual_or_rich():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == ""
+
+
+def import_cycles(graph: grimp.ImportGraph) -> list[list[str]]:
+    """One shortest circle (a, b, ..., a) through every direct import that closes one, deduplicated
+    by the set of modules on it."""
+    seen: set[frozenset[str]] = set()
+    cycles = []
+    for importer in sorted(graph.modules):
+        for imported in sorted(graph.find_modules_directly_imported_by(importer)):
+            back = graph.find_shortest_chain(importer=imported, imported=importer)
+            if back is None:
+                continue
+            cycle = [importer, *back]
+            if frozenset(cycle) not in seen:
+                seen.add(frozenset(cycle))
+                cycles.append(cycle)
+    return cycles
+
+
+def test_cycle_finder_finds_direct_indirect_and_no_circles():
+    g = grimp.ImportGraph()
+    for a, b in [("p.a", "p.b"), ("p.b", "p.c"), ("p.c", "p.a"), ("p.c", "p.d"), ("p.x", "p.y"), ("p.y", "p.x")]:
+        g.add_import(importer=a, imported=b)
+    found = import_cycles(g)
+    assert sorted(frozenset(c) for c in found) == sorted([frozenset({"p.a", "p.b", "p.c"}), frozenset({"p.x", "p.y"})])
+    assert all(c[0] == c[-1] for c in found)
+    g.remove_import(importer="p.c", imported="p.a")
+    g.remove_import(importer="p.y", imported="p.x")
+    assert import_cycles(g) == []
+
+
+def test_no_import_circles():
+    for pkg in ("shakebot_tui", "drivers"):
+        origin = Path(importlib.util.find_spec(pkg).origin).resolve()
+        assert origin.is_relative_to(ROOT), f"{pkg} imports from {origin}, not this checkout: run from {ROOT}"
+    graph = grimp.build_graph("shakebot_tui", "drivers", cache_dir=None)
+    assert len(graph.modules) > 100  # the whole project, not an empty graph
+    cycles = import_cycles(graph)
+    assert cycles == [], "import circles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_import_linter_contracts_hold():
+    code = "from importlinter.cli import lint_imports\nraise SystemExit(lint_imports(no_cache=True, no_logo=True))\n"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert "Contracts: " in out.stdout, out.stdout + out.stderr
+    assert out.returncode == 0, out.stdout + out.stderr

@@ -14,19 +14,22 @@ from __future__ import annotations
 import logging
 import threading
 import weakref
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from drivers.base import INPUT_NAMES, InputState
 from drivers.rigconfig import RigConfig
 from drivers.sim.clock import SimClock
-from drivers.sim.config import SimConfig, parse_sim
+from drivers.sim.config import SimConfig
 from drivers.sim.faults import SimFaults
 from drivers.sim.inputs import SimInputs
 from drivers.sim.plant import Plant, PlantLimits
 from drivers.sim.steps import SimStepOutput
 from drivers.validate import ConfigError
+
+if TYPE_CHECKING:
+    from drivers.sim.camera import BoardViews
 
 MAX_CHUNK_S = 0.25  # longest stretch simulated in one piece, s
 
@@ -128,6 +131,14 @@ class SimWorld:
             dt = self.plant.dt
             k, rows = self.plant.series.window(int(np.ceil(t0 / dt - 1e-9)), int(np.floor(t1 / dt + 1e-9)))
             return k * dt, rows[2].copy()
+
+    def board_views(self, n: int, *, seed: int = 0) -> BoardViews:
+        """n views of a calibration board rendered through the hidden TRUE camera of this rig (what
+        the operator's photos would be), for the intrinsics calibration on the simulated rig."""
+        from drivers.sim.camera import render_board_views
+
+        cfg = self.rig_config
+        return render_board_views(n, seed=seed, camera_cfg=cfg.camera, sim=cfg.sim, source=cfg.source)
 
     def set_payload_mass(self, kg: float) -> None:
         """Mass on the bed (kg): lowers the acceleration the motor can really give."""

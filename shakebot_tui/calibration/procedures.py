@@ -70,11 +70,7 @@ def board_images(rig: Rig, settings: CalibrationSettings) -> tuple[list, BoardSp
     if settings.images is not None:
         return settings.images, board or BoardSpec()
     if rig.simulated:
-        from drivers.sim.camera import render_board_views
-
-        seed = 0 if settings.seed is None else settings.seed
-        v = render_board_views(settings.views, seed=seed, camera_cfg=rig.config.camera, sim=rig.config.sim,
-                               source=rig.config.source)
+        v = rig.sim.board_views(settings.views, seed=0 if settings.seed is None else settings.seed)
         return v.images, BoardSpec(kind=v.kind, pattern_size=v.pattern_size, square_m=v.square_m,
                                    marker_m=v.marker_m)
     raise CalibrationError("intrinsics: give a folder of chessboard/ChArUco images (--images DIR) taken "

@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 from typing import Any, Callable
 
-from shakebot_tui.engine.api import Fault
+from shakebot_tui.engine.faults import Fault
 
 _INPUT_REASONS = {
     "estop": "estop",

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.snapshot import TelemetrySnapshot
 
 TRACE_NAMES = ("t", "commanded", "measured", "velocity", "acceleration")
 _SNAP_FIELDS = frozenset(f.name for f in fields(TelemetrySnapshot))

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from drivers.rigconfig import G, RigConfig
-from shakebot_tui.engine.api import MotionRequest, SpecimenInfo
+from shakebot_tui.engine.requests import MotionRequest, SpecimenInfo
 
 
 class PreflightError(ValueError):

@@ -22,12 +22,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from shakebot_tui.engine.api import (
-    ACCEPTS, JOG_UNHOMED_MAX_M, Abort, Acknowledge, Fault, Faulted, Home, HomingDone, InterlockPolicy,
-    Jog, Message, MoveTo, Refused, RunTrial, SetResponse, Shutdown, State, StateChanged, TrialCompleted,
-    TrialStarted, check_transition,
+from shakebot_tui.engine.commands import (
+    JOG_UNHOMED_MAX_M, Abort, Acknowledge, Home, Jog, MoveTo, RunTrial, SetResponse, Shutdown,
 )
+from shakebot_tui.engine.events import (
+    Faulted, HomingDone, Message, Refused, StateChanged, TrialCompleted, TrialStarted,
+)
+from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
+from shakebot_tui.engine.states import ACCEPTS, State, check_transition
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, achieved_peaks, base_row, plan_trial
 

@@ -1,0 +1,144 @@
+"""Commands for the engine (send with Engine.submit): Home, Jog, MoveTo, RunTrial, Abort, Acknowledge,
+SetResponse, Shutdown. Values only; construction raises ValueError for values that can never be valid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from shakebot_tui.engine.ranges import finite as _finite
+from shakebot_tui.engine.requests import MotionRequest, SpecimenInfo
+
+RESPONSES = ("toppled", "balanced", "unknown")
+MAX_MOVE_M = 5.0  # absurdity bound of a jog / move target, m (the envelope refuses much less)
+
+
+@dataclass(frozen=True)
+class Home:
+    """Seek the left limit switch and define x = 0 there (IDLE or READY -> HOMING -> READY)."""
+
+
+@dataclass(frozen=True)
+class Jog:
+    """Move the bed by delta_m (m, signed; + is towards the right switch). Allowed unhomed (IDLE)
+    for short moves (|delta| <= JOG_UNHOMED_MAX_M) so the bed can be backed off a switch."""
+
+    delta_m: float
+
+    def __post_init__(self) -> None:
+        v = _finite("jog delta_m", self.delta_m, -MAX_MOVE_M, MAX_MOVE_M, unit="m")
+        if v == 0.0:
+            raise ValueError("jog delta_m must not be zero")
+        object.__setattr__(self, "delta_m", v)
+
+
+JOG_UNHOMED_MAX_M = 0.02
+
+
+@dataclass(frozen=True)
+class MoveTo:
+    """Move the bed to x_m (m, bed coordinate) - READY only, within the switches minus the margin."""
+
+    x_m: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x_m", _finite("move target x_m", self.x_m, -MAX_MOVE_M, MAX_MOVE_M, unit="m"))
+
+
+@dataclass(frozen=True)
+class EnvelopeCaps:
+    """Stricter limits for a trial (e.g. a classroom): each cap that is set replaces the rig's only
+    when it is lower, so caps can never loosen the rig's envelope. None = the rig's own limit.
+
+    max_velocity_mps (m/s), max_acceleration_mps2 (m/s^2), max_displacement_m (m, each way from the
+    centre of the usable travel)."""
+
+    max_velocity_mps: float | None = None
+    max_acceleration_mps2: float | None = None
+    max_displacement_m: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, hi, unit in (("max_velocity_mps", 5.0, "m/s"), ("max_acceleration_mps2", 100.0, "m/s^2"),
+                               ("max_displacement_m", 5.0, "m")):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, _finite(name, v, 0.0, hi, lo_open=True, unit=unit))
+
+    def apply(self, mech: Any) -> Any:
+        """The rig's drivers.rigconfig.Mechanics with these caps (never looser than the rig)."""
+        import dataclasses
+
+        v, a = mech.max_velocity_mps, mech.max_acceleration_mps2
+        margin = mech.travel_margin_m
+        if self.max_velocity_mps is not None:
+            v = min(v, self.max_velocity_mps)
+        if self.max_acceleration_mps2 is not None:
+            a = min(a, self.max_acceleration_mps2)
+        if self.max_displacement_m is not None:
+            usable = mech.travel_between_switches_m - 2 * margin
+            margin += max(0.0, (usable - 2 * self.max_displacement_m) / 2)
+        return dataclasses.replace(mech, max_velocity_mps=v, max_acceleration_mps2=a, travel_margin_m=margin)
+
+
+@dataclass(frozen=True)
+class RunTrial:
+    """Run one trial (READY only): preflight, move to the start, baseline, motion, settle, return.
+
+    accept_nominal=True allows running on the nominal (uncalibrated) calibration; otherwise a
+    CalibrationRecord must have been given to the Engine (or loaded) or the trial is Refused.
+    caps: stricter envelope limits for this trial (EnvelopeCaps; a classroom lesson), checked by
+    the engine's preflight like the rig's own.
+    """
+
+    motion: MotionRequest
+    specimen: SpecimenInfo = field(default_factory=SpecimenInfo)
+    accept_nominal: bool = False
+    caps: EnvelopeCaps | None = None
+
+    def __post_init__(self) -> None:
+        if self.caps is not None and not isinstance(self.caps, EnvelopeCaps):
+            raise ValueError(f"RunTrial.caps must be EnvelopeCaps; got {type(self.caps).__name__}")
+        if not isinstance(self.motion, MotionRequest):
+            raise ValueError(f"RunTrial.motion must be a MotionRequest; got {type(self.motion).__name__}")
+        if not isinstance(self.specimen, SpecimenInfo):
+            raise ValueError(f"RunTrial.specimen must be a SpecimenInfo; got {type(self.specimen).__name__}")
+        if not isinstance(self.accept_nominal, bool):
+            raise ValueError("RunTrial.accept_nominal must be true or false")
+
+
+@dataclass(frozen=True)
+class Abort:
+    """Stop what is running now (motor stopped at once). A trial is recorded as aborted with
+    reason "operator abort". No fault, no Acknowledge needed: HOMING/POSITIONING/RUNNING ->
+    STOPPING -> READY (or IDLE if not homed). Ignored when nothing is moving."""
+
+
+@dataclass(frozen=True)
+class Acknowledge:
+    """Clear the current fault (FAULTED -> READY if the position is still trusted, else IDLE).
+    Refused while the cause is still present (e.g. the e-stop is still pressed)."""
+
+
+@dataclass(frozen=True)
+class SetResponse:
+    """Record the operator's answer for a finished trial: 'toppled', 'balanced' or 'unknown'.
+    Rewrites trials.csv atomically. Accepted in any state."""
+
+    trial: int
+    response: str
+
+    def __post_init__(self) -> None:
+        if isinstance(self.trial, bool) or not isinstance(self.trial, int) or self.trial < 1:
+            raise ValueError(f"trial must be a trial number >= 1; got {self.trial!r}")
+        if self.response not in RESPONSES:
+            raise ValueError(f"response must be one of {', '.join(RESPONSES)}; got {self.response!r}")
+
+
+@dataclass(frozen=True)
+class Shutdown:
+    """Stop the motor and end the worker thread (Engine.shutdown() sends this and joins)."""
+
+
+Command = Home | Jog | MoveTo | RunTrial | Abort | Acknowledge | SetResponse | Shutdown
+COMMAND_TYPES = (Home, Jog, MoveTo, RunTrial, Abort, Acknowledge, SetResponse, Shutdown)

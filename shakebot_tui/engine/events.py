@@ -1,0 +1,71 @@
+"""Events the engine publishes (drain with Engine.poll_events())."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from shakebot_tui.engine.faults import Fault
+from shakebot_tui.engine.requests import MotionRequest, SpecimenInfo
+from shakebot_tui.engine.states import State
+
+
+@dataclass(frozen=True)
+class StateChanged:
+    old: State
+    new: State
+    t: float = 0.0
+
+
+@dataclass(frozen=True)
+class TrialStarted:
+    trial: int
+    motion: MotionRequest
+    specimen: SpecimenInfo
+
+
+@dataclass(frozen=True)
+class TrialCompleted:
+    """A trial ended (completed or aborted) and its row is already on disk (fsynced).
+
+    row: the trials.csv row as a dict (storage.session.TRIAL_COLUMNS; outcome "completed" or
+    "aborted", reason = the fault's "reason: detail" or "operator abort").
+    report: None when the trial stopped before its baseline, else a dict with
+      "desired" / "achieved": {"pga_g", "pgv_mps", "pgd_m"} (achieved None without that sensor),
+      "specimen_response": "toppled" / "balanced" from a simulated specimen (None on a real rig:
+          ask the operator, then SetResponse),
+      "perception": perception.report.AchievedReport (camera trials) or None,
+      "stream": {"chunks", "late_chunks", "min_queued_s", "steps_queued", "underruns", "t_stop",
+                 "t_start"} of the motion's step streaming."""
+
+    row: dict
+    report: Any = None
+
+
+@dataclass(frozen=True)
+class Faulted:
+    fault: Fault
+
+
+@dataclass(frozen=True)
+class HomingDone:
+    ok: bool
+    message: str = ""
+    result: Any = None
+
+
+@dataclass(frozen=True)
+class Refused:
+    """A command was not carried out; reason says why (and nothing moved)."""
+
+    command: Any
+    reason: str
+
+
+@dataclass(frozen=True)
+class Message:
+    text: str
+    level: str = "info"  # info | warning | error
+
+
+Event = StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message

@@ -1,0 +1,60 @@
+"""Why the engine stopped (Fault, FAULT_REASONS) and the interlock thresholds (InterlockPolicy)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from shakebot_tui.engine.ranges import finite as _finite
+
+# Fault reasons (Fault.reason). The detail carries the specifics.
+FAULT_REASONS = (
+    "estop",               # hardware e-stop input or Engine.estop()
+    "limit_switch",        # a limit switch tripped outside homing
+    "driver_alarm",        # the CL86T alarm output
+    "accelerometer_lost",  # no accelerometer samples for longer than the policy allows
+    "camera_lost",         # no camera frames for longer than the policy allows
+    "position_deviation",  # measured bed position far from the commanded one
+    "worker_exception",    # a bug or device error inside the worker
+    "signal",              # SIGTERM / SIGHUP (SSH drop)
+    "homing_failed",
+)
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Why the engine stopped. `t` is the rig clock time, s. requires_ack: the engine stays
+    FAULTED until Acknowledge()."""
+
+    reason: str
+    detail: str = ""
+    t: float = 0.0
+    requires_ack: bool = True
+
+    def describe(self) -> str:
+        return f"{self.reason}: {self.detail}" if self.detail else self.reason
+
+
+@dataclass(frozen=True)
+class InterlockPolicy:
+    """Configurable interlock thresholds (SI).
+
+    sensor_lost_s: a trial faults when the accelerometer (or camera, when used) delivered nothing
+    for longer than this. position_tolerance_m: |measured - commanded| beyond this faults (only
+    checked when a measurement exists). require_accelerometer / require_camera: whether losing that
+    sensor faults a trial (a rig without the device never requires it).
+    """
+
+    sensor_lost_s: float = 0.2
+    position_tolerance_m: float = 0.01
+    require_accelerometer: bool = True
+    require_camera: bool = True
+    chunk_s: float = 0.05        # how much motion each streamed chunk covers, s
+    baseline_s: float = 0.5      # still recording before the motion, s
+    settle_s: float = 0.3        # still recording after the motion, s
+
+    def __post_init__(self) -> None:
+        _finite("sensor_lost_s", self.sensor_lost_s, 0.0, 10.0, lo_open=True, unit="s")
+        _finite("position_tolerance_m", self.position_tolerance_m, 0.0, 1.0, lo_open=True, unit="m")
+        _finite("chunk_s", self.chunk_s, 0.0, 1.0, lo_open=True, unit="s")
+        _finite("baseline_s", self.baseline_s, 0.0, 10.0, unit="s")
+        _finite("settle_s", self.settle_s, 0.0, 10.0, unit="s")

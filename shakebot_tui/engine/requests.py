@@ -1,0 +1,112 @@
+"""What a trial plays and on what: the ground motion (MotionRequest) and the specimen (SpecimenInfo).
+
+Values only (validated at construction, ValueError naming the field); the engine plans them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from shakebot_tui.engine.ranges import finite as _finite
+
+MOTION_KINDS = ("pulse", "record")
+RECORD_UNITS = ("g", "m/s2", "cm/s2")  # aliases (m/s^2, gal, ...) accepted too
+
+# Absurdity bounds (the rig's envelope check refuses much less; these catch typos and garbage).
+MAX_PGA_G = 5.0
+MAX_PGV_PGA_S = 5.0
+MAX_SCALE = 100.0
+MAX_TIME_SCALE = 1000.0
+MAX_MASS_KG = 500.0
+
+
+@dataclass(frozen=True)
+class MotionRequest:
+    """One ground motion to play.
+
+    kind "pulse": a single cosine pulse given `pga_g` (g, > 0) and `pgv_pga_s` (PGV/PGA, s, > 0).
+    kind "record": an accelerogram file `record_path` (PEER .AT2, or one/two-column text/CSV with
+    `units` in RECORD_UNITS and `dt` s for one-column files), amplitude `scale` (> 0) or `fit=True`
+    (scale to the largest that fits the rig's envelope), and `time_scale` = the similitude factor
+    lambda (time x sqrt(lambda), displacement x lambda) - 1.0 plays the record as is.
+
+    Construction raises ValueError naming the field and the allowed range for NaN, negative,
+    absurd values, unknown kinds and contradictory fields.
+    """
+
+    kind: str
+    pga_g: float | None = None
+    pgv_pga_s: float | None = None
+    record_path: str | None = None
+    units: str | None = None
+    dt: float | None = None
+    scale: float = 1.0
+    fit: bool = False
+    time_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in MOTION_KINDS:
+            raise ValueError(f"motion kind must be one of {', '.join(MOTION_KINDS)}; got {self.kind!r}")
+        if self.kind == "pulse":
+            if self.pga_g is None or self.pgv_pga_s is None:
+                raise ValueError("a pulse needs both pga_g (g) and pgv_pga_s (s)")
+            object.__setattr__(self, "pga_g", _finite("pga_g", self.pga_g, 0.0, MAX_PGA_G, lo_open=True, unit="g"))
+            object.__setattr__(self, "pgv_pga_s",
+                               _finite("pgv_pga_s", self.pgv_pga_s, 0.0, MAX_PGV_PGA_S, lo_open=True, unit="s"))
+            if self.record_path is not None:
+                raise ValueError("a pulse takes no record_path (use kind='record')")
+            if self.fit:
+                raise ValueError("fit applies to records only; a pulse is given by pga_g and pgv_pga_s")
+        else:
+            if not isinstance(self.record_path, (str, Path)) or not str(self.record_path).strip():
+                raise ValueError("a record needs record_path (an accelerogram file)")
+            object.__setattr__(self, "record_path", str(self.record_path))
+            if self.pga_g is not None or self.pgv_pga_s is not None:
+                raise ValueError("a record takes no pga_g / pgv_pga_s (scale it with scale or fit)")
+            if self.units is not None:
+                from shakebot_tui.motion.records import normalise_units
+
+                if not isinstance(self.units, str):
+                    raise ValueError(f"units must be one of {', '.join(RECORD_UNITS)}; got {self.units!r}")
+                normalise_units(self.units)  # ValueError naming the allowed units
+            if self.dt is not None:
+                object.__setattr__(self, "dt", _finite("dt", self.dt, 0.0, 1.0, lo_open=True, unit="s"))
+        if not isinstance(self.fit, bool):
+            raise ValueError(f"fit must be true or false; got {self.fit!r}")
+        object.__setattr__(self, "scale", _finite("scale", self.scale, 0.0, MAX_SCALE, lo_open=True))
+        if self.fit and self.scale != 1.0:
+            raise ValueError("give either scale or fit, not both")
+        object.__setattr__(self, "time_scale",
+                           _finite("time_scale", self.time_scale, 0.0, MAX_TIME_SCALE, lo_open=True))
+        if self.kind == "pulse" and self.time_scale != 1.0:
+            raise ValueError("time_scale applies to records only")
+
+    def describe(self) -> str:
+        if self.kind == "pulse":
+            return f"pulse PGA {self.pga_g:g} g, PGV/PGA {self.pgv_pga_s:g} s"
+        s = "fit" if self.fit else f"x{self.scale:g}"
+        return f"record {Path(str(self.record_path)).name} {s}, time scale {self.time_scale:g}"
+
+
+@dataclass(frozen=True)
+class SpecimenInfo:
+    """The specimen on the bed (a down-scaled rock). mass_kg counts in the envelope's force limit."""
+
+    name: str = ""
+    mass_kg: float = 0.0
+    yaw_deg: float = 0.0
+    half_width_m: float | None = None   # Housner b, m (for the rocking prediction / sim specimen)
+    half_height_m: float | None = None  # Housner h, m
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ValueError(f"specimen name must be text; got {self.name!r}")
+        if any(c in self.name for c in "\n\r"):
+            raise ValueError("specimen name must be one line")
+        object.__setattr__(self, "mass_kg", _finite("specimen mass_kg", self.mass_kg, 0.0, MAX_MASS_KG, unit="kg"))
+        object.__setattr__(self, "yaw_deg", _finite("specimen yaw_deg", self.yaw_deg, -360.0, 360.0, unit="deg"))
+        for n in ("half_width_m", "half_height_m"):
+            v = getattr(self, n)
+            if v is not None:
+                object.__setattr__(self, n, _finite(f"specimen {n}", v, 0.0, 5.0, lo_open=True, unit="m"))
