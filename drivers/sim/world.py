@@ -1,5 +1,5 @@
-"""SimWorld: the simulated Shakebot, binding clock, plant, step output, inputs, accelerometer,
-camera and specimen; and build_sim_rig(cfg) -> drivers.rig.Rig.
+"""SimWorld: the simulated Shakebot, binding clock, plant, step output, inputs and fault injection;
+the sensors (accelerometer, camera, specimen) attach to it (drivers.sim.build assembles the rig).
 
 The world advances lazily: every driver query first brings it to clock.now() (sync()), and a
 virtual clock's sleep() advances it too. Advancing executes the emitted steps in the plant, finds
@@ -14,19 +14,22 @@ from __future__ import annotations
 import logging
 import threading
 import weakref
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from drivers.base import INPUT_NAMES, InputState
 from drivers.rigconfig import RigConfig
 from drivers.sim.clock import SimClock
-from drivers.sim.config import SimConfig, parse_sim
+from drivers.sim.config import SimConfig
 from drivers.sim.faults import SimFaults
 from drivers.sim.inputs import SimInputs
 from drivers.sim.plant import Plant, PlantLimits
 from drivers.sim.steps import SimStepOutput
 from drivers.validate import ConfigError
+
+if TYPE_CHECKING:
+    from drivers.sim.camera import BoardViews
 
 MAX_CHUNK_S = 0.25  # longest stretch simulated in one piece, s
 
@@ -77,7 +80,8 @@ class SimWorld:
                            start_m=sim.start_position_m, rate_hz=sim.plant_rate_hz,
                            history_s=sim.history_s, torque_force_n=mech.motor_torque_nm / mech.pulley_radius_m,
                            carriage_mass_kg=mech.carriage_mass_kg)
-        self.steps = SimStepOutput(self)
+        self.steps = SimStepOutput(self, pulse_width_s=cfg.stepper.pulse_width_s,
+                                   dir_setup_s=mech.dir_setup_s)
         self.inputs = SimInputs(self)
         self.faults = SimFaults(self, camera_faults)
         lim = self.plant.limits
@@ -128,6 +132,14 @@ class SimWorld:
             k, rows = self.plant.series.window(int(np.ceil(t0 / dt - 1e-9)), int(np.floor(t1 / dt + 1e-9)))
             return k * dt, rows[2].copy()
 
+    def board_views(self, n: int, *, seed: int = 0) -> BoardViews:
+        """n views of a calibration board rendered through the hidden TRUE camera of this rig (what
+        the operator's photos would be), for the intrinsics calibration on the simulated rig."""
+        from drivers.sim.camera import render_board_views
+
+        cfg = self.rig_config
+        return render_board_views(n, seed=seed, camera_cfg=cfg.camera, sim=cfg.sim, source=cfg.source)
+
     def set_payload_mass(self, kg: float) -> None:
         """Mass on the bed (kg): lowers the acceleration the motor can really give."""
         if not 0.0 <= float(kg) <= 500.0:
@@ -175,7 +187,7 @@ class SimWorld:
 
     def _fire(self, events: list[Event]) -> None:
         for name, active, t in events:
-            self.inputs._fire(name, active, t)
+            self.inputs.fire(name, active, t)
 
     # -------------------------------------------------------------- advance
     def add_emitter(self, emit: Callable[[float, float], None]) -> None:
@@ -209,14 +221,14 @@ class SimWorld:
             t1 = max(self._schedule[0][0], t0)
         if self._delayed:  # stop where a delayed input edge reaches the callbacks
             t1 = max(min(t1, min(e[2] for e in self._delayed)), t0)
-        st, sd = self.steps._peek(t1)
+        st, sd = self.steps.peek(t1)
         adv = self.plant.simulate(t1, st, sd)
         cut = self._first_switch_edge(adv.x)
         if cut is not None:
             t1 = float(adv.k[cut]) * self.plant.dt
-            st, sd = self.steps._peek(t1)
+            st, sd = self.steps.peek(t1)
             adv = self.plant.simulate(t1, st, sd)
-        self.steps._take(t1)
+        self.steps.take(t1)
         self.plant.commit(adv)
         if len(adv.x):
             ls, rs = _switch_states(adv.x, self.plant.limits, self._switch["left_limit"],
@@ -295,47 +307,3 @@ def _tick(ref: "weakref.ref[SimWorld]", dt: float, closed: threading.Event) -> N
         except Exception:  # noqa: BLE001 - a failing tick must not kill the world silently forever
             logging.getLogger(__name__).exception("sim world tick failed")
         del world
-
-
-def _optional(module: str) -> Any:
-    """Import a sim module another engineer owns; None if it does not exist (yet)."""
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name == module:
-            return None
-        raise
-
-
-def build_sim_rig(cfg: RigConfig, realtime: bool | None = None):
-    """Build the simulated rig. `realtime` overrides `[sim] realtime` (False: fast virtual clock)."""
-    from drivers.rig import Rig
-
-    sim = parse_sim(cfg.sim, cfg.source, realtime=realtime)
-    cam_mod = _optional("drivers.sim.camera") if cfg.camera.enabled else None
-    cam_faults = cam_mod.CameraFaults() if cam_mod is not None else None
-    if cam_faults is not None:
-        cam_faults.drop_rate = sim.faults.camera_drop_rate
-        if sim.faults.occluded_tag is not None:
-            cam_faults.occluded.add(sim.faults.occluded_tag)
-    world = SimWorld(cfg, sim, cam_faults)
-    accel = camera = specimen = None
-    try:  # a bad [sim.camera] / [sim.specimen] table must not leave a ticking world behind
-        acc_mod = _optional("drivers.sim.accelerometer") if cfg.accelerometer.enabled else None
-        if acc_mod is not None:
-            accel = acc_mod.attach_accelerometer(world)
-        if cam_mod is not None:
-            camera = cam_mod.SimCamera(world.clock, world.true_position, cfg.camera, cfg.sim, faults=cam_faults,
-                                       source=cfg.source)
-        spec_mod = _optional("drivers.sim.specimen")
-        if spec_mod is not None:
-            specimen = spec_mod.SimSpecimen(world.clock, world.true_acceleration, cfg.sim, source=cfg.source)
-    except BaseException:
-        if accel is not None:
-            accel.close()
-        world.close()
-        raise
-    return Rig(config=cfg, clock=world.clock, steps=world.steps, inputs=world.inputs, accel=accel,
-               camera=camera, specimen=specimen, sim=world)

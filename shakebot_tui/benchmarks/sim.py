@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from drivers.rigconfig import AccelerometerConfig, CameraConfig, RigConfig, load_rig
-from drivers.sim.world import build_sim_rig
+from drivers.sim.build import build_sim_rig
 from shakebot_tui.benchmarks import BenchResult
 from shakebot_tui.motion.pulses import cosine_pulse
 from shakebot_tui.motion.stepgen import generate_steps
@@ -61,7 +61,7 @@ def run_trial(duration_s: float, camera: bool) -> dict:
                 rig.steps.queue(times[i:j], dirs[i:j])
                 i = j
             clock.sleep(CHUNK_S)
-            n_acc += len(rig.accel.read())
+            n_acc += len(rig.accel.read()) if rig.accel is not None else 0
             if rig.camera is not None:
                 n_frames += len(rig.camera.read())
         wall = time.perf_counter() - wall0
