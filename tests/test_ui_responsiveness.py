@@ -1,53 +1,73 @@
-"""Responsiveness on the simulated rig in real time: the console reaches its first screen in under
-2 s (the rig opens behind it), and while a trial runs the gauges refresh at >= 10 Hz and the worker's step queue never
-underruns (engine counters and the saved trial row)."""
+"""Responsiveness as behaviour, on the virtual clock (the timing figures - first screen time, gauge
+refresh rate and underruns in real time - are `shakebot bench --only ui`): the first screen is up
+and usable while the rig is still opening (the opener is held until the test releases it), and while
+a trial runs every telemetry poll refreshes the gauges with the engine's live values; the streamed
+motion never underruns (engine counters and the saved trial row)."""
 
 from __future__ import annotations
 
 import asyncio
-import time
+import threading
 
-from shakebot_tui.engine.api import State
+from shakebot_tui.engine.api import Home, State
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.home import HomeScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, on_screen, quick_rig_file, run_virtual, screen_text,
+                                     sim_app, wait_for)
 from shakebot_tui.ui.widgets.gauge import Gauge
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 
 
-def test_first_screen_in_under_2_s_then_the_rig_opens(tmp_path):
-    """The shipped sim rig (camera on) opens on a worker thread after the first screen is up."""
+def test_first_screen_comes_up_before_the_rig_opens(tmp_path):
+    """The rig opens on a worker thread after the first screen: with the opener held, the home
+    screen is up, says the rig is opening and refuses to open a screen; released, it shows the rig."""
+    entered, release = threading.Event(), threading.Event()
+    held_until_released: list[bool] = []
+
+    def before_open() -> None:
+        entered.set()
+        held_until_released.append(release.wait(60))
+
     async def go():
-        t0 = time.perf_counter()
-        app = sim_app(tmp_path, realtime=True, lazy=True)
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path), lazy=True, before_open=before_open)
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                assert await on_screen(pilot, HomeScreen, 5)
-                startup_s = time.perf_counter() - t0
-                assert startup_s < 2.0, f"first screen after {startup_s:.2f} s"
-                assert await wait_for(pilot, lambda: app.connected, 20)
-                # the engine publishes (its clock runs) and the home screen shows the devices
-                assert await wait_for(pilot, lambda: app.snapshot.t > 0.5, 10)
-                await pilot.pause(0.2)
-                assert "Accelerometer" in screen_text(app) and "Opening the rig" not in screen_text(app)
-                print(app.snapshot)
-                print(f"first screen {startup_s:.2f} s, rig open {time.perf_counter() - t0:.2f} s")
+                assert await on_screen(pilot, HomeScreen, 30)
+                assert await wait_for(pilot, entered.is_set, 30)   # the opener runs, and waits
+                await pilot.pause()
+                assert not app.connected and app.first_screen_s is not None
+                assert "Opening the rig" in screen_text(app)
+                await pilot.press("p")                            # no rig yet: a notice, no screen
+                assert isinstance(app.screen, HomeScreen)
+                assert any("still opening" in n.message for n in app._notifications)
+                release.set()
+                assert await wait_for(pilot, lambda: app.connected, 30)
+                assert await wait_for(pilot, lambda: "Opening the rig" not in screen_text(app), 10)
+                assert "Accelerometer" in screen_text(app)
+                assert app.engine.alive
         finally:
+            release.set()
             close_sim_app(app)
+        assert held_until_released == [True]   # opened because the test released it, not by timeout
 
     asyncio.run(go())
 
 
-def test_gauge_rate_and_no_underrun(tmp_path):
+def test_gauges_follow_every_poll_of_a_trial_on_the_virtual_clock(tmp_path):
+    """The rig clock advances 1/poll_hz per telemetry poll (PacedClock): during the trial's RUNNING
+    state every poll refreshes the velocity gauge with the engine's value, so the gauge's update
+    count is at least the trial's virtual duration x poll_hz, and it sees the pulse's peak."""
     rig_file = quick_rig_file(tmp_path)
 
     async def go():
-        app = sim_app(tmp_path, realtime=True, rig_file=rig_file)
+        app = sim_app(tmp_path, rig_file=rig_file, paced=True)
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                assert await on_screen(pilot, HomeScreen, 5)
+                assert await on_screen(pilot, HomeScreen, 10)
+                app.submit(Home())                      # homed first, on the free fast clock
+                assert await wait_for(pilot, lambda: app.engine.wait_idle(0) and app.snapshot.homed, 30)
                 await pilot.press("p")
                 scr = await on_screen(pilot, SessionScreen)
                 scr.query_one("#spec-name").value = "speed"
@@ -55,32 +75,33 @@ def test_gauge_rate_and_no_underrun(tmp_path):
                 assert await wait_for(pilot, lambda: scr.view == "plan")
                 await pilot.press("enter")
                 assert await on_screen(pilot, ConfirmScreen)
+                app.rig.clock.hold()
                 await pilot.press("y")
                 gauge = scr.query_one(RunPanel).query_one("#gauge-v", Gauge)
-                samples = []  # (wall time, gauge updates) while the trial is RUNNING
-                underruns_at_start = None
-                end = time.monotonic() + 30
-                while time.monotonic() < end and not isinstance(app.screen, ResponseScreen):
-                    if app.engine.telemetry.snapshot().state == State.RUNNING:
-                        if underruns_at_start is None:
-                            underruns_at_start = app.rig.steps.underruns()
-                        samples.append((time.monotonic(), gauge.updates))
-                    await pilot.pause(0.02)
+                tick = 1.0 / app.poll_hz
+                running: list[tuple[float, int]] = []   # (virtual t, gauge updates) per RUNNING poll
+                shown: list[tuple[float | None, float]] = []   # (gauge value, engine velocity)
+                for _ in range(2000):                   # 133 s of virtual time at most
+                    assert await run_virtual(pilot, tick)
+                    snap = app.snapshot
+                    if snap.state == State.RUNNING:
+                        running.append((snap.t, gauge.updates))
+                        shown.append((gauge.value, snap.velocity_mps))
+                    if isinstance(app.screen, ResponseScreen):
+                        break
                 assert isinstance(app.screen, ResponseScreen)
-                assert len(samples) >= 2
-                (ta, ua), (tb, ub) = samples[0], samples[-1]
-                assert tb - ta > 1.0        # baseline + 0.63 s pulse + settle, in real time
-                rate = (ub - ua) / (tb - ta)
-                assert rate >= 10.0, f"gauges refreshed at {rate:.1f} Hz"
-                print(f"gauge refresh {rate:.1f} Hz over {tb - ta:.2f} s")
-                # the driver's own count (it also counts the ends of positioning moves) for the log
-                print(f"driver underruns during the trial state: "
-                      f"{app.rig.steps.underruns() - underruns_at_start}")
                 stream = (app.last_report or {}).get("stream") or {}
                 row = app.last_row
                 await pilot.press("b")
         finally:
             close_sim_app(app)
+        (ta, ua), (tb, ub) = running[0], running[-1]
+        assert tb - ta > 1.0      # baseline + 0.63 s pulse + settle, virtual seconds
+        assert ub - ua >= int((tb - ta) * app.poll_hz) - 1, (ub - ua, tb - ta)
+        assert all(g == v for g, v in shown)     # the gauge shows the snapshot of that poll
+        peak = max(abs(v) for _, v in shown)
+        # sampled at poll_hz the half-sine velocity of the pulse still shows > 90 % of its peak
+        assert peak > 0.8 * row["desired_pgv_mps"], (peak, row["desired_pgv_mps"])
         assert row["outcome"] == "completed"
         # the engine's counters for the streamed motion: no underrun, no late chunk, queue never dry
         assert row["underruns"] == 0 and row["min_queued_s"] > 0.0

@@ -1,17 +1,19 @@
 """The session screen's letter keys (a abort, m last report) reach their actions while a number
 field of the trial form has the focus - which it always has in the plan view, and during a trial on
-a big terminal, where the gauges sit beside the form (the Input used to swallow 'a' and 'm' as text)."""
+a big terminal, where the gauges sit beside the form (the Input used to swallow 'a' and 'm' as text).
+The rig clock is paced by the test (PacedClock): the trial is mid-motion when 'a' is pressed
+however long the key press takes."""
 
 from __future__ import annotations
 
 import asyncio
 
-from shakebot_tui.engine.api import State
+from shakebot_tui.engine.api import Home, State
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.screens.report import ReportScreen
 from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, sim_app, wait_for
+from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, run_virtual, sim_app, wait_for
 
 
 async def _set(pilot, widget_id: str, text: str) -> None:
@@ -25,7 +27,7 @@ async def _set(pilot, widget_id: str, text: str) -> None:
 
 def test_abort_and_report_keys_work_from_the_trial_form_on_a_big_terminal(tmp_path):
     async def go() -> None:
-        app = sim_app(tmp_path, realtime=True, rig_file=quick_rig_file(tmp_path))
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path), paced=True)
         try:
             async with app.run_test(size=(160, 48)) as pilot:
                 # getting there by direct calls (the session flow's keys have their own tests)
@@ -35,18 +37,30 @@ def test_abort_and_report_keys_work_from_the_trial_form_on_a_big_terminal(tmp_pa
                 assert scr.start_session()
                 assert await wait_for(pilot, lambda: scr.view == "plan")
                 assert scr.big
+                app.submit(Home())                       # homed on the free fast clock
+                assert await wait_for(pilot, lambda: app.engine.wait_idle(0) and app.snapshot.homed, 30)
                 # trial 1: a slow pulse (T = 6.3 s), aborted with 'a' while it shakes
                 await _set(pilot, "pga", "0.015")
                 await _set(pilot, "kappa", "1")
+                app.rig.clock.hold()
                 scr.action_run_trial()
                 assert await on_screen(pilot, ConfirmScreen)
                 app.screen.action_answer(True)
-                assert await wait_for(pilot, lambda: app.snapshot.state == State.RUNNING and
-                                      app.snapshot.trial_progress > 0.02, 40)
+                for _ in range(600):                     # 40 s of virtual time at most
+                    assert await run_virtual(pilot, 1.0 / app.poll_hz)
+                    if app.snapshot.state == State.RUNNING and app.snapshot.trial_progress > 0.02:
+                        break
+                assert app.snapshot.state == State.RUNNING and app.snapshot.trial_progress < 0.5
+                await pilot.pause(0)                     # the UI handles what those polls posted
                 assert app.focused is scr.query_one("#pga")   # big terminal: the form keeps the focus
                 await pilot.press("a")
-                assert await wait_for(pilot, lambda: app.engine.session.path.joinpath("trials.csv").exists()
-                                      and len(read_trials(app.engine.session.path)) == 1, 10)
+                trials = app.engine.session.path / "trials.csv"
+                for _ in range(600):                     # bringing the bed to rest, in virtual time
+                    assert await run_virtual(pilot, 1.0 / app.poll_hz)
+                    if trials.exists() and len(read_trials(app.engine.session.path)) == 1:
+                        break
+                app.rig.clock.free()
+                assert len(read_trials(app.engine.session.path)) == 1
                 row = read_trials(app.engine.session.path)[0]
                 assert row["outcome"] == "aborted" and row["reason"] == "operator abort"
                 assert scr.query_one("#pga").value == "0.015"  # 'a' was not typed into the field

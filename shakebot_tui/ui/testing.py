@@ -1,13 +1,83 @@
-"""Helpers for driving the console headless (tests, benchmarks): build it on a simulated rig and
-read what is on the screen as plain text."""
+"""Helpers for driving the console headless (tests, benchmarks): build it on a simulated rig, read
+what is on the screen as plain text, and pace the rig's virtual clock from the test (PacedClock,
+run_virtual) so a trial lasts exactly as long as the test lets it, however busy the machine is."""
 
 from __future__ import annotations
 
+import asyncio
+import dataclasses
+import math
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from drivers.base import Clock
 from shakebot_tui.ui.app import ShakebotApp
+
+
+class PacedClock(Clock):
+    """A virtual rig clock that runs only as far as the test lets it.
+
+    Wraps the sim's virtual SimClock (which advances the simulated world on every sleep). A sleep()
+    that would end past `limit` (virtual s) blocks until the test raises the limit (run_for) or
+    frees the clock (free: no limit, the plain fast clock). While it blocks the trial stays where it
+    is (RUNNING, mid-motion) and the process is idle, so Pilot key presses return at once.
+    Only the engine's worker should sleep on it (see drivers.sim.clock)."""
+
+    realtime = False
+
+    def __init__(self, inner: Clock) -> None:
+        self.inner = inner
+        self._cv = threading.Condition()
+        self._limit = math.inf
+        self._blocked_at: float | None = None   # the limit a sleeper is waiting past, or None
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def sleep(self, dt: float) -> None:
+        target = self.inner.now() + max(0.0, float(dt))
+        with self._cv:
+            while target > self._limit:
+                self._blocked_at = self._limit
+                self._cv.notify_all()
+                self._cv.wait()
+            self._blocked_at = None
+        self.inner.sleep(target - self.inner.now())
+
+    @property
+    def limit(self) -> float:
+        return self._limit
+
+    def hold(self) -> None:
+        """Stop virtual time here: the next sleep blocks until run_for() or free()."""
+        with self._cv:
+            self._limit = self.inner.now()
+
+    def run_for(self, dt: float) -> None:
+        """Let virtual time run dt s further than the current limit (or than now, if free)."""
+        with self._cv:
+            base = self.inner.now() if math.isinf(self._limit) else self._limit
+            self._limit = base + max(0.0, float(dt))
+            self._cv.notify_all()
+
+    def free(self) -> None:
+        """No limit any more: every sleep returns at once (the plain fast clock)."""
+        with self._cv:
+            self._limit = math.inf
+            self._cv.notify_all()
+
+    def waiting(self) -> bool:
+        """True when a sleeper has used up the time granted and waits past the current limit."""
+        with self._cv:
+            return self._blocked_at is not None and self._blocked_at == self._limit
+
+    def wait_used(self, timeout: float) -> bool:
+        """Block until waiting() (True) or timeout wall s have passed (False)."""
+        with self._cv:
+            return self._cv.wait_for(lambda: self._blocked_at is not None and self._blocked_at == self._limit,
+                                     timeout)
 
 
 def screen_text(app: ShakebotApp) -> str:
@@ -33,11 +103,21 @@ def quick_rig_file(folder: str | Path, *, start_position_m: float = 0.02, camera
 
 
 def sim_app(data_dir: str | Path, *, realtime: bool = False, rig_file: str | Path | None = None,
-            session_name: str = "console", lazy: bool = False, **app_kw: Any) -> ShakebotApp:
+            session_name: str = "console", lazy: bool = False, paced: bool = False,
+            before_open: Callable[[], None] | None = None, **app_kw: Any) -> ShakebotApp:
     """The console on a fresh simulated rig (fast virtual clock unless realtime) with a real Engine.
-    lazy: open the rig after the first screen, on a worker thread (as `shakebot` does)."""
+    lazy: open the rig after the first screen, on a worker thread (as `shakebot` does), calling
+    before_open() first on that thread (a test blocks it there to see the console wait for the rig).
+    paced: the rig's clock is a PacedClock (app.rig.clock), free until the test holds it."""
     from drivers.rig import build_rig
     from shakebot_tui.engine.api import Engine
+
+    if paced and realtime:
+        raise ValueError("a paced clock is virtual: realtime=False")
+
+    def make_rig(cfg: Any):
+        rig = build_rig(cfg, realtime=realtime)
+        return dataclasses.replace(rig, clock=PacedClock(rig.clock)) if paced else rig
 
     if lazy:  # as the console does: the first screen first, the rig opened on a worker thread
         from drivers.rigconfig import load_rig
@@ -45,19 +125,25 @@ def sim_app(data_dir: str | Path, *, realtime: bool = False, rig_file: str | Pat
         cfg = load_rig(rig_file)
 
         def connect():
-            rig = build_rig(cfg, realtime=realtime)
+            if before_open is not None:
+                before_open()
+            rig = make_rig(cfg)
             return rig, Engine(rig, data_dir=data_dir, session_name=session_name)
 
         app = ShakebotApp(None, None, data_dir=data_dir, config=cfg, connect=connect,
                           make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw), **app_kw)
         return app
-    rig = build_rig(rig_file, realtime=realtime)
+    rig = make_rig(rig_file)
     engine = Engine(rig, data_dir=data_dir, session_name=session_name)
     return ShakebotApp(rig, engine, data_dir=data_dir,
                        make_engine=lambda **kw: Engine(rig, data_dir=data_dir, **kw), **app_kw)
 
 
 def close_sim_app(app: ShakebotApp) -> None:
+    """Free a paced clock (the worker must not wait for a test that has ended), then release."""
+    clock = getattr(app.rig, "clock", None)
+    if isinstance(clock, PacedClock):
+        clock.free()
     app.release()
 
 
@@ -82,4 +168,25 @@ async def on_screen(pilot: Any, cls: type, timeout: float = 20.0) -> Any:
     return app.screen
 
 
-__all__ = ["screen_text", "sim_app", "close_sim_app", "wait_for", "on_screen"]
+async def run_virtual(pilot: Any, seconds: float, *, timeout: float = 60.0) -> bool:
+    """Let a paced rig clock (app.rig.clock) run `seconds` of virtual time, wait until the worker
+    has used them up (blocked at the new limit) or the engine is idle, then poll the app once (as
+    its telemetry timer does) and give the event loop a turn (it renders when its frame is due).
+    False if neither happened within timeout wall s. The wait blocks the event loop on purpose: it
+    is short (one chunk of worker time), and a frame rendered per tick would cost more than the tick."""
+    app = pilot.app
+    clock: PacedClock = app.rig.clock
+    engine = app.engine
+    clock.run_for(seconds)
+    end = time.monotonic() + timeout
+    ok = False
+    while time.monotonic() < end:
+        if clock.wait_used(0.01) or engine.wait_idle(0):
+            ok = True
+            break
+    app.poll()
+    await asyncio.sleep(0)
+    return ok
+
+
+__all__ = ["screen_text", "sim_app", "close_sim_app", "wait_for", "on_screen", "PacedClock", "run_virtual"]
