@@ -24,8 +24,16 @@ class BenchResult:
         return asdict(self)
 
 
-# Modules run by `shakebot bench`, in order (a module that does not exist yet is skipped).
-MODULES = ("stepgen", "sim", "detection", "fusion", "engine")
+# Modules run by `shakebot bench`, in order (a module that does not exist yet is skipped): names
+# under shakebot_tui.benchmarks, except those in ELSEWHERE (the console's, which needs Textual and
+# so lives in ui/: nothing below ui imports it).
+MODULES = ("stepgen", "sim", "detection", "fusion", "engine", "ui")
+ELSEWHERE = {"ui": "shakebot_tui.ui.benchmark"}
+
+
+def module_name(name: str) -> str:
+    """The importable module of benchmark `name`."""
+    return ELSEWHERE.get(name, f"shakebot_tui.benchmarks.{name}")
 
 
 @contextlib.contextmanager

@@ -40,7 +40,7 @@ def machine_info() -> dict:
 
 
 def _modules(only: list[str] | None):
-    from shakebot_tui.benchmarks import MODULES
+    from shakebot_tui.benchmarks import MODULES, module_name
 
     names = list(MODULES)
     if only:
@@ -50,9 +50,9 @@ def _modules(only: list[str] | None):
         names = [n for n in names if n in only]
     for name in names:
         try:
-            mod = importlib.import_module(f"shakebot_tui.benchmarks.{name}")
+            mod = importlib.import_module(module_name(name))
         except ModuleNotFoundError as exc:
-            if exc.name == f"shakebot_tui.benchmarks.{name}":
+            if exc.name == module_name(name):
                 continue  # not built yet
             raise
         yield name, mod
@@ -72,6 +72,12 @@ def _fmt(v) -> str:
     if v == 0 or 1e-3 <= abs(v) < 1e6:
         return f"{v:,.4g}" if abs(v) < 1e4 else f"{v:,.0f}"
     return f"{v:.3e}"
+
+
+def _ratio(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v:,.1f}x" if v >= 1 else f"{v:.2g}x"
 
 
 def run(args) -> int:
@@ -104,6 +110,6 @@ def run(args) -> int:
         table.add_column(col, justify=just)
     for r in results:
         table.add_row(r.name, _fmt(r.value), r.unit, r.baseline, _fmt(r.baseline_value),
-                      "-" if r.ratio is None else f"{r.ratio:,.1f}x", r.note)
+                      _ratio(r.ratio), r.note)
     Console(file=sys.stdout, width=160).print(table)
     return 0
