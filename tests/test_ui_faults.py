@@ -25,14 +25,13 @@ def test_hardware_estop_fault_must_be_cleared_and_acknowledged(tmp_path):
                 app.rig.sim.faults.press_estop()
                 scr = await on_screen(pilot, FaultScreen, 10)
                 assert scr is not None
-                await pilot.pause(0.1)
-                text = screen_text(app)
-                assert "Emergency stop" in text and "Release the" in text   # cause and what to do
+                assert await wait_for(pilot, lambda: "Release the" in screen_text(app), 10)
+                assert "Emergency stop" in screen_text(app)                  # cause and what to do
                 await pilot.press("enter")                                   # still pressed: refused
                 assert await wait_for(pilot, lambda: "Not cleared" in screen_text(app), 10)
                 assert isinstance(app.screen, FaultScreen) and app.engine.state == State.FAULTED
                 app.rig.sim.faults.release_estop()
-                await pilot.pause(0.2)
+                assert await wait_for(pilot, lambda: "estop" not in app.snapshot.inputs, 10)
                 await pilot.press("enter")
                 assert await wait_for(pilot, lambda: not isinstance(app.screen, FaultScreen), 10)
                 assert app.engine.state in (State.IDLE, State.READY)

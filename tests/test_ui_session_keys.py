@@ -13,7 +13,8 @@ from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.screens.report import ReportScreen
 from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, run_virtual, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, on_screen, quick_rig_file, run_virtual_until, sim_app,
+                                     wait_for)
 
 
 async def _set(pilot, widget_id: str, text: str) -> None:
@@ -46,21 +47,17 @@ def test_abort_and_report_keys_work_from_the_trial_form_on_a_big_terminal(tmp_pa
                 scr.action_run_trial()
                 assert await on_screen(pilot, ConfirmScreen)
                 app.screen.action_answer(True)
-                for _ in range(600):                     # 40 s of virtual time at most
-                    assert await run_virtual(pilot, 1.0 / app.poll_hz)
-                    if app.snapshot.state == State.RUNNING and app.snapshot.trial_progress > 0.02:
-                        break
-                assert app.snapshot.state == State.RUNNING and app.snapshot.trial_progress < 0.5
+                assert await run_virtual_until(pilot, lambda: app.snapshot.state == State.RUNNING
+                                               and app.snapshot.trial_progress > 0.02, 40)
+                assert app.snapshot.trial_progress < 0.5
                 await pilot.pause(0)                     # the UI handles what those polls posted
                 assert app.focused is scr.query_one("#pga")   # big terminal: the form keeps the focus
                 await pilot.press("a")
                 trials = app.engine.session.path / "trials.csv"
-                for _ in range(600):                     # bringing the bed to rest, in virtual time
-                    assert await run_virtual(pilot, 1.0 / app.poll_hz)
-                    if trials.exists() and len(read_trials(app.engine.session.path)) == 1:
-                        break
+                # the bed is brought to rest in virtual time, then the row is written
+                assert await run_virtual_until(pilot, lambda: trials.exists()
+                                               and len(read_trials(app.engine.session.path)) == 1, 40)
                 app.rig.clock.free()
-                assert len(read_trials(app.engine.session.path)) == 1
                 row = read_trials(app.engine.session.path)[0]
                 assert row["outcome"] == "aborted" and row["reason"] == "operator abort"
                 assert scr.query_one("#pga").value == "0.015"  # 'a' was not typed into the field

@@ -56,7 +56,8 @@ async def _until(cond: Callable[[], bool], timeout: float, step: float = 0.01) -
     return cond()
 
 
-async def _first_screen(make: Callable[[], Any], after: Callable[[Any], Any] | None = None) -> tuple[float, Any]:
+async def _first_screen(make: Callable[[], Any],
+                        after: Callable[[Any], Any] | None = None) -> tuple[float, Any]:
     """(first_screen_s, what after(app) returned while the app still ran)."""
     app = make()
     extra = None
@@ -168,8 +169,10 @@ def run(quick: bool = False) -> list[BenchResult]:
                                     f"{(pb - pa) / (tb - ta):.1f} Hz"))
         s, row = r["stream"], r["row"]
         n = int(s.get("underruns", 0)) + int(s.get("late_chunks", 0))
-        out.append(BenchResult("ui.underruns", float(n), "count", baseline="no underrun", baseline_value=0.0,
-                               note=f"driver underruns {s.get('underruns')}, late refills {s.get('late_chunks')}, "
+        out.append(BenchResult("ui.underruns", float(n), "count", baseline="no underrun",
+                               baseline_value=0.0,
+                               note=f"driver underruns {s.get('underruns')}, "
+                                    f"late refills {s.get('late_chunks')}, "
                                     f"min queued {1e3 * (s.get('min_queued_s') or 0.0):.0f} ms, "
                                     f"outcome {row.get('outcome')}, console in the same process"))
     return out

@@ -189,4 +189,17 @@ async def run_virtual(pilot: Any, seconds: float, *, timeout: float = 60.0) -> b
     return ok
 
 
-__all__ = ["screen_text", "sim_app", "close_sim_app", "wait_for", "on_screen", "PacedClock", "run_virtual"]
+async def run_virtual_until(pilot: Any, cond: Callable[[], bool], max_s: float) -> bool:
+    """run_virtual() one telemetry poll (1/poll_hz virtual s) at a time until cond() is true
+    (True) or max_s virtual seconds have run (False)."""
+    tick = 1.0 / pilot.app.poll_hz
+    for _ in range(int(max_s / tick) + 1):
+        if cond():
+            return True
+        if not await run_virtual(pilot, tick):
+            return cond()
+    return cond()
+
+
+__all__ = ["screen_text", "sim_app", "close_sim_app", "wait_for", "on_screen", "PacedClock", "run_virtual",
+           "run_virtual_until"]
