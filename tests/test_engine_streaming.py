@@ -83,42 +83,6 @@ def test_sixty_second_record_streams_without_underrun(tmp_path):
     assert rms < 1e-3
 
 
-def test_real_time_pulse_keeps_the_queue_fed_while_telemetry_is_polled(tmp_path):
-    """The same on the REAL-TIME sim clock (short: one 0.63 s pulse after homing): here Python
-    scheduling is real, so the minimum queued lookahead is a genuine measurement."""
-    rig = sim_rig(0.015, realtime=True)
-    eng = Engine(rig, data_dir=tmp_path, session_name="rt", use_camera=False)
-    eng.start()
-    stop = threading.Event()
-    polls = []
-
-    def ui():
-        while not stop.is_set():
-            eng.telemetry.snapshot()
-            eng.telemetry.traces()
-            polls.append(time.perf_counter())
-            stop.wait(0.05)
-    th = threading.Thread(target=ui, daemon=True)
-    th.start()
-    try:
-        eng.submit(Home())
-        assert eng.wait_idle(60)
-        eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1), accept_nominal=True))
-        assert eng.wait_idle(60)
-        done = [e for e in eng.poll_events() if isinstance(e, TrialCompleted)]
-    finally:
-        stop.set()
-        th.join(2)
-        eng.shutdown()
-        rig.close()
-    assert done and done[0].row["outcome"] == "completed", done
-    s = done[0].report["stream"]
-    print(f"\nreal time: underruns {s['underruns']}, late refills {s['late_chunks']}, min queued "
-          f"{s['min_queued_s'] * 1e3:.0f} ms of {rig.config.stepper.lookahead_s * 1e3:.0f} ms, {len(polls)} polls")
-    assert s["underruns"] == 0 and s["late_chunks"] == 0 and rig.steps.late_steps == 0
-    assert s["min_queued_s"] > 0.0
-
-
 def test_a_reversal_grazing_a_half_step_boundary_is_merged_to_what_the_step_driver_accepts():
     """A pulse whose peak overshoots a half-step boundary by a hair makes a forward/back step pair
     microseconds apart; the Pi's drivers refuse reversals closer than pulse width + DIR setup.

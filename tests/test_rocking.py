@@ -1,7 +1,6 @@
 """Housner rocking block (drivers/sim/rocking.py) against closed-form theory."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -127,17 +126,13 @@ def test_outcome_after_the_record_ends_is_decided():
     assert res.toppled and res.t_topple is not None
 
 
-def test_ten_second_record_at_1khz_is_fast():
+def test_ten_second_record_at_1khz_keeps_it_rocking():
+    """Its speed (target > 100x real time) is `shakebot bench --only rocking`."""
     b, h = 0.02, 0.08
     t = np.arange(0.0, 10.0, 1e-3)
     a = 0.4 * G * np.sin(2 * np.pi * 5 * t)  # keeps it rocking for the whole 10 s
-    best = 1e9
-    for _ in range(3):
-        t0 = time.perf_counter()
-        res = rocking_response(t, a, b, h)
-        best = min(best, time.perf_counter() - t0)
+    res = rocking_response(t, a, b, h)
     assert res.rocked and res.impacts > 50 and not res.toppled
-    assert best < 0.1
 
 
 def test_cosine_pulse_is_the_architecture_guide_pulse():

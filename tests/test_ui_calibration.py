@@ -31,10 +31,11 @@ def test_calibration_wizard_end_to_end(tmp_path):
                         assert app.moving()                  # quitting is refused meanwhile
                     assert await wait_for(pilot, lambda: scr.running is None, 60)
                     assert scr.panel(step.key).run is not None, screen_text(app)
-                    assert app.focused.id == f"accept-{step.key}"
+                    assert await wait_for(pilot, lambda: app.focused is not None
+                                          and app.focused.id == f"accept-{step.key}")
                     await pilot.press("enter")
                     assert scr.panel(step.key).accepted
-                assert app.focused.id == "cal-save"
+                assert await wait_for(pilot, lambda: app.focused is not None and app.focused.id == "cal-save")
                 await pilot.press("enter")
                 assert await wait_for(pilot, lambda: scr.saved is not None, 5)
                 assert await wait_for(pilot, lambda: not app.engine.telemetry.snapshot().calibration_nominal, 5)
