@@ -102,6 +102,10 @@ class Inputs(abc.ABC):
     def add_callback(self, callback: InputCallback) -> None:
         """Call callback(name, active, t) on every debounced edge, from a driver thread."""
 
+    @abc.abstractmethod
+    def remove_callback(self, callback: InputCallback) -> None:
+        """Stop calling `callback` (no-op if it is not registered)."""
+
     def close(self) -> None:
         pass
 

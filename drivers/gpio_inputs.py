@@ -90,6 +90,11 @@ class GpioInputs(Inputs):
         with self._lock:
             self._callbacks.append(callback)
 
+    def remove_callback(self, callback: InputCallback) -> None:
+        with self._lock:
+            if callback in self._callbacks:
+                self._callbacks.remove(callback)
+
     def close(self) -> None:
         for dev in self.devices.values():
             try:

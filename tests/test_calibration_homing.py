@@ -96,6 +96,9 @@ class _Bed(StepOutput, Inputs):
     def add_callback(self, callback):
         pass
 
+    def remove_callback(self, callback):
+        pass
+
 
 def _rig(true_step_m=81.0e-6, x_start=0.2, **kw):
     cfg = load_rig()

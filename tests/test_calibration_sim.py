@@ -157,6 +157,9 @@ class _DeadSwitch(Inputs):
     def add_callback(self, callback):
         self.inner.add_callback(callback)
 
+    def remove_callback(self, callback):
+        self.inner.remove_callback(callback)
+
 
 def test_switch_that_never_triggers_is_a_clear_error(tmp_path):
     cfg = make_cfg(41)

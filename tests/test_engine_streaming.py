@@ -83,40 +83,43 @@ def test_sixty_second_record_streams_without_underrun(tmp_path):
     assert rms < 1e-3
 
 
-def test_real_time_pulse_keeps_the_queue_fed_while_telemetry_is_polled(tmp_path):
-    """The same on the REAL-TIME sim clock (short: one 0.63 s pulse after homing): here Python
-    scheduling is real, so the minimum queued lookahead is a genuine measurement."""
-    rig = sim_rig(0.015, realtime=True)
-    eng = Engine(rig, data_dir=tmp_path, session_name="rt", use_camera=False)
+def test_a_stalled_worker_faults_and_never_plays_overdue_steps(tmp_path):
+    """A process frozen mid-motion for 2 s (Ctrl-Z, a swap storm; here a chunk hook that sleeps on
+    the virtual clock): the queued lookahead runs out, and on resume the streamer stops the output
+    instead of playing the overdue schedule in a burst. The trial is aborted with the stall as its
+    reason, the engine faults, and the simulator's true bed never moves after the queue ran dry."""
+    rig = sim_rig(0.03)
+    eng = Engine(rig, data_dir=tmp_path, session_name="stall", use_camera=False)
     eng.start()
-    stop = threading.Event()
-    polls = []
+    la = rig.config.stepper.lookahead_s
+    frozen: dict = {}
 
-    def ui():
-        while not stop.is_set():
-            eng.telemetry.snapshot()
-            eng.telemetry.traces()
-            polls.append(time.perf_counter())
-            stop.wait(0.05)
-    th = threading.Thread(target=ui, daemon=True)
-    th.start()
+    def freeze(info):
+        if info.phase == "motion" and info.progress > 0.3 and not frozen:
+            frozen["t"] = info.t
+            frozen["emitted"] = rig.steps.steps_emitted()
+            rig.clock.sleep(2.0)
+            frozen["after"] = rig.steps.steps_emitted()
     try:
         eng.submit(Home())
         assert eng.wait_idle(60)
+        eng.add_chunk_hook(freeze)
         eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1), accept_nominal=True))
         assert eng.wait_idle(60)
         done = [e for e in eng.poll_events() if isinstance(e, TrialCompleted)]
+        state = eng.state
     finally:
-        stop.set()
-        th.join(2)
         eng.shutdown()
-        rig.close()
-    assert done and done[0].row["outcome"] == "completed", done
-    s = done[0].report["stream"]
-    print(f"\nreal time: underruns {s['underruns']}, late refills {s['late_chunks']}, min queued "
-          f"{s['min_queued_s'] * 1e3:.0f} ms of {rig.config.stepper.lookahead_s * 1e3:.0f} ms, {len(polls)} polls")
-    assert s["underruns"] == 0 and s["late_chunks"] == 0 and rig.steps.late_steps == 0
-    assert s["min_queued_s"] > 0.0
+    assert frozen, "the hook never ran"
+    row = done[0].row
+    assert row["outcome"] == "aborted" and row["reason"].startswith("step_stall"), row
+    assert state == State.FAULTED
+    # steps queued before the freeze played (at most one lookahead of them), nothing after it
+    assert frozen["after"] > frozen["emitted"]
+    assert rig.steps.steps_emitted() == frozen["after"]
+    x_dry = rig.sim.true_position(frozen["t"] + la + 0.05)
+    assert rig.sim.true_position(rig.clock.now()) == pytest.approx(x_dry, abs=2e-4)   # belt settles only
+    assert rig.steps.late_steps == 0
 
 
 def test_a_reversal_grazing_a_half_step_boundary_is_merged_to_what_the_step_driver_accepts():

@@ -10,7 +10,10 @@ import pytest
 
 from shakebot_tui.calibration.procedures import CalibrationSettings
 from shakebot_tui.calibration.record import load_latest
+from shakebot_tui.engine import api
+from shakebot_tui.engine.api import State
 from shakebot_tui.ui.screens.calibrate import STEPS, CalibrationScreen
+from shakebot_tui.ui.screens.fault import FaultScreen
 from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
 
 
@@ -31,7 +34,8 @@ def test_calibration_wizard_end_to_end(tmp_path):
                         assert app.moving()                  # quitting is refused meanwhile
                     assert await wait_for(pilot, lambda: scr.running is None, 60)
                     assert scr.panel(step.key).run is not None, screen_text(app)
-                    assert app.focused.id == f"accept-{step.key}"
+                    assert await wait_for(pilot, lambda: app.focused is not None   # focus moves next
+                                          and app.focused.id == f"accept-{step.key}")
                     await pilot.press("enter")
                     assert scr.panel(step.key).accepted
                 assert app.focused.id == "cal-save"
@@ -77,23 +81,65 @@ def test_calibration_step_failure_is_shown_and_redoable(tmp_path):
 
 
 def test_estop_stops_a_running_calibration_step(tmp_path):
+    """The engine runs the step: the header shows its real state (CALIBRATING), and the e-stop
+    (pressed at a scheduled virtual time, mid-homing) opens the fault dialog as in a trial; after
+    the acknowledge the step shows why it failed. Virtual clock: nothing depends on the machine."""
+    import re
+
+    rig_file = quick_rig_file(tmp_path, start_position_m=0.3)
+    text = re.sub(r"(?m)^estop_at_s\s*=.*$", "", rig_file.read_text())
+    rig_file.write_text(text.replace("[sim.faults]\n", "[sim.faults]\nestop_at_s = 3.0\n"))
+
     async def go():
-        app = sim_app(tmp_path, realtime=True, rig_file=quick_rig_file(tmp_path, start_position_m=0.3))
+        app = sim_app(tmp_path, rig_file=rig_file)
+        seen: list = []
         try:
             async with app.run_test(size=(80, 24)) as pilot:
                 await pilot.press("c")
                 scr = await on_screen(pilot, CalibrationScreen)
+                app.add_listener(lambda ev: seen.append(ev))
                 scr.run_step("steps")
-                assert await wait_for(pilot, lambda: app.rig.steps.steps_emitted() > 200, 20)
-                await pilot.press("ctrl+q")                  # refused: the bed is moving
-                await pilot.pause(0.05)
-                assert app.is_running
-                await pilot.press("f1")
-                assert await wait_for(pilot, lambda: scr.running is None, 10)
+                assert app.moving()                          # quitting is refused meanwhile
+                fault = await on_screen(pilot, FaultScreen, 20)
+                assert fault is not None and fault.fault.reason == "estop", screen_text(app)
+                states = [ev.new for ev in seen if isinstance(ev, api.StateChanged)]
+                assert states[:2] == [State.CALIBRATING, State.FAULTED], states
+                assert any(isinstance(ev, api.CalibrationProgress) for ev in seen)
                 n = app.rig.steps.steps_emitted()
+                assert n > 200                               # it was moving when the e-stop came
                 app.rig.clock.sleep(0.3)
                 assert app.rig.steps.steps_emitted() == n    # nothing moves any more
-                assert scr.panel("steps").run is None and "✗" in screen_text(app)
+                assert scr.running is None and scr.panel("steps").run is None
+                assert app.rig.clock.now() < 3.0 + 0.35      # stopped at the e-stop, not after the step
+                await pilot.press("enter")                   # refused: the e-stop is still pressed
+                assert await wait_for(pilot, lambda: "still active" in screen_text(app), 10)
+                app.rig.sim.faults.release_estop()
+                await pilot.press("enter")
+                assert await on_screen(pilot, CalibrationScreen, 10) is scr
+                assert "✗" in screen_text(app) and not scr.query_one("#run-steps").disabled
+                assert app.engine.state == State.IDLE        # the procedure was cut: home again
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())
+
+
+def test_header_shows_calibrating_while_a_step_runs(tmp_path):
+    """The header reads the engine's state: CALIBRATING while the step runs, READY after."""
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        headers: list[str] = []
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.press("c")
+                scr = await on_screen(pilot, CalibrationScreen)
+                app.add_listener(lambda ev: headers.append(screen_text(app).splitlines()[0])
+                                 if isinstance(ev, api.CalibrationProgress) else None)
+                scr.run_step("steps")
+                assert await wait_for(pilot, lambda: scr.running is None, 60)
+                assert scr.panel("steps").run is not None, screen_text(app)
+                assert any("CALIBRATING" in h for h in headers), headers
+                assert await wait_for(pilot, lambda: "READY" in screen_text(app).splitlines()[0])
         finally:
             close_sim_app(app)
 

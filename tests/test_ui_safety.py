@@ -1,10 +1,12 @@
-"""Safety in the console (Textual Pilot, real Engine, simulated rig in real time so there is time to
-act mid-trial): the e-stop works from an input inside a modal (F1 in the command palette) and by
-Esc Esc over a modal; quitting is refused while the bed moves; the fault must be acknowledged."""
+"""Safety in the console (Textual Pilot, real Engine, simulated rig on the virtual clock, the worker
+held mid-motion by a chunk hook so there is time to act whatever the machine's load): the e-stop
+works from an input inside a modal (F1 in the command palette) and by Esc Esc over a modal;
+quitting is refused while the bed moves; the fault must be acknowledged."""
 
 from __future__ import annotations
 
 import asyncio
+import threading
 
 from textual import events
 
@@ -16,13 +18,21 @@ from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
 
 
-async def _start_long_trial(pilot, app) -> None:
-    """Home and run a slow cosine pulse (T = 6.3 s) so there is time to act mid-trial."""
+async def _start_long_trial(pilot, app) -> threading.Event:
+    """Home and run a slow cosine pulse (T = 6.3 s); the worker waits mid-motion in a chunk hook
+    until the returned gate is set (virtual time stands still meanwhile: no step plays late)."""
+    gate = threading.Event()
+
+    def hold(info) -> None:
+        if info.phase == "motion" and info.progress > 0.02:
+            gate.wait(60)
+    app.engine.add_chunk_hook(hold)
     app.engine.submit(api.Home())
     app.engine.submit(api.RunTrial(api.MotionRequest("pulse", pga_g=0.015, pgv_pga_s=1.0),
                                    accept_nominal=True))
     assert await wait_for(pilot, lambda: app.snapshot.state == State.RUNNING and
                           app.snapshot.trial_progress > 0.02, 30)
+    return gate
 
 
 def _assert_stopped(app) -> None:
@@ -51,10 +61,10 @@ async def _acknowledge(pilot, app) -> None:
 
 def test_quit_refused_then_estop_from_the_palette_input(tmp_path):
     async def go() -> None:
-        app = sim_app(tmp_path, realtime=True, rig_file=quick_rig_file(tmp_path))
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await _start_long_trial(pilot, app)
+                gate = await _start_long_trial(pilot, app)
                 await pilot.press("ctrl+q")              # refused while the bed moves
                 await pilot.pause(0.1)
                 assert app.is_running and app.engine.state == State.RUNNING
@@ -64,6 +74,8 @@ def test_quit_refused_then_estop_from_the_palette_input(tmp_path):
                 assert type(app.focused).__name__ == "CommandInput"
                 assert app.engine.state == State.RUNNING
                 await pilot.press("f1")
+                assert await wait_for(pilot, lambda: app.engine.stop_event.is_set(), 5)  # worker still held
+                gate.set()
                 assert await wait_for(pilot, lambda: app.engine.state == State.FAULTED, 5)
                 _assert_stopped(app)
                 await _acknowledge(pilot, app)
@@ -77,16 +89,18 @@ def test_quit_refused_then_estop_from_the_palette_input(tmp_path):
 
 def test_estop_by_escape_escape_over_a_modal(tmp_path):
     async def go() -> None:
-        app = sim_app(tmp_path, realtime=True, rig_file=quick_rig_file(tmp_path))
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await _start_long_trial(pilot, app)
+                gate = await _start_long_trial(pilot, app)
                 app.push_screen(ConfirmScreen("Question", "a modal over the running trial"))
                 assert await on_screen(pilot, ConfirmScreen)
                 assert app.engine.state == State.RUNNING
                 # a quick double press: both keys arrive together, as from a terminal
                 app.post_message(events.Key("escape", None))
                 app.post_message(events.Key("escape", None))
+                assert await wait_for(pilot, lambda: app.engine.stop_event.is_set(), 5)  # worker still held
+                gate.set()
                 assert await wait_for(pilot, lambda: app.engine.state == State.FAULTED, 5)
                 _assert_stopped(app)
                 await _acknowledge(pilot, app)

@@ -27,6 +27,10 @@ class SimInputs(Inputs):
     def add_callback(self, callback: InputCallback) -> None:
         self._callbacks.append(callback)
 
+    def remove_callback(self, callback: InputCallback) -> None:
+        if callback in self._callbacks:
+            self._callbacks.remove(callback)
+
     def _fire(self, name: str, active: bool, t: float) -> None:
         for cb in list(self._callbacks):
             try:

@@ -13,3 +13,7 @@ class HomingError(CalibrationError):
 
 class CalibrationStopped(CalibrationError):
     """The operator stopped the procedure (stop_event set); the motor was stopped, nothing saved."""
+
+
+class RigStopped(CalibrationError):
+    """A calibration move was stopped by the rig (e-stop, driver alarm, an unexpected limit switch)."""

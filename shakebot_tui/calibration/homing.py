@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import threading
-import weakref
 from dataclasses import dataclass
 from typing import Callable
 
@@ -21,8 +20,8 @@ import numpy as np
 
 from drivers.base import InputState
 from drivers.rig import Rig
+from drivers.streamer import StepStreamer, StreamTick
 from shakebot_tui.calibration.errors import CalibrationStopped, HomingError
-from shakebot_tui.calibration.moves import earliest_start
 from shakebot_tui.calibration.record import STEP_TOLERANCE_M, Fit
 
 Progress = Callable[[float, str], None]
@@ -41,21 +40,24 @@ class _Watch:
 
 
 class _EdgeHub:
-    """One edge callback per Inputs object, dispatching to the drive waiting for an edge: it
-    records the edge time and stops the step output at once (as an interrupt handler would)."""
+    """The edge callback of one homing/travel procedure (registered for its duration): it records
+    the awaited edge's time and stops the step output at once (as an interrupt handler would)."""
 
     def __init__(self, rig: Rig) -> None:
         self._lock = threading.Lock()
         self._watch: _Watch | None = None
-        self._steps = rig.steps
+        self._rig = rig
         rig.inputs.add_callback(self._on_edge)
+
+    def close(self) -> None:
+        self._rig.inputs.remove_callback(self._on_edge)
 
     def _on_edge(self, name: str, active: bool, t: float) -> None:
         with self._lock:
             w = self._watch
             if w is not None and w.t is None and name == w.name and bool(active) == w.active:
                 w.t = float(t)
-                self._steps.stop()
+                self._rig.steps.stop()
 
     def watch(self, until: tuple[str, bool]) -> _Watch:
         w = _Watch(*until)
@@ -67,17 +69,6 @@ class _EdgeHub:
         with self._lock:
             if self._watch is w:
                 self._watch = None
-
-
-_HUBS: "weakref.WeakKeyDictionary[object, _EdgeHub]" = weakref.WeakKeyDictionary()
-
-
-def _hub(rig: Rig) -> _EdgeHub:
-    hub = _HUBS.get(rig.inputs)
-    if hub is None or hub._steps is not rig.steps:
-        hub = _EdgeHub(rig)
-        _HUBS[rig.inputs] = hub
-    return hub
 
 
 @dataclass(frozen=True)
@@ -138,12 +129,13 @@ class _Driver:
     """Shared state of one homing/travel procedure: deadline, stop flag, progress, bookkeeping."""
 
     def __init__(self, rig: Rig, *, step_m: float, timeout_s: float, stop_event: threading.Event | None,
-                 progress: Progress | None, lookahead_s: float = 0.05) -> None:
+                 progress: Progress | None) -> None:
         self.rig = rig
         self.step_m = step_m
         self.stop_event = stop_event
         self.progress = progress or _no_progress
-        self.lookahead_s = lookahead_s
+        self.streamer = StepStreamer.for_rig(rig)
+        self.hub = _EdgeHub(rig)
         self.t_begin = rig.clock.now()
         self.deadline = self.t_begin + timeout_s
         self.timeout_s = timeout_s
@@ -165,15 +157,12 @@ class _Driver:
             raise HomingError(f"homing timed out after {self.timeout_s:.1f} s: a limit switch never "
                               f"changed state (check the switches and their wiring)")
 
+    def close(self) -> None:
+        self.hub.close()
+
     def wait_idle(self) -> None:
         """Let anything still queued run out (bounded), so the position count is settled."""
-        clock = self.rig.clock
-        limit = clock.now() + 2.0
-        while self.rig.steps.queued_until() > clock.now():
-            if clock.now() > limit:
-                self.rig.steps.stop()
-                break
-            clock.sleep(min(0.01, max(1e-4, self.rig.steps.queued_until() - clock.now())))
+        self.streamer.wait_drained()
 
     def drive(self, direction: int, speed_mps: float, max_distance_m: float,
               until: tuple[str, bool] | None, *, precision_m: float) -> DriveResult:
@@ -183,41 +172,40 @@ class _Driver:
         The edge time comes from the inputs' edge callback when the driver reports one (the
         callback also stops the output at once, like an interrupt); otherwise it is estimated as
         the middle of the poll interval, which ``precision_m`` / speed bounds."""
-        rig, clock = self.rig, self.rig.clock
+        rig = self.rig
         self.wait_idle()
         dt = self.step_m / speed_mps
         n_total = max(1, int(math.ceil(max_distance_m / self.step_m)))
         poll_s = min(0.02, max(1e-3, precision_m / speed_mps))
         p0 = rig.steps.position_steps()
-        t_start = clock.now()
-        times = earliest_start(rig) + (np.arange(n_total) + 0.5) * dt
-        dirs_all = np.full(n_total, direction, dtype=np.int8)
-        queued = 0
-        t_prev = t_start
-        hub = _hub(rig)
-        watch = hub.watch(until) if until is not None else None
+        t_start = rig.clock.now()
+        rel = (np.arange(n_total) + 0.5) * dt
+        t0 = self.streamer.earliest_start()
+        watch = self.hub.watch(until) if until is not None else None
+        edge: list[float] = []
+        t_prev = [t_start]
+
+        def on_chunk(tick: StreamTick) -> bool:
+            if until is not None and bool(getattr(rig.inputs.state(), until[0])) == until[1]:
+                rig.steps.stop()
+                now = tick.now
+                est = 0.5 * (t_prev[0] + now) if now > t_start else now
+                edge.append(watch.t if watch is not None and watch.t is not None else est)
+                return True
+            t_prev[0] = tick.now
+            return False
+
         try:
-            while True:
-                st = rig.inputs.state()
-                now = clock.now()
-                if until is not None and bool(getattr(st, until[0])) == until[1]:
-                    rig.steps.stop()
-                    edge_t = watch.t if watch.t is not None else (0.5 * (t_prev + now) if now > t_start else now)
-                    n_edge = int(np.searchsorted(times, edge_t, side="right"))
-                    return self._done(True, edge_t, p0 + direction * n_edge, p0, t_start)
-                self._check(st)
-                if queued == n_total and now >= times[-1]:
-                    rig.steps.stop()
-                    return self._done(False, None, None, p0, t_start)
-                j = int(np.searchsorted(times, now + self.lookahead_s, side="right"))
-                if j > queued:
-                    rig.steps.queue(times[queued:j], dirs_all[queued:j])
-                    queued = j
-                t_prev = now
-                clock.sleep(poll_s)
+            self.streamer.stream(rel, np.full(n_total, direction, dtype=np.int8), t0=t0, chunk_s=poll_s,
+                                 check=lambda: self._check(rig.inputs.state()), on_chunk=on_chunk)
         finally:
             if watch is not None:
-                hub.unwatch(watch)
+                self.hub.unwatch(watch)
+        if edge:
+            n_edge = int(np.searchsorted(t0 + rel, edge[0], side="right"))
+            return self._done(True, edge[0], p0 + direction * n_edge, p0, t_start)
+        rig.steps.stop()
+        return self._done(False, None, None, p0, t_start)
 
     def _done(self, triggered: bool, edge_t: float | None, edge_steps: int | None, p0: int,
               t_start: float) -> DriveResult:
@@ -339,6 +327,8 @@ def home(rig: Rig, *, speed_mps: float = 0.02, slow_mps: float = 0.005, timeout_
     except BaseException:
         rig.steps.stop()
         raise
+    finally:
+        d.close()
 
 
 def measure_travel(rig: Rig, *, travel_m: float | None = None, passes: int = 2, speed_mps: float = 0.02,
@@ -389,6 +379,8 @@ def measure_travel(rig: Rig, *, travel_m: float | None = None, passes: int = 2, 
     except BaseException:
         rig.steps.stop()
         raise
+    finally:
+        d.close()
     if min(counts) <= 0:
         raise HomingError("the two switches tripped at the same step count: are both wired to the same input?")
     res = TravelResult(counts=counts, travel_m=travel, homing=homing, duration_s=rig.clock.now() - t0,

@@ -40,17 +40,23 @@ class State(str, enum.Enum):
     RUNNING = "running"          # a trial: baseline, streamed motion, settle, return
     STOPPING = "stopping"        # an operator Abort is bringing the bed to rest
     FAULTED = "faulted"          # an interlock tripped; motor stopped; waits for Acknowledge()
+    CALIBRATING = "calibrating"  # a calibration procedure (Calibrate) drives the bed
+
+
+#: The states in which the bed may move (the console refuses to quit, previews wait).
+MOVING = frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.STOPPING, State.CALIBRATING})
 
 
 #: Every allowed transition (old -> set of new). Anything else is a bug and raises.
 TRANSITIONS: Mapping[State, frozenset[State]] = {
-    State.IDLE: frozenset({State.HOMING, State.POSITIONING, State.FAULTED}),
+    State.IDLE: frozenset({State.HOMING, State.POSITIONING, State.CALIBRATING, State.FAULTED}),
     State.HOMING: frozenset({State.READY, State.STOPPING, State.FAULTED}),
-    State.READY: frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.FAULTED}),
+    State.READY: frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.CALIBRATING, State.FAULTED}),
     State.POSITIONING: frozenset({State.READY, State.IDLE, State.RUNNING, State.STOPPING, State.FAULTED}),
     State.RUNNING: frozenset({State.READY, State.STOPPING, State.FAULTED}),
     State.STOPPING: frozenset({State.READY, State.IDLE, State.FAULTED}),
     State.FAULTED: frozenset({State.IDLE, State.READY}),
+    State.CALIBRATING: frozenset({State.READY, State.IDLE, State.STOPPING, State.FAULTED}),
 }
 
 
@@ -69,13 +75,14 @@ def check_transition(old: State, new: State) -> None:
 # Which commands each state accepts (the worker refuses the rest with a Refused event).
 # Abort, Acknowledge, SetResponse and Shutdown are handled in any state (see their docs).
 ACCEPTS: Mapping[State, frozenset[str]] = {
-    State.IDLE: frozenset({"Home", "Jog"}),
+    State.IDLE: frozenset({"Home", "Jog", "Calibrate"}),
     State.HOMING: frozenset(),
-    State.READY: frozenset({"Home", "Jog", "MoveTo", "RunTrial"}),
+    State.READY: frozenset({"Home", "Jog", "MoveTo", "RunTrial", "Calibrate"}),
     State.POSITIONING: frozenset(),
     State.RUNNING: frozenset(),
     State.STOPPING: frozenset(),
     State.FAULTED: frozenset(),
+    State.CALIBRATING: frozenset(),
 }
 
 # --------------------------------------------------------------------------------------------------
@@ -328,8 +335,27 @@ class Shutdown:
     """Stop the motor and end the worker thread (Engine.shutdown() sends this and joins)."""
 
 
-Command = Home | Jog | MoveTo | RunTrial | Abort | Acknowledge | SetResponse | Shutdown
-COMMAND_TYPES = (Home, Jog, MoveTo, RunTrial, Abort, Acknowledge, SetResponse, Shutdown)
+@dataclass(frozen=True)
+class Calibrate:
+    """Run calibration procedure(s) on the worker (calibration.procedures.run_calibration): the
+    engine is CALIBRATING meanwhile, and the e-stop, driver alarm and signals fault it as in a
+    trial. Nothing is saved: the result arrives as CalibrationDone(run) and the caller saves what
+    the operator accepts. base: the CalibrationRecord to build on (default the engine's);
+    settings: calibration.procedures.CalibrationSettings (default ones)."""
+
+    what: str
+    settings: Any = None
+    base: Any = None
+
+    def __post_init__(self) -> None:
+        from shakebot_tui.calibration.procedures import WHAT
+
+        if self.what not in WHAT:
+            raise ValueError(f"calibration {self.what!r}: must be one of {', '.join(WHAT)}")
+
+
+Command = Home | Jog | MoveTo | RunTrial | Calibrate | Abort | Acknowledge | SetResponse | Shutdown
+COMMAND_TYPES = (Home, Jog, MoveTo, RunTrial, Calibrate, Abort, Acknowledge, SetResponse, Shutdown)
 
 # --------------------------------------------------------------------------------------------------
 # Values published by the engine
@@ -345,6 +371,8 @@ FAULT_REASONS = (
     "worker_exception",    # a bug or device error inside the worker
     "signal",              # SIGTERM / SIGHUP (SSH drop)
     "homing_failed",
+    "step_stall",          # the step stream fell behind: steps already due were not played
+    "calibration_failed",  # a calibration procedure the engine ran stopped on a rig problem
 )
 
 
@@ -488,7 +516,26 @@ class Message:
     level: str = "info"  # info | warning | error
 
 
-Event = StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message
+@dataclass(frozen=True)
+class CalibrationProgress:
+    what: str
+    fraction: float      # 0..1 through the procedure
+    message: str
+
+
+@dataclass(frozen=True)
+class CalibrationDone:
+    """A Calibrate command ended. ok: run is the calibration.procedures.CalibrationRun (not saved);
+    else error says why (a fault, if any, arrives as Faulted too)."""
+
+    what: str
+    ok: bool
+    run: Any = None
+    error: str = ""
+
+
+Event = (StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message
+         | CalibrationProgress | CalibrationDone)
 
 # --------------------------------------------------------------------------------------------------
 # The engine facade

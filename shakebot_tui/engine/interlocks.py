@@ -30,7 +30,6 @@ class Interlocks:
         self._fault: Fault | None = None
         self._on_trip = on_trip
         self.expect_limits = False              # homing: the switches are the goal, not a fault
-        self.attached = True                    # False after the engine shut down (callbacks inert)
         self.tripped_at_steps: int | None = None
 
     # ---- raising --------------------------------------------------------------------------------
@@ -65,10 +64,8 @@ class Interlocks:
         return f
 
     def on_input(self, name: str, active: bool, t: float) -> None:
-        """Driver callback (debounced edge, driver thread). Inert once detached: drivers.base.Inputs
-        has no way to unregister, and a shut-down engine must not stop someone else's motion
-        (calibration, or the next Engine on the same rig)."""
-        if not active or not self.attached:
+        """Driver callback (debounced edge, driver thread); the engine removes it when it shuts down."""
+        if not active:
             return
         reason = _INPUT_REASONS.get(name)
         if reason is None:

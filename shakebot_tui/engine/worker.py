@@ -23,19 +23,18 @@ from typing import Any, Callable
 import numpy as np
 
 from shakebot_tui.engine.api import (
-    ACCEPTS, JOG_UNHOMED_MAX_M, Abort, Acknowledge, Fault, Faulted, Home, HomingDone, InterlockPolicy,
+    ACCEPTS, JOG_UNHOMED_MAX_M, MOVING, Abort, Calibrate, CalibrationDone, CalibrationProgress, Acknowledge, Fault, Faulted, Home, HomingDone, InterlockPolicy,
     Jog, Message, MoveTo, Refused, RunTrial, SetResponse, Shutdown, State, StateChanged, TrialCompleted,
     TrialStarted, check_transition,
 )
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
+from drivers.streamer import StepStreamer, StreamStall, StreamStats, StreamTick
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, achieved_peaks, base_row, plan_trial
 
 MOVE_SPEED_MPS = 0.1       # positioning moves (jog, move-to, to/from a trial's start)
 MOVE_ACCEL_MPS2 = 1.0
-LEAD_S = 0.05              # first step of a streamed schedule this long after it is planned
 TIMESERIES_DT = 0.005      # trial-NNNN.csv grid, s
-MOVING = (State.HOMING, State.POSITIONING, State.RUNNING, State.STOPPING)
 
 
 class _Interrupted(Exception):
@@ -57,17 +56,6 @@ class ChunkInfo:
     progress: float       # 0..1 through the motion phase
     steps_emitted: int
     position_steps: int
-
-
-@dataclass
-class StreamStats:
-    chunks: int = 0
-    late_chunks: int = 0                 # refills that came after the handed-over horizon
-    min_queued_s: float | None = None    # smallest lookahead left when the worker came back
-    steps_queued: int = 0
-    underruns: int = 0                   # the driver's own count during this stream
-    t_stop: float | None = None          # when an interruption stopped the output
-    t_start: float | None = None         # rig-clock time of the trajectory's t = 0
 
 
 @dataclass
@@ -143,6 +131,7 @@ class Worker:
         self.step_m = float(self._cal.step_m)
         self.gamma = float(getattr(self._cal, "gamma", 1.0))
         self.telemetry = Telemetry()
+        self.streamer = StepStreamer.for_rig(rig, chunk_s=policy.chunk_s)
         self.interlocks = Interlocks(rig, clock, on_trip=self._on_trip)
         self.estop_event = self.interlocks.event
         self._halt = threading.Event()       # any reason to stop the current motion (homing's stop_event)
@@ -235,7 +224,7 @@ class Worker:
         self._thread.join(timeout)
         if self._thread.is_alive():  # stuck in a driver call: at least the motor must stop
             self.rig.steps.stop()
-        self.interlocks.attached = False
+        self.rig.inputs.remove_callback(self.interlocks.on_input)  # a shut-down engine trips nothing
         self._stop_perception()
         if self._cam_monitor is not None:
             self._cam_monitor.stop()
@@ -397,6 +386,8 @@ class Worker:
             self._move_cmd(cmd, cmd.x_m)
         elif isinstance(cmd, RunTrial):
             self._run_trial(cmd)
+        elif isinstance(cmd, Calibrate):
+            self._calibrate(cmd)
 
     def _acknowledge(self, cmd: Acknowledge) -> None:
         if self._state != State.FAULTED:
@@ -601,67 +592,35 @@ class Worker:
     # ---------------------------------------------------------------- motion primitives
     def _stream(self, schedule: Any, traj: Any, *, x0: float | None, phase: str, rec: _Recorder | None = None,
                 gamma: float = 1.0) -> StreamStats:
-        """Stream `schedule` (times relative to the trajectory start) from now + LEAD_S."""
-        steps, clock = self.rig.steps, self.clock
-        la = float(self.rig.config.stepper.lookahead_s)
-        chunk = min(self.policy.chunk_s, la / 3.0)
-        t0 = clock.now() + LEAD_S
-        times = np.asarray(schedule.times_s, dtype=float) + t0
-        dirs = np.asarray(schedule.dirs, dtype=np.int8)
-        n = times.size
-        end_t = t0 + traj.duration_s
-        st = StreamStats(t_start=t0)
-        u0 = steps.underruns()
-        if phase == "motion":
-            self._stream_u0 = u0
-        idx = 0
-        handed: float | None = None
-        self.last_stream = st
-        if phase == "motion":
-            self._motion_stats = st
+        """Stream `schedule` (times relative to the trajectory start) through the rig's one
+        StepStreamer: interlocks checked before every refill, sensors sampled after it. A stall
+        (steps already due) is a fault; the output is stopped before anything late plays."""
+        motion = phase == "motion"
+        t0 = self.streamer.earliest_start()
+        if motion:
+            self._stream_u0 = self.rig.steps.underruns()
             if x0 is not None:
                 self._cam_expect = lambda t: x0 + gamma * traj.position(np.asarray(t) - t0)
+        dur = max(traj.duration_s, 1e-9)
+
+        def on_chunk(tick: StreamTick) -> bool:
+            self._sample(phase=phase, rec=rec, traj=traj, t0=t0, x0=x0, gamma=gamma,
+                         progress=tick.elapsed_s / dur, queued_s=tick.queued_s, min_queued=tick.min_queued_s)
+            return False
+
         try:
-            while True:
-                self._check()
-                now = clock.now()
-                if idx < n:
-                    if handed is not None:
-                        margin = handed - now
-                        st.min_queued_s = margin if st.min_queued_s is None else min(st.min_queued_s, margin)
-                        if margin < 0 and times[idx] < now:
-                            st.late_chunks += 1
-                    horizon = now + la
-                    j = int(np.searchsorted(times, horizon, side="right"))
-                    if j > idx:
-                        steps.queue(times[idx:j], dirs[idx:j])
-                        if self.interlocks.event.is_set():  # tripped while we queued: never play it
-                            steps.stop()
-                            self._check()
-                        st.steps_queued += j - idx
-                        idx = j
-                    handed = horizon
-                st.chunks += 1
-                dur = max(traj.duration_s, 1e-9)
-                self._sample(phase=phase, rec=rec, traj=traj, t0=t0, x0=x0, gamma=gamma,
-                             progress=(now - t0) / dur, queued_s=max(0.0, (handed or now) - now),
-                             min_queued=st.min_queued_s)
-                if idx >= n and now >= end_t:
-                    q = steps.queued_until()     # now() when empty: compare with a later now()
-                    if q <= clock.now():
-                        break
-                # wake one chunk after this iteration began (the work above eats into the chunk)
-                clock.sleep_until(now + chunk)
-        except BaseException:
-            steps.stop()
-            st.t_stop = clock.now()
-            raise
+            return self.streamer.stream(schedule.times_s, schedule.dirs, duration_s=traj.duration_s, t0=t0,
+                                        check=self._check, on_chunk=on_chunk,
+                                        tripped=self.interlocks.event.is_set)
+        except StreamStall as exc:
+            self.interlocks.trip("step_stall", f"{phase}: {exc}")
+            raise _Interrupted("fault", self.interlocks.fault.describe() if self.interlocks.fault else str(exc))
         finally:
-            st.underruns = steps.underruns() - u0
-            if phase == "motion":
-                self._motion_underruns += st.underruns
+            self.last_stream = self.streamer.last
+            if motion:
+                self._motion_stats = self.streamer.last
+                self._motion_underruns += self.streamer.last.underruns if self.streamer.last else 0
                 self._stream_u0 = None
-        return st
 
     def _underruns(self) -> int:
         """Underruns while streaming trial motions (what matters for the motion's timing); the late
@@ -728,6 +687,68 @@ class Worker:
         self.telemetry.update(message=msg, position_m=self._position_m(), homed=True)
         self._emit(HomingDone(True, msg, res))
         self._set_state(State.READY)
+
+    def _calibrate(self, cmd: Calibrate) -> None:
+        """Run the procedure on this thread with the interlocks armed (limit switches are the goal
+        of homing and the travel count, so they are the procedure's to judge). An e-stop, alarm,
+        signal or stall faults the engine; a stuck switch is a homing fault; a measurement out of
+        tolerance is only a failed step (the bed stopped normally)."""
+        from shakebot_tui.calibration.errors import CalibrationStopped, HomingError, RigStopped
+        from shakebot_tui.calibration.procedures import run_calibration
+
+        homed_before = self._homed
+        moves = cmd.what != "intrinsics"
+        self._set_state(State.CALIBRATING)
+        self.interlocks.expect_limits = moves
+        if moves:
+            self._homed = False   # the procedures home (x = 0 again at the left switch)
+
+        def progress(fraction: float, message: str) -> None:
+            self.telemetry.update(message=message, trial_progress=fraction, t=self.clock.now(),
+                                  position_m=self.rig.steps.position_steps() * self.step_m)
+            self._emit(CalibrationProgress(cmd.what, float(fraction), str(message)))
+
+        try:
+            run = run_calibration(self.rig, cmd.what, data_dir=self.data_dir, settings=cmd.settings,
+                                  base=cmd.base if cmd.base is not None else self._cal, save_record=False,
+                                  progress=progress, stop_event=self._halt)
+        except StreamStall as exc:
+            self.interlocks.trip("step_stall", f"calibration {cmd.what}: {exc}")
+            self._calibration_failed(cmd, exc)
+        except (HomingError, RigStopped) as exc:
+            if self.interlocks.fault is None:
+                self.interlocks.trip("homing_failed" if isinstance(exc, HomingError) else "calibration_failed",
+                                     str(exc))
+            self._calibration_failed(cmd, exc)
+        except Exception as exc:  # noqa: BLE001 - a refused measurement (or a bug): the step failed
+            self._homed = homed_before and not isinstance(exc, CalibrationStopped)
+            self._calibration_failed(cmd, exc)
+        else:
+            self._homed = homed_before or moves
+            self._end_calibration()
+            self._set_state(State.READY if self._homed else State.IDLE)
+            self._emit(CalibrationDone(cmd.what, True, run))
+        finally:
+            self._end_calibration()
+
+    def _end_calibration(self) -> None:
+        self.interlocks.expect_limits = False
+        self.telemetry.update(position_m=self._position_m(), homed=self._homed)
+
+    def _calibration_failed(self, cmd: Calibrate, exc: BaseException) -> None:
+        """The state the failure leaves (FAULTED for a fault), then CalibrationDone(ok=False)."""
+        self.rig.steps.stop()
+        self._end_calibration()
+        if self.interlocks.fault is not None:   # e-stop, alarm, signal, stall: the fault dialog
+            self._enter_fault(moving=True)
+        elif self._shutdown.is_set():
+            pass
+        elif self._abort.is_set():
+            self._set_state(State.STOPPING)
+            self._set_state(State.READY if self._homed else State.IDLE)
+        else:
+            self._set_state(State.READY if self._homed else State.IDLE)
+        self._emit(CalibrationDone(cmd.what, False, error=str(exc)))
 
     def _jog(self, cmd: Jog) -> None:
         if not self._homed:

@@ -13,7 +13,7 @@ from textual.screen import Screen
 
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import State, TelemetrySnapshot
-from shakebot_tui.ui.text import MOVING
+from shakebot_tui.engine.api import MOVING
 
 ESTOP_KEYS = "f1,f12"
 DOUBLE_ESCAPE_S = 0.6
@@ -55,8 +55,6 @@ class ShakebotApp(App):
         self.calibration = calibration  # the CalibrationRecord in use (None: nominal)
         self.default_session = "console"  # session for trials started outside a PBR session
         self.calibration_settings: Any = None  # calibration.procedures.CalibrationSettings or None
-        self.busy: str | None = None      # a procedure outside the engine moves the bed (calibration)
-        self._estop_hooks: list[Callable[[], None]] = []
         self.poll_hz = poll_hz
         self.start_screen = start_screen
         # a profile to open at start (`shakebot run PROFILE`): the replay or the classroom screen
@@ -220,31 +218,20 @@ class ShakebotApp(App):
         self.push_screen(FaultScreen(fault), done)
 
     # ---------------------------------------------------------------------------------- actions
-    def add_estop_hook(self, fn: Callable[[], None]) -> None:
-        """fn() runs on every e-stop (after the engine stopped the motor), e.g. a procedure's stop."""
-        self._estop_hooks.append(fn)
-
-    def remove_estop_hook(self, fn: Callable[[], None]) -> None:
-        if fn in self._estop_hooks:
-            self._estop_hooks.remove(fn)
-
     def action_estop(self) -> None:
         """The global e-stop: stop the motor now (any screen, over modals and inputs)."""
         self.stop_motion("operator e-stop (console)")
         self.notify("E-STOP: motor stopped", severity="error", timeout=4)
 
     def stop_motion(self, reason: str) -> None:
-        """E-stop without the UI (also the SIGHUP/SIGTERM handler's): fault the engine, stop the
-        step output, and stop whatever moves outside the engine (a calibration procedure's thread,
-        which would otherwise queue its next steps while the console exits)."""
+        """E-stop without the UI (also the SIGHUP/SIGTERM handler's): fault the engine (whatever
+        phase it runs: trial, homing, calibration) and stop the step output."""
         try:
             if self.engine is not None:
                 self.engine.estop(reason)
         finally:
             if self.rig is not None:
                 self.rig.steps.stop()
-            for fn in list(self._estop_hooks):
-                fn()
 
     async def on_event(self, event: events.Event) -> None:
         # Esc Esc: two Escape key presses within DOUBLE_ESCAPE_S (timed when they arrived, so a busy
@@ -258,8 +245,6 @@ class ShakebotApp(App):
         await super().on_event(event)
 
     def moving(self) -> bool:
-        if self.busy is not None:
-            return True
         if self.engine is None:
             return False
         return self.snapshot.state in MOVING or self.engine.state in MOVING

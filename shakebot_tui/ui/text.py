@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from shakebot_tui.engine.api import Fault, State
 
-MOVING = frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.STOPPING})
 
 STATE_STYLE = {
     State.IDLE: "bold yellow",
@@ -14,6 +13,7 @@ STATE_STYLE = {
     State.RUNNING: "bold magenta",
     State.STOPPING: "bold yellow",
     State.FAULTED: "bold white on red",
+    State.CALIBRATING: "bold cyan",
 }
 
 STATE_HINT = {
@@ -24,6 +24,7 @@ STATE_HINT = {
     State.RUNNING: "shaking",
     State.STOPPING: "stopping",
     State.FAULTED: "FAULT - acknowledge it",
+    State.CALIBRATING: "calibrating",
 }
 
 
@@ -50,6 +51,8 @@ FAULT_TITLES = {
     "worker_exception": "Internal error in the engine",
     "signal": "Console signalled to stop",
     "homing_failed": "Homing failed",
+    "step_stall": "Step stream stalled",
+    "calibration_failed": "Calibration step failed",
 }
 
 FAULT_ADVICE = {
@@ -69,6 +72,11 @@ FAULT_ADVICE = {
     "signal": "The console was asked to stop (SSH drop or kill); motion was stopped first.",
     "homing_failed": "The left switch was not found. Check the switch wiring and that the belt "
                      "drives the bed; acknowledge and try homing again.",
+    "step_stall": "The computer fell behind feeding the motor (a frozen process, a swap storm or a "
+                  "blocked SD card), so the output was stopped rather than play steps late. Close "
+                  "other programs, acknowledge and home again.",
+    "calibration_failed": "The calibration step could not finish (the detail says why); nothing was "
+                          "saved. Fix the cause, acknowledge, home and run the step again.",
 }
 
 

@@ -1,21 +1,24 @@
 """Calibration wizard: step resolution, perception scale sigma and velocity factor gamma as guided
 steps (progress, live message, value and residuals, accept / redo), then save the record.
 
-Each procedure is a shakebot_tui.calibration function run on a thread worker with a progress
-callback and a stop Event (set by the e-stop and by Abort)."""
+Each procedure runs in the engine (the rig's only owner) as an `api.Calibrate` command: the header
+shows CALIBRATING, the e-stop and every interlock fault it as in a trial, and the screen follows
+its CalibrationProgress / CalibrationDone events."""
 
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, ProgressBar, Static
 
+from shakebot_tui.engine import api
+from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.screens.base import ConsoleScreen
 
 
@@ -85,8 +88,8 @@ class StepPanel(Vertical):
 
 
 class CalibrationScreen(ConsoleScreen):
-    """Each step runs calibration.procedures.run_calibration(rig, step, base=<working record>,
-    save_record=False): accepting a step makes its record the working one (so sigma uses the
+    """Each step is an engine Calibrate(step, base=<working record>) command (nothing saved by the
+    engine): accepting a step makes its record the working one (so sigma uses the
     accepted step size and intrinsics, gamma the accepted sigma); Save writes the working record."""
 
     TITLE_TEXT = "Calibrate"
@@ -95,10 +98,8 @@ class CalibrationScreen(ConsoleScreen):
     def __init__(self, settings: Any = None) -> None:
         super().__init__()
         self.settings = settings
-        self.stop_event = threading.Event()
         self.running: str | None = None
         self.saved: Any = None
-        self.engine_paused = False
         self.working: Any = None   # the record the next step builds on
 
     def body(self) -> ComposeResult:
@@ -124,28 +125,24 @@ class CalibrationScreen(ConsoleScreen):
         super().on_mount()
         self.working = self.app.calibration or CalibrationRecord.nominal_for(self.app.rig.config)
         self.query_one("#cal-base", Static).update(self._base_text(self.working))
-        self.app.add_estop_hook(self.stop_event.set)
+        self.app.add_listener(self._on_engine_event)
         self.call_after_refresh(lambda: self.query_one(f"#run-{STEPS[0].key}", Button).focus())
 
     def on_unmount(self) -> None:
-        self.app.remove_estop_hook(self.stop_event.set)
-        self._resume_engine()
+        self.app.remove_listener(self._on_engine_event)
 
-    def _pause_engine(self) -> None:
-        """The procedures drive the rig themselves (switches included): the engine's worker and its
-        limit interlocks stand down meanwhile; the e-stop still stops the step output directly."""
-        if not self.engine_paused:
-            self.app.engine.shutdown()
-            self.engine_paused = True
-
-    def _resume_engine(self) -> None:
-        if self.engine_paused and self.running is None:
-            self.engine_paused = False
-            try:
-                # the procedures moved the bed themselves (and may have been stopped): home again
-                self.app.replace_engine(session_name=self.app.default_session, homed=False)
-            except Exception as exc:  # noqa: BLE001
-                self.notify(f"engine restart failed: {exc}", severity="error")
+    def _on_engine_event(self, ev: Any) -> None:
+        if self.running is None or getattr(ev, "what", None) != self.running:
+            return
+        if isinstance(ev, api.CalibrationProgress):
+            self._progress(ev.what, ev.fraction, ev.message)
+        elif isinstance(ev, api.CalibrationDone):
+            if ev.ok:
+                self._step_done(ev.what, ev.run)
+            else:
+                self._step_failed(ev.what, ev.error)
+        elif isinstance(ev, api.Refused) and isinstance(ev.command, api.Calibrate):
+            self._step_failed(self.running, ev.reason)
 
     def panel(self, key: str) -> StepPanel:
         return self.query_one(f"#cal-{key}", StepPanel)
@@ -164,50 +161,24 @@ class CalibrationScreen(ConsoleScreen):
             self.accept_step(key)
 
     def run_step(self, key: str) -> None:
-        from shakebot_tui.calibration.procedures import run_calibration
-
         if self.running is not None:
             self.notify(f"{self.running} is still running.", severity="warning")
             return
-        if self.app.snapshot.state.value in ("homing", "positioning", "running", "stopping") \
-                and not self.engine_paused:
+        if self.app.snapshot.state in MOVING:
             self.notify("The bed is moving: wait for it to stop.", severity="warning")
             return
-        self._pause_engine()
+        settings = self.settings or getattr(self.app, "calibration_settings", None)
+        if not self.app.submit(api.Calibrate(key, settings=settings, base=self.working)):
+            return
         p = self.panel(key)
         p.run, p.accepted = None, False
         p.remove_class("-done")
         p.add_class("-active")
-        self.stop_event.clear()
         self.running = key
-        self.app.busy = f"calibration: {key}"
         for b in ("run", "accept", "redo"):
             self.query_one(f"#{b}-{key}", Button).disabled = True
         self.query_one(f"#live-{key}", Static).update("starting ...")
         self.query_one(f"#prog-{key}", ProgressBar).update(progress=0.0)
-        settings = self.settings or getattr(self.app, "calibration_settings", None)
-        rig, base, data_dir = self.app.rig, self.working, self.app.data_dir
-        progress = self._progress_cb(key)
-
-        def work() -> None:
-            try:
-                run = run_calibration(rig, key, data_dir=data_dir, settings=settings, base=base,
-                                      save_record=False, progress=progress, stop_event=self.stop_event)
-            except Exception as exc:  # noqa: BLE001 - shown to the operator, the step can be redone
-                rig.steps.stop()
-                self.app.call_from_thread(self._step_failed, key, exc)
-                return
-            self.app.call_from_thread(self._step_done, key, run)
-
-        self.run_worker(work, thread=True, exclusive=False, group="calibration", name=key)
-
-    def _progress_cb(self, key: str) -> Callable[[float, str], None]:
-        def cb(fraction: float, message: str) -> None:
-            try:
-                self.app.call_from_thread(self._progress, key, float(fraction), str(message))
-            except RuntimeError:
-                pass
-        return cb
 
     def _progress(self, key: str, fraction: float, message: str) -> None:
         self.query_one(f"#prog-{key}", ProgressBar).update(progress=max(0.0, min(1.0, fraction)))
@@ -215,13 +186,12 @@ class CalibrationScreen(ConsoleScreen):
 
     def _finish(self, key: str) -> None:
         self.running = None
-        self.app.busy = None
         self.query_one(f"#redo-{key}", Button).disabled = False
         self.panel(key).remove_class("-active")
 
-    def _step_failed(self, key: str, exc: Exception) -> None:
+    def _step_failed(self, key: str, error: str) -> None:
         self._finish(key)
-        self.query_one(f"#live-{key}", Static).update(f"[b red]✗ {exc}[/]")
+        self.query_one(f"#live-{key}", Static).update(Text.assemble(("✗ ", "b red"), (str(error), "red")))
         self.query_one(f"#run-{key}", Button).disabled = False
 
     def _step_done(self, key: str, run: Any) -> None:
@@ -249,8 +219,7 @@ class CalibrationScreen(ConsoleScreen):
 
     def action_stop(self) -> None:
         if self.running:
-            self.stop_event.set()
-            self.app.rig.steps.stop()
+            self.app.submit(api.Abort())
 
     # ------------------------------------------------------------------------------- save
     def action_save(self) -> None:
@@ -266,7 +235,9 @@ class CalibrationScreen(ConsoleScreen):
             return
         self.saved = rec
         self.app.calibration = rec
-        self.engine_paused = True  # restart the engine with the new record
-        self._resume_engine()
+        try:   # the engine takes the new record (and the session its snapshot); homed stays homed
+            self.app.replace_engine(session_name=self.app.default_session, calibration=rec)
+        except Exception as exc:  # noqa: BLE001
+            self.notify(f"engine restart failed: {exc}", severity="error")
         self.query_one("#cal-saved", Static).update(f"[green]✓ saved[/] {rec.path}")
         self.notify(f"Calibration {rec.id} saved and in use.", timeout=6)

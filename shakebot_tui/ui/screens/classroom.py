@@ -20,7 +20,7 @@ from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.profile import profile_files
 from shakebot_tui.ui.screens.trials import TrialRunner
-from shakebot_tui.ui.text import MOVING
+from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 
 

@@ -16,11 +16,10 @@ from textual.widgets import Button, Checkbox, ContentSwitcher, DirectoryTree, In
 
 from drivers.rigconfig import G
 from shakebot_tui.engine import api
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.preview import envelope_verdict, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen
-from shakebot_tui.ui.text import MOVING
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
 

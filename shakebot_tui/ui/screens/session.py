@@ -19,7 +19,7 @@ from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.preview import Preview, parse_number, pulse_preview
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
-from shakebot_tui.ui.text import MOVING
+from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 from shakebot_tui.ui.widgets.number import NumberInput
 from shakebot_tui.ui.widgets.runpanel import RunPanel

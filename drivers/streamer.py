@@ -1,0 +1,182 @@
+"""The one step streamer: every moving phase (trial, positioning move, homing drive, calibration
+move) hands its exact step schedule to the rig's step output through a `StepStreamer`.
+
+The schedule (absolute clock times) is queued in chunks so that at most the rig's lookahead is ever
+queued; between chunks the caller's `check()` runs (interlocks: raise to stop) and after every
+refill its `on_chunk(tick)` (sensors, progress; return True to end the stream early, e.g. a homing
+drive whose switch tripped). If the host stalls (a frozen process, a swap storm) and steps whose
+time has already passed would be queued, the output is stopped and `StreamStall` is raised: passed
+steps are never played, so a motion never restarts late by itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from drivers.base import Clock, StepOutput
+
+LEAD_S = 0.05              # s: a stream's first step comes this long after it starts (never already due)
+STALL_TOLERANCE_S = 0.002  # s: a step may reach the output at most this late; later is a stall
+DRAIN_LIMIT_S = 2.0        # s: the most a stream waits for an earlier stream's queue to run out
+
+
+class StreamStall(RuntimeError):
+    """Steps whose time had passed would have been queued: the output was stopped instead."""
+
+    def __init__(self, late_s: float, steps_left: int) -> None:
+        super().__init__(f"the step stream stalled: the next step was due {late_s * 1e3:.1f} ms ago "
+                         f"(allowed {STALL_TOLERANCE_S * 1e3:.0f} ms); output stopped with {steps_left} "
+                         f"steps unplayed")
+        self.late_s = late_s
+        self.steps_left = steps_left
+
+
+@dataclass
+class StreamStats:
+    """What one stream did (times on the rig clock, s)."""
+
+    chunks: int = 0
+    late_chunks: int = 0                 # refills that came after the handed-over horizon
+    min_queued_s: float | None = None    # smallest lookahead left when the streamer came back
+    steps_queued: int = 0
+    underruns: int = 0                   # the driver's own count during this stream
+    t_stop: float | None = None          # when an interruption stopped the output
+    t_start: float | None = None         # clock time of the schedule's t = 0
+    ended_early: bool = False            # on_chunk() asked to end (the output was stopped)
+
+
+@dataclass(frozen=True)
+class StreamTick:
+    """What `on_chunk` sees after a refill."""
+
+    now: float               # clock time of this refill, s
+    t0: float                # clock time of the schedule's t = 0, s
+    queued: int              # steps handed to the output so far
+    total: int               # steps in the schedule
+    queued_s: float          # lookahead queued now, s
+    min_queued_s: float | None
+
+    @property
+    def elapsed_s(self) -> float:
+        return self.now - self.t0
+
+
+def strictly_increasing(times: np.ndarray) -> np.ndarray:
+    """The output wants strictly increasing times: equal neighbours (a reversal exactly on a half
+    step) are pushed 0.1 us apart, which no step driver resolves."""
+    t = np.maximum.accumulate(np.asarray(times, dtype=float))
+    if t.size > 1:
+        bump = np.concatenate([[False], np.diff(t) <= 0])
+        if bump.any():
+            t = t + np.cumsum(bump) * 1e-7
+    return t
+
+
+class StepStreamer:
+    """Feeds a step output from a schedule with a bounded lookahead (see the module docstring).
+
+    lookahead_s: the most ever queued (the rig's stepper.lookahead_s); chunk_s: how often the
+    streamer comes back (at most lookahead/3); lead_s: delay of a stream's first step after start."""
+
+    def __init__(self, steps: StepOutput, clock: Clock, *, lookahead_s: float, chunk_s: float = 0.05,
+                 lead_s: float = LEAD_S) -> None:
+        if not lookahead_s > 0:
+            raise ValueError(f"lookahead_s = {lookahead_s!r}: must be > 0 s")
+        self.steps = steps
+        self.clock = clock
+        self.lookahead_s = float(lookahead_s)
+        self.chunk_s = min(float(chunk_s), self.lookahead_s / 3.0)
+        self.lead_s = float(lead_s)
+        self.last: StreamStats | None = None
+
+    @classmethod
+    def for_rig(cls, rig: Any, *, chunk_s: float = 0.05, lead_s: float = LEAD_S) -> "StepStreamer":
+        """The streamer of a drivers.rig.Rig: its step output, clock and configured lookahead."""
+        return cls(rig.steps, rig.clock, lookahead_s=float(rig.config.stepper.lookahead_s), chunk_s=chunk_s,
+                   lead_s=lead_s)
+
+    def earliest_start(self) -> float:
+        """Clock time at which a new stream may begin: after now and after anything still queued."""
+        return max(self.clock.now(), self.steps.queued_until()) + self.lead_s
+
+    def wait_drained(self, limit_s: float = DRAIN_LIMIT_S) -> None:
+        """Let anything still queued run out (bounded: past the limit the output is stopped)."""
+        clock = self.clock
+        limit = clock.now() + limit_s
+        while self.steps.queued_until() > clock.now():
+            if clock.now() > limit:
+                self.steps.stop()
+                break
+            clock.sleep(min(self.chunk_s, max(1e-4, self.steps.queued_until() - clock.now())))
+
+    def stream(self, times_s: np.ndarray, dirs: np.ndarray, *, duration_s: float | None = None,
+               check: Callable[[], None] | None = None,
+               on_chunk: Callable[[StreamTick], bool | None] | None = None,
+               tripped: Callable[[], bool] | None = None, chunk_s: float | None = None,
+               t0: float | None = None) -> StreamStats:
+        """Play `times_s` (relative to the schedule start, s; strictly increasing) with `dirs` (+1/-1).
+
+        The schedule starts at t0 (default `earliest_start()`) and the stream ends once every step
+        has been emitted and `duration_s` (default the last step time) has passed. check() runs
+        before every refill (raise to stop); tripped() right after every queue() (True: a fault
+        landed while queuing, the chunk is discarded and check() raises); on_chunk(tick) after
+        every refill (True: end now, the output is stopped). On any exception the output is stopped
+        first. Raises StreamStall (output stopped) when a refill comes too late."""
+        steps, clock = self.steps, self.clock
+        la = self.lookahead_s
+        chunk = self.chunk_s if chunk_s is None else max(1e-4, min(float(chunk_s), la / 3.0))
+        t0 = self.earliest_start() if t0 is None else float(t0)
+        times = np.asarray(times_s, dtype=float) + t0
+        dirs = np.asarray(dirs, dtype=np.int8)
+        n = int(times.size)
+        end_t = t0 + (float(duration_s) if duration_s is not None else (float(times_s[-1]) if n else 0.0))
+        st = StreamStats(t_start=t0)
+        self.last = st
+        u0 = steps.underruns()
+        idx = 0
+        handed: float | None = None
+        try:
+            while True:
+                if check is not None:
+                    check()
+                now = clock.now()
+                if idx < n:
+                    if handed is not None:
+                        margin = handed - now
+                        st.min_queued_s = margin if st.min_queued_s is None else min(st.min_queued_s, margin)
+                        if margin < 0:
+                            st.late_chunks += 1
+                    late = now - times[idx]
+                    if late > STALL_TOLERANCE_S:
+                        raise StreamStall(late, n - idx)
+                    j = int(np.searchsorted(times, now + la, side="right"))
+                    if j > idx:
+                        steps.queue(times[idx:j], dirs[idx:j])
+                        if tripped is not None and tripped():   # never play a chunk queued under a fault
+                            steps.stop()
+                            if check is not None:
+                                check()
+                        st.steps_queued += j - idx
+                        idx = j
+                    handed = now + la
+                st.chunks += 1
+                if on_chunk is not None:
+                    tick = StreamTick(now, t0, idx, n, max(0.0, (handed or now) - now), st.min_queued_s)
+                    if on_chunk(tick):
+                        steps.stop()
+                        st.ended_early = True
+                        st.t_stop = clock.now()
+                        break
+                if idx >= n and now >= end_t and steps.queued_until() <= clock.now():
+                    break
+                clock.sleep_until(now + chunk)   # one chunk after this refill began
+        except BaseException:
+            steps.stop()
+            st.t_stop = clock.now()
+            raise
+        finally:
+            st.underruns = steps.underruns() - u0
+        return st
