@@ -129,7 +129,7 @@ def test_a_reversal_grazing_a_half_step_boundary_is_merged_to_what_the_step_driv
     from drivers.pulses import check_steps
     from drivers.rigconfig import G, load_rig
     from shakebot_tui.motion.pulses import cosine_pulse
-    from shakebot_tui.engine.worker import merge_window_s
+    from shakebot_tui.engine.mover import merge_window_s
     from shakebot_tui.motion.stepgen import generate_steps, max_step_error_m
 
     cfg = load_rig()

@@ -74,16 +74,23 @@ class Interlocks:
             return
         self.trip(reason, f"{name.replace('_', ' ')} active at t = {t:.3f} s")
 
-    def poll_inputs(self) -> list[str]:
-        """Read the inputs now (covers a missed edge); trips on anything active. Returns the names."""
-        active = self.rig.inputs.state().active()
-        for name in active:
+    def poll_inputs(self, ignore: frozenset[str] = frozenset()) -> None:
+        """Read the inputs now (covers a missed edge) and trip on the first active one, except the
+        names in `ignore` and, while `expect_limits`, the limit switches."""
+        for name in self.rig.inputs.state().active():
             reason = _INPUT_REASONS.get(name)
-            if reason == "limit_switch" and self.expect_limits:
+            if name in ignore or reason is None or (reason == "limit_switch" and self.expect_limits):
                 continue
-            if reason is not None and self._fault is None:
-                self.trip(reason, f"{name.replace('_', ' ')} active")
-        return active
+            self.trip(reason, f"{name.replace('_', ' ')} active")
+            return
+
+    def trip_at_rest(self, active: list[str]) -> None:
+        """At rest a limit switch may legitimately be active (parked on it after a fault); the
+        e-stop and the driver alarm never are."""
+        for name in ("estop", "alarm"):
+            if name in active:
+                self.trip(_INPUT_REASONS[name], f"{name} active")
+                return
 
     # ---- state ----------------------------------------------------------------------------------
     @property

@@ -1,0 +1,106 @@
+"""The engine's motion primitives: stream a step schedule, hold still, move by a distance. Every
+one goes through the rig's one StepStreamer with the worker's interlock check before each refill
+and a sensor sample after it; a stall (steps already due) becomes a step_stall fault."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from drivers.streamer import StepStreamer, StreamStall, StreamStats, StreamTick
+from shakebot_tui.engine.interlocks import Interlocks
+from shakebot_tui.engine.sensors import Command, Recorder, Sensors
+
+MOVE_SPEED_MPS = 0.1       # positioning moves (jog, move-to, to/from a trial's start)
+MOVE_ACCEL_MPS2 = 1.0
+
+
+class Interrupted(Exception):
+    """Raised inside a motion when a fault, an operator abort or a shutdown stops it."""
+
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind      # fault | abort | shutdown
+        self.reason = reason
+
+
+def merge_window_s(cfg: Any) -> float:
+    """Opposite steps closer than this (s) are cancelled by step generation: the step drivers need
+    pulse width + DIR setup (+2 us rounding) around a reversal, so a reversal grazing a half-step
+    boundary that closely would be refused mid-motion. Cancelling the pair costs under a nanometre."""
+    return cfg.stepper.pulse_width_s + cfg.mechanics.dir_setup_s + 3e-6
+
+
+class Mover:
+    """Streams motions for one worker. check() raises Interrupted; sensors sample between chunks."""
+
+    def __init__(self, rig: Any, streamer: StepStreamer, sensors: Sensors, interlocks: Interlocks,
+                 check: Callable[[], None], *, step_m: float, chunk_s: float) -> None:
+        self.rig, self.streamer, self.sensors, self.interlocks = rig, streamer, sensors, interlocks
+        self.check = check
+        self.step_m = step_m
+        self.chunk_s = min(chunk_s, streamer.lookahead_s / 3.0)
+        self.merge_s = merge_window_s(rig.config)
+        self.last_stream: StreamStats | None = None
+        self.motion_stats: StreamStats | None = None   # the last trial motion's stream
+        self._motion_underruns = 0                      # driver underruns while streaming trial motions
+        self._u0: int | None = None
+
+    def underruns(self) -> int:
+        """Underruns while streaming trial motions (what matters for the motion's timing); the late
+        first steps of homing/positioning moves are not counted."""
+        live = self.rig.steps.underruns() - self._u0 if self._u0 is not None else 0
+        return self._motion_underruns + live
+
+    def stream(self, schedule: Any, traj: Any, *, x0: float | None, phase: str, rec: Recorder | None = None,
+               gamma: float = 1.0) -> StreamStats:
+        """Stream `schedule` (times relative to the trajectory start): interlocks checked before
+        every refill, sensors sampled after it. A stall is a fault: nothing late plays."""
+        motion = phase == "motion"
+        t0 = self.streamer.earliest_start()
+        command = Command(traj, t0, x0, gamma) if x0 is not None else None
+        if motion:
+            self._u0 = self.rig.steps.underruns()
+            if command is not None:
+                self.sensors.expect = command.position
+        dur = max(traj.duration_s, 1e-9)
+
+        def on_chunk(tick: StreamTick) -> bool:
+            self.sensors.sample(phase=phase, rec=rec, command=command, progress=tick.elapsed_s / dur,
+                                queued_s=tick.queued_s, min_queued=tick.min_queued_s)
+            return False
+
+        try:
+            return self.streamer.stream(schedule.times_s, schedule.dirs, duration_s=traj.duration_s, t0=t0,
+                                        check=self.check, on_chunk=on_chunk, tripped=self.interlocks.event.is_set)
+        except StreamStall as exc:
+            f = self.interlocks.trip("step_stall", f"{phase}: {exc}")
+            raise Interrupted("fault", f.describe()) from None
+        finally:
+            self.last_stream = self.streamer.last
+            if motion:
+                self.motion_stats = self.streamer.last
+                self._motion_underruns += self.streamer.last.underruns if self.streamer.last else 0
+                self._u0 = None
+
+    def still(self, duration_s: float, *, phase: str, rec: Recorder | None) -> None:
+        """Hold the bed still for duration_s, sampling (and checking) every chunk."""
+        clock = self.rig.clock
+        end = clock.now() + duration_s
+        while True:
+            self.check()
+            self.sensors.sample(phase=phase, rec=rec)
+            now = clock.now()
+            if now >= end:
+                break
+            clock.sleep(min(self.chunk_s, end - now))
+
+    def move(self, distance_m: float, *, phase: str, x0: float | None, rec: Recorder | None = None) -> None:
+        """A point-to-point move of distance_m (m) from bed x0 at the positioning speed."""
+        from shakebot_tui.motion.pulses import point_to_point
+        from shakebot_tui.motion.stepgen import generate_steps
+
+        if abs(distance_m) < 0.5 * self.step_m:
+            return
+        traj = point_to_point(distance_m, MOVE_SPEED_MPS, MOVE_ACCEL_MPS2)
+        sched = generate_steps(traj, self.step_m, gamma=1.0, merge_s=self.merge_s)
+        self.stream(sched, traj, x0=x0, phase=phase, rec=rec)

@@ -1,0 +1,114 @@
+"""After a trial: its achieved peaks and perception report, its time series on a uniform grid, and
+the rig / calibration sections of session.toml. Pure functions of what the trial recorded."""
+
+from __future__ import annotations
+
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.streamer import StreamStats
+from shakebot_tui.engine.sensors import Recorder
+from shakebot_tui.engine.trial import TrialPlan, achieved_peaks
+
+TIMESERIES_DT = 0.005      # trial-NNNN.csv grid, s
+PEAK_KEYS = ("pga_g", "pgv_mps", "pgd_m")
+
+
+def perception_report(plan: TrialPlan, rec: Recorder, t0: float, *, gamma: float, settle_s: float) -> Any:
+    """perception.report.achieved_report on the trial's tags + accelerometer (commanded = gamma x
+    desired). Raises ValueError / LinAlgError when the data cannot support a report."""
+    from shakebot_tui.perception.report import achieved_report
+
+    d = plan.desired
+    acc = np.column_stack([rec.acc_x, rec.acc_y, rec.acc_z])
+    return achieved_report(d.t, gamma * d.x, gamma * d.v, gamma * d.a,
+                           camera=(np.asarray(rec.cam_t), np.asarray(rec.cam_x)),
+                           accel=(np.asarray(rec.acc_t), acc), t0=t0, kind=d.kind, settle_s=settle_s)
+
+
+def achieved_into_row(row: dict, rec: Recorder, plan: TrialPlan, t0: float | None, *, complete: bool,
+                      gamma: float, settle_s: float) -> tuple[Any, str | None]:
+    """Achieved peaks (and, for a complete trial with enough data, the perception report's) into
+    `row`. Returns (report or None, why the report is missing or None)."""
+    if t0 is None:
+        return None, None
+    ta, ax, tc, xc = rec.arrays()
+    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], plan.start_m))
+    if not (complete and tc.size >= 5 and ta.size >= 8):
+        return None, None
+    try:
+        rep = perception_report(plan, rec, t0, gamma=gamma, settle_s=settle_s)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return None, f"achieved-motion report not computed: {exc}"
+    d = rep.as_dict()
+    row.update({f"achieved_{k}": d[f"achieved_{k}"] for k in PEAK_KEYS})
+    return rep, None
+
+
+def trial_report(row: dict, perception: Any, stats: StreamStats | None, specimen_response: Any) -> dict:
+    """The TrialCompleted report (see api.TrialCompleted)."""
+    return {"desired": {k: row.get(f"desired_{k}") for k in PEAK_KEYS},
+            "achieved": {k: row.get(f"achieved_{k}") for k in PEAK_KEYS},
+            "specimen_response": specimen_response,
+            "perception": perception,
+            "stream": asdict(stats) if stats else None}
+
+
+def timeseries(rec: Recorder, plan: TrialPlan, sched: Any, t0: float | None, stats: StreamStats | None, *,
+               gamma: float, t_end: float) -> dict[str, np.ndarray]:
+    """The trial's columns on a TIMESERIES_DT grid from the recording's start to t_end (clock s):
+    t relative to the motion's t = 0, desired, commanded (gamma x desired), stepped (the schedule
+    up to where the output stopped), camera-measured x and accelerometer x."""
+    from shakebot_tui.motion.stepgen import stepped_position
+
+    ref = t0 if t0 is not None else rec.t_begin
+    grid = np.arange(rec.t_begin, t_end + 1e-12, TIMESERIES_DT)
+    rel = grid - ref
+    x = plan.desired.position(np.maximum(rel, 0.0))
+    desired = np.where(rel >= 0, plan.start_m + x, plan.start_m)
+    commanded = np.where(rel >= 0, plan.start_m + gamma * x, plan.start_m)
+    if sched is not None and t0 is not None:
+        t_stop = stats.t_stop if stats is not None and stats.t_stop is not None else np.inf
+        stepped = plan.start_m + stepped_position(sched, np.minimum(rel, t_stop - ref))
+    else:
+        stepped = np.full(grid.size, plan.start_m)
+    ta, ax, tc, xc = rec.arrays()
+    return {"t_s": rel, "desired_m": desired, "commanded_m": commanded, "stepped_m": stepped,
+            "measured_m": interp_or_nan(grid, tc, xc), "accel_mps2": interp_or_nan(grid, ta, ax)}
+
+
+def interp_or_nan(grid: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """y(t) on grid (t in any order); NaN outside the samples or with fewer than two."""
+    if t.size < 2:
+        return np.full(grid.size, np.nan)
+    order = np.argsort(t, kind="stable")
+    t, y = t[order], y[order]
+    out = np.interp(grid, t, y)
+    out[(grid < t[0]) | (grid > t[-1])] = np.nan
+    return out
+
+
+def exc_text(exc: BaseException) -> str:
+    """'Type: message at file.py:line' for a fault detail."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}"
+
+
+def rig_section(rig: Any) -> dict:
+    """session.toml [rig]."""
+    cfg = rig.config
+    return {"name": cfg.name, "kind": cfg.kind, "source": cfg.source, "mechanics": asdict(cfg.mechanics),
+            "lookahead_s": cfg.stepper.lookahead_s}
+
+
+def calibration_section(cal: Any) -> dict:
+    """session.toml [calibration]: the whole record, or the nominal values it stands for."""
+    if not cal.nominal:
+        return cal.to_toml_dict()
+    return {"id": cal.id, "nominal": True, "step_m": float(cal.step_m), "sigma": float(cal.sigma),
+            "gamma": float(cal.gamma)}

@@ -1,0 +1,178 @@
+"""One trial on the worker thread: preflight, move to the start, still baseline, the streamed
+motion, settle, return; then the row (always written once the table shook), the time series and
+the achieved-motion report."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import asdict, dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from shakebot_tui.engine.api import Message, RunTrial, State, TrialCompleted, TrialStarted
+from shakebot_tui.engine.mover import Interrupted, Mover
+from shakebot_tui.engine.results import achieved_into_row, exc_text, timeseries, trial_report
+from shakebot_tui.engine.sensors import Recorder, Sensors
+from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
+
+
+class Host(Protocol):
+    """What a trial uses of its worker."""
+
+    rig: Any
+    clock: Any
+    policy: Any
+    session: Any
+    telemetry: Any
+    interlocks: Any
+    sensors: Sensors
+    mover: Mover
+    calibration_record: Any
+    gamma: float
+    step_m: float
+    homed: bool
+    trial_no: int
+
+    def position_m(self) -> float | None: ...
+    def set_state(self, new: State) -> None: ...
+    def emit(self, ev: Any) -> None: ...
+    def refuse(self, cmd: Any, reason: str) -> None: ...
+    def finish_interrupted(self, it: Interrupted, *, moving: bool) -> None: ...
+
+
+@dataclass
+class _Shake:
+    """What the motion phase left behind."""
+
+    rec: Recorder | None = None
+    sched: Any = None
+    interrupted: Interrupted | None = None
+    specimen_response: Any = None
+
+
+def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
+    """The plan, or PreflightError saying why the trial may not run (nothing has moved)."""
+    if w.calibration_record.nominal and not cmd.accept_nominal:
+        raise PreflightError("the rig has no calibration: calibrate it (shakebot calibrate) or accept the "
+                             "nominal values for this trial (accept_nominal / --accept-nominal)")
+    if not w.homed:
+        raise PreflightError("the rig is not homed: home it first")
+    st = w.rig.inputs.state()
+    if st.active():
+        raise PreflightError(f"inputs active: {', '.join(st.active())} (clear them before a trial)")
+    if w.rig.accel is not None and w.policy.require_accelerometer:
+        h = w.rig.accel.health()
+        if not h.ok:
+            raise PreflightError(f"accelerometer not healthy: {h.message or 'no data'}")
+    if w.rig.camera is not None and w.policy.require_camera:
+        h = w.sensors.camera_health()
+        if not h.ok:
+            raise PreflightError(f"camera not healthy: {h.message or 'no frames'}")
+    cfg = w.rig.config
+    if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
+        cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
+    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma)
+
+
+def run_trial(w: Host, cmd: RunTrial) -> None:
+    """Run cmd on the worker thread (see the module docstring); events and state as documented in
+    engine.api. A refused trial moves nothing and writes nothing."""
+    try:
+        plan = preflight(w, cmd)
+    except PreflightError as exc:
+        w.refuse(cmd, str(exc))
+        return
+    spec = {k: v for k, v in asdict(cmd.specimen).items() if v is not None}
+    if w.session.meta.get("specimen") != spec:
+        w.session.update_meta(specimen=spec)   # session.toml (atomic) names the specimen
+    n = w.session.reserve_trial()
+    w.trial_no = n
+    row = base_row(n, plan, cmd.specimen, w.calibration_record)
+    w.telemetry.update(trial_number=n, trial_progress=0.0, min_queued_s=None)
+    w.telemetry.clear_traces()
+    w.set_state(State.RUNNING)
+    w.emit(TrialStarted(n, cmd.motion, cmd.specimen))
+    steps0 = w.rig.steps.steps_emitted()
+    w.mover.motion_stats = None
+    shake = _shake(w, cmd, plan)
+    w.sensors.stop_perception()
+    w.sensors.expect = None
+    report = _record(w, n, row, plan, shake, steps0)
+    w.emit(TrialCompleted(report[0], report[1]))
+    if shake.interrupted is None:
+        w.set_state(State.READY)
+    else:
+        w.finish_interrupted(shake.interrupted, moving=True)
+
+
+def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
+    """Move to the start, baseline, motion, settle, return. Any interruption is kept, not raised."""
+    from shakebot_tui.motion.stepgen import generate_steps
+
+    out = _Shake()
+    mover = w.mover
+    try:
+        mover.move(plan.start_m - w.position_m(), phase="moving to start", x0=w.position_m())
+        _reset_specimen(w.rig.specimen, cmd)
+        out.rec = rec = Recorder(t_begin=w.clock.now())
+        w.sensors.expect = _constant(plan.start_m)
+        w.sensors.start_perception(plan.start_m, w.calibration_record)
+        mover.still(w.policy.baseline_s, phase="baseline", rec=rec)
+        rec.take_bias()
+        out.sched = generate_steps(plan.desired, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
+        mover.stream(out.sched, plan.desired, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma)
+        mover.still(w.policy.settle_s, phase="settle", rec=rec)
+        w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
+        if w.rig.specimen is not None:
+            out.specimen_response = w.rig.specimen.response()
+        mover.move(plan.start_m - w.position_m(), phase="returning", x0=w.position_m())
+    except Interrupted as it:
+        out.interrupted = it
+        w.rig.steps.stop()
+    except Exception as exc:  # noqa: BLE001 - a bug or a device error mid-trial is a fault
+        f = w.interlocks.trip("worker_exception", exc_text(exc))
+        out.interrupted = Interrupted("fault", f.describe())
+    return out
+
+
+def _record(w: Host, n: int, row: dict, plan: TrialPlan, shake: _Shake, steps0: int) -> tuple[dict, Any]:
+    """The row (written whatever fails after the table shook: a full disk, a bad sample) and the
+    report. Returns (stored row, report)."""
+    stats = w.mover.motion_stats
+    t0 = stats.t_start if stats is not None else None   # the motion's t = 0 on the rig clock
+    it = shake.interrupted
+    row.update(outcome="completed" if it is None else "aborted", reason=None if it is None else it.reason,
+               steps_emitted=w.rig.steps.steps_emitted() - steps0,
+               underruns=stats.underruns if stats else 0, min_queued_s=stats.min_queued_s if stats else None)
+    report = None
+    rec = shake.rec
+    if rec is not None:
+        perception = None
+        try:
+            perception, why = achieved_into_row(row, rec, plan, t0, complete=it is None, gamma=w.gamma,
+                                                settle_s=w.policy.settle_s)
+            if why:
+                w.emit(Message(why, "warning"))
+        except Exception as exc:  # noqa: BLE001 - reported; the row is still written
+            w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
+        report = trial_report(row, perception, stats, shake.specimen_response)
+        try:
+            ts = timeseries(rec, plan, shake.sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())
+            row["timeseries"] = w.session.write_timeseries(n, ts).name
+        except Exception as exc:  # noqa: BLE001 - reported; the row is still written
+            w.emit(Message(f"trial {n}: time series not saved: {exc_text(exc)}", "error"))
+    return w.session.append_trial(row), report
+
+
+def _reset_specimen(specimen: Any, cmd: RunTrial) -> None:
+    if specimen is None:
+        return
+    sp = cmd.specimen
+    if sp.half_width_m and sp.half_height_m and hasattr(specimen, "set_geometry"):
+        specimen.set_geometry(sp.half_width_m, sp.half_height_m)
+    specimen.reset()
+
+
+def _constant(x_m: float) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda t: np.full(np.shape(t), x_m)
