@@ -83,6 +83,45 @@ def test_sixty_second_record_streams_without_underrun(tmp_path):
     assert rms < 1e-3
 
 
+def test_a_stalled_worker_faults_and_never_plays_overdue_steps(tmp_path):
+    """A process frozen mid-motion for 2 s (Ctrl-Z, a swap storm; here a chunk hook that sleeps on
+    the virtual clock): the queued lookahead runs out, and on resume the streamer stops the output
+    instead of playing the overdue schedule in a burst. The trial is aborted with the stall as its
+    reason, the engine faults, and the simulator's true bed never moves after the queue ran dry."""
+    rig = sim_rig(0.03)
+    eng = Engine(rig, data_dir=tmp_path, session_name="stall", use_camera=False)
+    eng.start()
+    la = rig.config.stepper.lookahead_s
+    frozen: dict = {}
+
+    def freeze(info):
+        if info.phase == "motion" and info.progress > 0.3 and not frozen:
+            frozen["t"] = info.t
+            frozen["emitted"] = rig.steps.steps_emitted()
+            rig.clock.sleep(2.0)
+            frozen["after"] = rig.steps.steps_emitted()
+    try:
+        eng.submit(Home())
+        assert eng.wait_idle(60)
+        eng.add_chunk_hook(freeze)
+        eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1), accept_nominal=True))
+        assert eng.wait_idle(60)
+        done = [e for e in eng.poll_events() if isinstance(e, TrialCompleted)]
+        state = eng.state
+    finally:
+        eng.shutdown()
+    assert frozen, "the hook never ran"
+    row = done[0].row
+    assert row["outcome"] == "aborted" and row["reason"].startswith("step_stall"), row
+    assert state == State.FAULTED
+    # steps queued before the freeze played (at most one lookahead of them), nothing after it
+    assert frozen["after"] > frozen["emitted"]
+    assert rig.steps.steps_emitted() == frozen["after"]
+    x_dry = rig.sim.true_position(frozen["t"] + la + 0.05)
+    assert rig.sim.true_position(rig.clock.now()) == pytest.approx(x_dry, abs=2e-4)   # belt settles only
+    assert rig.steps.late_steps == 0
+
+
 def test_a_reversal_grazing_a_half_step_boundary_is_merged_to_what_the_step_driver_accepts():
     """A pulse whose peak overshoots a half-step boundary by a hair makes a forward/back step pair
     microseconds apart; the Pi's drivers refuse reversals closer than pulse width + DIR setup.
@@ -90,7 +129,7 @@ def test_a_reversal_grazing_a_half_step_boundary_is_merged_to_what_the_step_driv
     from drivers.pulses import check_steps
     from drivers.rigconfig import G, load_rig
     from shakebot_tui.motion.pulses import cosine_pulse
-    from shakebot_tui.engine.worker import merge_window_s
+    from shakebot_tui.motion.plan import merge_window_s
     from shakebot_tui.motion.stepgen import generate_steps, max_step_error_m
 
     cfg = load_rig()

@@ -20,11 +20,12 @@ Units are SI (m, s, m/s, m/s^2, kg); g only in `pga_g`. Bed coordinate x = 0 at 
 """
 
 from shakebot_tui.engine.commands import (
-    COMMAND_TYPES, JOG_UNHOMED_MAX_M, MAX_MOVE_M, RESPONSES, Abort, Acknowledge, Command, EnvelopeCaps, Home,
-    Jog, MoveTo, RunTrial, SetResponse, Shutdown,
+    COMMAND_TYPES, JOG_UNHOMED_MAX_M, MAX_MOVE_M, RESPONSES, Abort, Acknowledge, Calibrate, Command,
+    EnvelopeCaps, Home, Jog, MoveTo, RunTrial, SetResponse, Shutdown,
 )
 from shakebot_tui.engine.events import (
-    Event, Faulted, HomingDone, Message, Refused, StateChanged, TrialCompleted, TrialStarted,
+    CalibrationDone, CalibrationProgress, Event, Faulted, HomingDone, Message, Refused, StateChanged,
+    TrialCompleted, TrialStarted,
 )
 from shakebot_tui.engine.facade import Engine
 from shakebot_tui.engine.faults import FAULT_REASONS, Fault, InterlockPolicy
@@ -33,21 +34,22 @@ from shakebot_tui.motion.request import (
     MotionRequest, SpecimenInfo,
 )
 from shakebot_tui.engine.snapshot import TelemetrySnapshot
-from shakebot_tui.engine.states import ACCEPTS, TRANSITIONS, State, TransitionError, check_transition
+from shakebot_tui.engine.states import ACCEPTS, MOVING, TRANSITIONS, State, TransitionError, check_transition
 
 __all__ = [
     # states
-    "State", "TRANSITIONS", "TransitionError", "check_transition", "ACCEPTS",
+    "State", "TRANSITIONS", "TransitionError", "check_transition", "ACCEPTS", "MOVING",
     # what a trial plays
     "MotionRequest", "SpecimenInfo", "MOTION_KINDS", "RECORD_UNITS",
     "MAX_PGA_G", "MAX_PGV_PGA_S", "MAX_SCALE", "MAX_TIME_SCALE", "MAX_MASS_KG",
     # commands
     "Home", "Jog", "JOG_UNHOMED_MAX_M", "MoveTo", "MAX_MOVE_M", "EnvelopeCaps", "RunTrial", "Abort",
-    "Acknowledge", "SetResponse", "RESPONSES", "Shutdown", "Command", "COMMAND_TYPES",
+    "Acknowledge", "SetResponse", "RESPONSES", "Shutdown", "Calibrate", "Command", "COMMAND_TYPES",
     # values published by the engine
     "FAULT_REASONS", "Fault", "InterlockPolicy", "TelemetrySnapshot",
     # events
-    "StateChanged", "TrialStarted", "TrialCompleted", "Faulted", "HomingDone", "Refused", "Message", "Event",
+    "StateChanged", "TrialStarted", "TrialCompleted", "Faulted", "HomingDone", "Refused", "Message",
+    "CalibrationProgress", "CalibrationDone", "Event",
     # the facade
     "Engine",
 ]

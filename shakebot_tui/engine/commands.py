@@ -140,5 +140,24 @@ class Shutdown:
     """Stop the motor and end the worker thread (Engine.shutdown() sends this and joins)."""
 
 
-Command = Home | Jog | MoveTo | RunTrial | Abort | Acknowledge | SetResponse | Shutdown
-COMMAND_TYPES = (Home, Jog, MoveTo, RunTrial, Abort, Acknowledge, SetResponse, Shutdown)
+@dataclass(frozen=True)
+class Calibrate:
+    """Run calibration procedure(s) on the worker (calibration.procedures.run_calibration): the
+    engine is CALIBRATING meanwhile, and the e-stop, driver alarm and signals fault it as in a
+    trial. Nothing is saved: the result arrives as CalibrationDone(run) and the caller saves what
+    the operator accepts. base: the CalibrationRecord to build on (default the engine's);
+    settings: calibration.procedures.CalibrationSettings (default ones)."""
+
+    what: str
+    settings: Any = None
+    base: Any = None
+
+    def __post_init__(self) -> None:
+        from shakebot_tui.calibration.procedures import WHAT
+
+        if self.what not in WHAT:
+            raise ValueError(f"calibration {self.what!r}: must be one of {', '.join(WHAT)}")
+
+
+Command = Home | Jog | MoveTo | RunTrial | Calibrate | Abort | Acknowledge | SetResponse | Shutdown
+COMMAND_TYPES = (Home, Jog, MoveTo, RunTrial, Calibrate, Abort, Acknowledge, SetResponse, Shutdown)

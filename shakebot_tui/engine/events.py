@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from shakebot_tui.engine.faults import Fault
-from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
 from shakebot_tui.engine.states import State
+from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
 
 
 @dataclass(frozen=True)
@@ -68,4 +68,23 @@ class Message:
     level: str = "info"  # info | warning | error
 
 
-Event = StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message
+@dataclass(frozen=True)
+class CalibrationProgress:
+    what: str
+    fraction: float      # 0..1 through the procedure
+    message: str
+
+
+@dataclass(frozen=True)
+class CalibrationDone:
+    """A Calibrate command ended. ok: run is the calibration.procedures.CalibrationRun (not saved);
+    else error says why (a fault, if any, arrives as Faulted too)."""
+
+    what: str
+    ok: bool
+    run: Any = None
+    error: str = ""
+
+
+Event = (StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message
+         | CalibrationProgress | CalibrationDone)

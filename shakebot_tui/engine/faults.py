@@ -17,6 +17,8 @@ FAULT_REASONS = (
     "worker_exception",    # a bug or device error inside the worker
     "signal",              # SIGTERM / SIGHUP (SSH drop)
     "homing_failed",
+    "step_stall",          # the step stream fell behind: steps already due were not played
+    "calibration_failed",  # a calibration procedure the engine ran stopped on a rig problem
 )
 
 

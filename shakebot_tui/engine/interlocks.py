@@ -30,7 +30,6 @@ class Interlocks:
         self._fault: Fault | None = None
         self._on_trip = on_trip
         self.expect_limits = False              # homing: the switches are the goal, not a fault
-        self.attached = True                    # False after the engine shut down (callbacks inert)
         self.tripped_at_steps: int | None = None
 
     # ---- raising --------------------------------------------------------------------------------
@@ -65,10 +64,8 @@ class Interlocks:
         return f
 
     def on_input(self, name: str, active: bool, t: float) -> None:
-        """Driver callback (debounced edge, driver thread). Inert once detached: drivers.base.Inputs
-        has no way to unregister, and a shut-down engine must not stop someone else's motion
-        (calibration, or the next Engine on the same rig)."""
-        if not active or not self.attached:
+        """Driver callback (debounced edge, driver thread); the engine removes it when it shuts down."""
+        if not active:
             return
         reason = _INPUT_REASONS.get(name)
         if reason is None:
@@ -77,16 +74,23 @@ class Interlocks:
             return
         self.trip(reason, f"{name.replace('_', ' ')} active at t = {t:.3f} s")
 
-    def poll_inputs(self) -> list[str]:
-        """Read the inputs now (covers a missed edge); trips on anything active. Returns the names."""
-        active = self.rig.inputs.state().active()
-        for name in active:
+    def poll_inputs(self, ignore: frozenset[str] = frozenset()) -> None:
+        """Read the inputs now (covers a missed edge) and trip on the first active one, except the
+        names in `ignore` and, while `expect_limits`, the limit switches."""
+        for name in self.rig.inputs.state().active():
             reason = _INPUT_REASONS.get(name)
-            if reason == "limit_switch" and self.expect_limits:
+            if name in ignore or reason is None or (reason == "limit_switch" and self.expect_limits):
                 continue
-            if reason is not None and self._fault is None:
-                self.trip(reason, f"{name.replace('_', ' ')} active")
-        return active
+            self.trip(reason, f"{name.replace('_', ' ')} active")
+            return
+
+    def trip_at_rest(self, active: list[str]) -> None:
+        """At rest a limit switch may legitimately be active (parked on it after a fault); the
+        e-stop and the driver alarm never are."""
+        for name in ("estop", "alarm"):
+            if name in active:
+                self.trip(_INPUT_REASONS[name], f"{name} active")
+                return
 
     # ---- state ----------------------------------------------------------------------------------
     @property

@@ -16,17 +16,23 @@ class State(str, enum.Enum):
     RUNNING = "running"          # a trial: baseline, streamed motion, settle, return
     STOPPING = "stopping"        # an operator Abort is bringing the bed to rest
     FAULTED = "faulted"          # an interlock tripped; motor stopped; waits for Acknowledge()
+    CALIBRATING = "calibrating"  # a calibration procedure (Calibrate) drives the bed
+
+
+#: The states in which the bed may move (the console refuses to quit, previews wait).
+MOVING = frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.STOPPING, State.CALIBRATING})
 
 
 #: Every allowed transition (old -> set of new). Anything else is a bug and raises.
 TRANSITIONS: Mapping[State, frozenset[State]] = {
-    State.IDLE: frozenset({State.HOMING, State.POSITIONING, State.FAULTED}),
+    State.IDLE: frozenset({State.HOMING, State.POSITIONING, State.CALIBRATING, State.FAULTED}),
     State.HOMING: frozenset({State.READY, State.STOPPING, State.FAULTED}),
-    State.READY: frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.FAULTED}),
+    State.READY: frozenset({State.HOMING, State.POSITIONING, State.RUNNING, State.CALIBRATING, State.FAULTED}),
     State.POSITIONING: frozenset({State.READY, State.IDLE, State.RUNNING, State.STOPPING, State.FAULTED}),
     State.RUNNING: frozenset({State.READY, State.STOPPING, State.FAULTED}),
     State.STOPPING: frozenset({State.READY, State.IDLE, State.FAULTED}),
     State.FAULTED: frozenset({State.IDLE, State.READY}),
+    State.CALIBRATING: frozenset({State.READY, State.IDLE, State.STOPPING, State.FAULTED}),
 }
 
 
@@ -45,11 +51,12 @@ def check_transition(old: State, new: State) -> None:
 # Which commands each state accepts (the worker refuses the rest with a Refused event).
 # Abort, Acknowledge, SetResponse and Shutdown are handled in any state (see their docs).
 ACCEPTS: Mapping[State, frozenset[str]] = {
-    State.IDLE: frozenset({"Home", "Jog"}),
+    State.IDLE: frozenset({"Home", "Jog", "Calibrate"}),
     State.HOMING: frozenset(),
-    State.READY: frozenset({"Home", "Jog", "MoveTo", "RunTrial"}),
+    State.READY: frozenset({"Home", "Jog", "MoveTo", "RunTrial", "Calibrate"}),
     State.POSITIONING: frozenset(),
     State.RUNNING: frozenset(),
     State.STOPPING: frozenset(),
     State.FAULTED: frozenset(),
+    State.CALIBRATING: frozenset(),
 }
