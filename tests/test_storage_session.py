@@ -54,6 +54,21 @@ def test_append_is_on_disk_and_typed(tmp_path):
         s.append_trial(_row(1))
     with pytest.raises(ValueError, match="outcome"):
         s.append_trial(_row(2, outcome="maybe"))
+    before = (s.path / "trials.csv").read_bytes()
+    with pytest.raises(ValueError, match="not trials.csv columns: achieved_pga"):   # a misspelt key
+        s.append_trial(_row(2, achieved_pga=0.31))
+    assert (s.path / "trials.csv").read_bytes() == before                           # nothing written
+
+
+def test_the_columns_are_the_trial_row_fields():
+    from dataclasses import fields
+
+    from shakebot_tui.storage.trialrow import FLOAT_COLUMNS, INT_COLUMNS, TrialRow
+
+    assert TRIAL_COLUMNS == tuple(f.name for f in fields(TrialRow))
+    assert TRIAL_COLUMNS[:3] == ("trial", "started_at", "motion_kind")
+    assert {"trial", "steps_emitted", "underruns"} == INT_COLUMNS
+    assert {"pga_g", "achieved_pga_g", "min_queued_s"} <= FLOAT_COLUMNS and "record" not in FLOAT_COLUMNS
 
 
 def test_append_fsyncs_before_returning(tmp_path, monkeypatch):

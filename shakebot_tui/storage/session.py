@@ -25,23 +25,9 @@ import numpy as np
 import tomli_w
 
 from shakebot_tui.storage.atomic import append_durable, atomic_write_text
-
-TRIAL_COLUMNS: tuple[str, ...] = (
-    "trial", "started_at", "motion_kind", "pga_g", "pgv_pga_s", "amplitude_m", "frequency_hz",
-    "record", "scale", "time_scale", "duration_s", "specimen", "specimen_mass_kg", "yaw_deg",
-    "start_m", "response", "desired_pga_g", "desired_pgv_mps", "desired_pgd_m",
-    "achieved_pga_g", "achieved_pgv_mps", "achieved_pgd_m", "calibration_id", "nominal_calibration",
-    "outcome", "reason", "steps_emitted", "underruns", "min_queued_s", "timeseries",
+from shakebot_tui.storage.trialrow import (  # noqa: F401 - TRIAL_COLUMNS etc. re-exported for readers
+    BOOL_COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, OUTCOMES, RESPONSES, TRIAL_COLUMNS, TrialRow,
 )
-INT_COLUMNS = frozenset({"trial", "steps_emitted", "underruns"})
-BOOL_COLUMNS = frozenset({"nominal_calibration"})
-FLOAT_COLUMNS = frozenset({
-    "pga_g", "pgv_pga_s", "amplitude_m", "frequency_hz", "scale", "time_scale", "duration_s",
-    "specimen_mass_kg", "yaw_deg", "start_m", "desired_pga_g", "desired_pgv_mps", "desired_pgd_m",
-    "achieved_pga_g", "achieved_pgv_mps", "achieved_pgd_m", "min_queued_s",
-})
-OUTCOMES = ("completed", "aborted")
-RESPONSES = ("toppled", "balanced", "unknown")
 
 SESSION_FILE = "session.toml"
 TRIALS_FILE = "trials.csv"
@@ -320,6 +306,7 @@ class Session:
             raise ValueError(f"a trial row needs a trial number >= 1; got {trial!r}")
         if row.get("outcome") not in OUTCOMES:
             raise ValueError(f"outcome must be one of {', '.join(OUTCOMES)}; got {row.get('outcome')!r}")
+        TrialRow.from_mapping(row)   # every key a column: a misspelt one would be lost silently
         with self._lock:
             if any(r.get("trial") == trial for r in self._rows):
                 raise ValueError(f"trial {trial} is already recorded in {self.path / TRIALS_FILE}")
