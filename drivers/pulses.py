@@ -146,8 +146,10 @@ def plan_wave(step_us: np.ndarray, dirs: np.ndarray, *, prev_dir: int, start_us:
     group_t = np.where(rev, s - setup_us_, s)
     if avail and group_t[0] < start_us:
         raise ValueError(f"step group at {group_t[0]} us starts before the wave ({start_us} us)")
-    # pulses needed for the first k+1 steps: lead delay + 2 per step + 1 per reversal
-    need = 1 + 2 * np.arange(1, avail + 1) + np.cumsum(rev)
+    # pulses needed for the first k+1 steps: 2 per step + 1 per reversal, plus a lead delay when
+    # the first group starts after the wave (a wave that starts on its first group has none)
+    lead = int(avail > 0 and int(group_t[0]) > start_us)
+    need = lead + 2 * np.arange(1, avail + 1) + np.cumsum(rev)
     n_p = int(np.searchsorted(need, max_pulses, side="right"))
     n_s = int(np.searchsorted(s + pw_us, limit, side="right"))
     n = min(n_p, n_s, avail)
@@ -228,6 +230,14 @@ class WaveStepOutput(StepOutput, abc.ABC):
     buffer into waves so that at most `lookahead_s` of motion is ever queued in the hardware.
     Emitted steps are counted from the waves the hardware reports finished, plus, for the wave
     playing now, the steps whose time has passed.
+
+    Steps whose time has passed are never played (issue 13). When the hardware queue ran dry
+    while steps were pending (a host stall, a feeder too slow for the waves), or a new stream's
+    first step is overdue by more than one feeder poll (the caller fell behind), every pending
+    step that can no longer be played at its own time is dropped (`dropped_steps`), one underrun
+    is counted, and the rest plays at its requested times. Only a new stream whose first step is
+    overdue by at most one poll (the feeder's own wake-up delay) is played late, by a constant
+    offset of at most poll_s + MIN_LEAD_S, which `latency_s()` reports.
     """
 
     MIN_LEAD_S = 0.002  # first step of a (re)started stream at least this far after the wave starts
@@ -264,7 +274,7 @@ class WaveStepOutput(StepOutput, abc.ABC):
         self._latency_s = 0.0               # stream start on the clock = anchor + latency
         self._latency_est = 0.0             # measured plan-to-start delay of the last restart
         self._late_s = 0.0                  # actual - requested step times of the last stream
-        self._shift_us = 0                  # delay added to pending steps after an underrun
+        self._shift_us = 0                  # delay added to a late-started stream's steps (us)
         self._next_us = 0                   # end of the last submitted wave (stream us)
         self._wave_dir = 1                  # DIR the pin holds at the end of the submitted waves
         self._done_steps = 0
@@ -272,6 +282,7 @@ class WaveStepOutput(StepOutput, abc.ABC):
         self._offset = 0
         self._underruns = 0
         self._starved = False               # hardware ran dry while steps were pending
+        self.dropped_steps = 0              # steps never played because their time had passed
         self.waves_sent = 0
         self.error: BaseException | None = None
         self._thread: threading.Thread | None = None
@@ -367,12 +378,13 @@ class WaveStepOutput(StepOutput, abc.ABC):
             self._offset = int(position_steps) - self._done_net - net
 
     def underruns(self) -> int:
+        """Times steps had to be dropped because their time passed before they could be played."""
         return self._underruns
 
     def latency_s(self) -> float:
         """How late the current (or last) stream plays against the requested times, s: the time
         from planning its first wave to the hardware accepting it, less what was planned ahead, plus
-        any delay forced on steps that were already due when the stream (re)started."""
+        the delay of a new stream whose first step was due within one feeder poll (see the class)."""
         return self._late_s
 
     def queued_s(self) -> float:
@@ -458,19 +470,30 @@ class WaveStepOutput(StepOutput, abc.ABC):
             else:
                 self._shift_us = 0  # stream over: the next motion keeps its own times
 
+    def _restart(self, now: float) -> bool:
+        """Anchor a new stream at the expected hardware start; drop the steps it can no longer play
+        at their own time (see the class docstring). False: nothing to start now."""
+        self._anchor = now + self._latency_est
+        self._next_us = 0
+        s0 = int(to_us(self._buf_t[:1], self._anchor)[0])
+        if self._starved or s0 < -int(self.poll_s * US_PER_S):
+            s_us = to_us(self._buf_t, self._anchor)
+            k = int(np.searchsorted(s_us, self._lead_us, side="left"))  # can't make it on time
+            if k:
+                self._buf_t, self._buf_d = self._buf_t[k:], self._buf_d[k:]
+                self.dropped_steps += k
+                self._underruns += 1
+            self._starved = False
+            if k == s_us.size:
+                return False
+            s0 = int(s_us[k])
+        self._shift_us = max(0, self._lead_us - s0)
+        return s0 <= self.wave_span_us  # first step still far ahead: start later
+
     def _submit_next(self) -> bool:
         now = self.clock.now()
-        if not self._sent:  # (re)start a stream, anchored at the expected hardware start
-            self._anchor = now + self._latency_est
-            self._next_us = 0
-            s0 = int(to_us(self._buf_t[:1], now)[0]) + self._shift_us
-            if s0 < self._lead_us:
-                self._shift_us += self._lead_us - s0
-                if self._starved:
-                    self._underruns += 1
-            elif s0 > self.wave_span_us:
-                return False  # first step still far ahead: start later
-            self._starved = False
+        if not self._sent and not self._restart(now):
+            return False
         origin = self._anchor + (self._latency_s if self._sent else 0.0)
         room_us = int((self.lookahead_s - (origin - now)) * US_PER_S) - self._next_us
         span = min(self.wave_span_us, room_us)

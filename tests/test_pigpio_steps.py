@@ -18,6 +18,7 @@ import pytest
 from drivers.base import Clock, DriverError
 from drivers.clock import ManualClock
 from drivers.pigpio_steps import NO_TX_WAVE, WAVE_MODE_ONE_SHOT_SYNC, PigpioStepOutput, connect_pigpio
+from drivers.pulses import plan_wave
 
 STEP, DIR = 18, 20
 PW_S, SETUP_S = 5e-6, 5e-6
@@ -193,6 +194,45 @@ def replay(pi: RecordingPi):
 def step_edges(pi):
     t, on, off = replay(pi)
     return t[(on & (1 << STEP)) != 0]
+
+
+def played_index(edges, times, tol=0.5e-6 + 1e-9):
+    """Index of the requested step each played STEP edge is, checking it was played at its own time
+    (to the rounding) - on a ManualClock a stream has no submit latency, so this is exact."""
+    k = np.clip(np.searchsorted(times, edges), 1, times.size - 1)
+    k = np.where(np.abs(times[k - 1] - edges) < np.abs(times[k] - edges), k - 1, k)
+    assert np.all(np.abs(times[k] - edges) <= tol), "a step played away from its requested time"
+    assert np.all(np.diff(k) > 0), "a step played twice or out of order"
+    return k
+
+
+def match_runs(edges, times, tol=1.5e-6, m=8):
+    """(index of the requested step each played edge is, offset of each edge) when every stream
+    plays a run of consecutive requested steps at one constant offset (its submit latency) and a
+    restart may skip steps. The requested intervals must be irregular: the intervals of a run's
+    first m edges then say where in the schedule it starts."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    dt_req, dt_ed = np.diff(times), np.diff(edges)
+    idx = np.empty(edges.size, np.int64)
+    i, k = 0, 0
+    while i < edges.size:
+        w = min(m, edges.size - 1 - i)
+        if w == 0:   # a lone last edge: the next step after the previous run, or a later one
+            off = edges[i - 1] - times[idx[i - 1]] if i else 0.0
+            c = int(np.argmin(np.abs(times[k:] - (edges[i] - off)))) + k
+        else:
+            win = sliding_window_view(dt_req[k:], w)
+            ok = np.all(np.abs(win - dt_ed[i:i + w]) <= tol, axis=1)
+            assert ok.any(), f"edges from {i} on match no run of requested steps"
+            c = int(np.argmax(ok)) + k
+        # extend the run while the edge intervals equal the requested ones
+        r = min(edges.size - 1 - i, times.size - 1 - c)
+        bad = np.abs(dt_ed[i:i + r] - dt_req[c:c + r]) > tol
+        run = int(np.argmax(bad)) + 1 if bad.any() else r + 1
+        idx[i:i + run] = np.arange(c, c + run)
+        i, k = i + run, c + run
+    return idx, edges - times[idx]
 
 
 def make_output(clock, pi, lookahead=0.3, **kw):
@@ -390,14 +430,15 @@ def test_steps_of_the_second_wave_count_before_the_feeder_retires_the_first():
 
 def test_stop_from_another_thread_while_the_feeder_thread_runs():
     # 4x real time: the 0.3 s lookahead is 75 ms of wall time, so a loaded CI machine that starves
-    # the feeder thread for a while rarely underruns; if it does, the stream restarts later with
-    # its shape kept, which is checked below (the steps are never early, never drift)
+    # the feeder thread for a while rarely underruns; if it does, the steps it could no longer play
+    # on time are dropped and the stream restarts on time, which is checked below
     speed = 4.0
     clock = FastClock(speed=speed)
     pi = RecordingPi(clock)
     out = PigpioStepOutput(clock, pi, step_pin=STEP, dir_pin=DIR, lookahead_s=0.3, poll_s=0.02)
     n = 100_000
-    times = clock.now() + 0.1 + np.arange(n) * 1e-3   # 100 s of motion
+    rng = np.random.default_rng(5)
+    times = clock.now() + 0.1 + np.cumsum(rng.uniform(0.5e-3, 1.5e-3, n))   # 100 s of motion
     out.queue(times, np.ones(n, np.int8))
     while clock.now() < times[0] + 2.0:
         time.sleep(0.002)
@@ -415,12 +456,15 @@ def test_stop_from_another_thread_while_the_feeder_thread_runs():
     # machine that moment can span a few steps)
     slack = 1 + int(np.sum((times > t_call) & (times <= t_stop)))
     assert abs(edges.size - emitted) <= slack
-    err = edges - times[:edges.size]
-    # one constant submit latency per stream, no drift: the error only jumps (later) where the
-    # queue ran dry and the stream restarted
-    jumps = np.diff(err)
-    big = np.abs(jumps) > 1e-6 + 1e-9
-    assert big.sum() <= out.underruns() and np.all(jumps[big] > 0)
+    # each stream plays a run of consecutive steps at one constant submit latency, no drift; a new
+    # run starts only where the queue ran dry, after the steps it could no longer play on time
+    # were dropped (never played late)
+    idx, err = match_runs(edges, times)
+    starts = np.flatnonzero(np.diff(idx) > 1) + 1
+    assert starts.size <= out.underruns()
+    jump = np.abs(np.diff(err)) > 2e-6
+    assert np.all(np.diff(idx)[jump] > 1)     # the offset changes only where steps were dropped
+    assert int(np.sum(np.diff(idx) - 1)) == out.dropped_steps
     assert 0 <= err[0] < 0.5                  # the first stream starts within 125 ms of wall time
     assert out.latency_s() == pytest.approx(err[-1], abs=0.005 * speed)  # and the driver knows it
     time.sleep(0.05)
@@ -485,7 +529,11 @@ def test_a_stop_whose_hardware_call_fails_still_discards_the_buffer():
     assert out.steps_emitted() == done + 1 and out.position_steps() == done - 1
 
 
-def test_underrun_restarts_late_and_keeps_the_shape():
+def test_a_host_stall_drops_the_overdue_steps_and_plays_the_rest_on_time():
+    """Issue 13: steps whose time has passed are never played. The host stalls for 1 s with steps
+    still buffered: the hardware plays what it holds and runs dry; on resume the feeder drops every
+    step it can no longer play at its own time, counts one underrun and plays the rest on time
+    (the old feeder replayed the rest of the motion ~1 s late)."""
     clock = ManualClock(1000.0)
     pi = RecordingPi(clock)
     out = make_output(clock, pi)
@@ -493,15 +541,90 @@ def test_underrun_restarts_late_and_keeps_the_shape():
     times = clock.now() + 0.01 + np.arange(n) * 1e-3
     out.queue(times, np.ones(n, np.int8))
     out.service()
+    dry = pi.tx[-1][2]      # the hardware holds motion up to here
     clock.t += 1.0          # the host stalls for 1 s: the queue runs dry
+    t_resume = clock.now()
     pump(out, pi, clock, 0.3, poll=0.02)
     assert out.underruns() == 1
     edges = step_edges(pi)
-    assert edges.size == n
-    d = np.diff(edges)
-    off = ~np.isclose(d, 1e-3, atol=1.01e-6)
-    assert off.sum() == 1 and d[off][0] > 0.5   # one pause where the queue ran dry ...
-    assert edges[-1] > times[-1] + 0.5          # ... the rest came late, every interval kept
+    k = played_index(edges, times)           # every played step at its own time, to 0.5 us
+    lead = out.MIN_LEAD_S
+    expect = (times < dry) | (times >= t_resume + lead)
+    assert np.array_equal(k, np.flatnonzero(expect))   # played: held before the stall, due after it
+    assert out.dropped_steps == n - edges.size == int(np.sum((times >= dry) & (times < t_resume + lead)))
+    assert out.steps_emitted() == edges.size == out.position_steps()
+    assert out.latency_s() == 0.0
+
+
+def test_a_motion_queued_late_after_the_stream_ended_drops_its_passed_steps():
+    """The stream had ended (everything played, nothing buffered) when the host stalled; the
+    caller then queues the schedule it owes, already overdue: its passed steps are dropped and
+    counted, the rest plays on time. A first step overdue by less than one feeder poll (the
+    feeder's own wake-up delay) still plays, at one constant offset that latency_s() reports."""
+    clock = ManualClock(1000.0)
+    pi = RecordingPi(clock)
+    out = make_output(clock, pi)
+    assert out.poll_s == pytest.approx(0.03)
+    n = 1000
+    times = clock.now() - 0.5 + np.arange(n) * 1e-3      # 0.5 s overdue
+    out.queue(times, np.ones(n, np.int8))
+    t_start = clock.now()
+    pump(out, pi, clock, 0.3, poll=0.02)
+    edges = step_edges(pi)
+    k = played_index(edges, times)
+    assert np.array_equal(k, np.flatnonzero(times >= t_start + out.MIN_LEAD_S))
+    assert out.underruns() == 1 and out.dropped_steps == n - edges.size
+    # within one poll: played whole, late by a constant offset of poll + lead at most
+    clock.t += 1.0
+    times2 = clock.now() - 0.01 + np.arange(50) * 1e-3
+    out.queue(times2, np.ones(50, np.int8))
+    pump(out, pi, clock, 0.3, poll=0.02)
+    late = step_edges(pi)[edges.size:] - times2
+    assert late.size == 50 and np.ptp(late) <= 1e-6 + 1e-9
+    assert 0.01 <= late[0] <= out.poll_s + out.MIN_LEAD_S
+    assert out.latency_s() == pytest.approx(late[0], abs=1e-6)
+    assert out.underruns() == 1
+
+
+def test_a_feeder_polling_slower_than_its_shortest_wave_drops_steps_never_plays_them_late():
+    """A tiny pulse budget (13 pulses: at most 6 steps a wave) and a burst of steps 0.3 ms apart:
+    a wave then lasts ~1.8 ms while the feeder polls every 5 ms, and pigpio holds only one waiting
+    wave, so the hardware must run dry. The feeder drops what it can no longer play on time and
+    counts it; no step is ever played late, and the motion after the burst plays whole."""
+    clock = ManualClock(1000.0)
+    pi = RecordingPi(clock, max_pulses=40, max_cbs=120)
+    out = make_output(clock, pi)
+    assert out.max_pulses == 13
+    t0 = clock.now() + 0.01
+    times = np.concatenate((t0 + np.arange(20) * 10e-3,               # 100 steps/s
+                            t0 + 0.2 + np.arange(60) * 0.3e-3,        # the burst
+                            t0 + 0.25 + np.arange(40) * 10e-3))
+    dirs = np.ones(times.size, np.int8)
+    dirs[70:] = -1                                                     # a reversal in the burst
+    out.queue(times, dirs)
+    pump(out, pi, clock, 0.3, poll=0.005)
+    durations = [sum(p.delay for p in r["pulses"]) * 1e-6 for r in pi.played]
+    assert min(durations) < 0.005                  # the hardware really could not be kept fed
+    edges = step_edges(pi)
+    k = played_index(edges, times)                 # every played step at its own time
+    assert out.underruns() >= 1 and out.dropped_steps == times.size - edges.size > 0
+    assert np.all(np.isin(np.arange(20), k)) and np.all(np.isin(np.arange(80, 120), k))
+    assert out.position_steps() == int(dirs[k].astype(np.int64).sum())
+
+
+def test_a_wave_that_starts_on_its_first_step_uses_the_whole_pulse_budget():
+    """A wave needs 2 pulses a step, 1 a reversal, and a lead delay only when its first step group
+    comes after the wave start. Mid-stream a wave starts exactly on its first group, so no lead:
+    6 steps with one reversal fill a 13-pulse budget (the planner used to reserve the lead pulse
+    anyway and stopped at 5)."""
+    s_us = 1000 + np.arange(10) * 100
+    dirs = np.array([1, 1, 1, -1, -1, -1, -1, -1, -1, -1], np.int8)
+    kw = dict(prev_dir=1, max_span_us=10**6, max_pulses=13, pw_us=5, setup_us_=5, step_mask=1, dir_mask=2)
+    on_group, n = plan_wave(s_us, dirs, start_us=1000, **kw)
+    assert n == 6 and on_group.n_pulses == 2 * 6 + 1 == 13
+    assert on_group.delays_us[0] == 5             # no lead delay: the first pulse is the STEP rise
+    ahead, n = plan_wave(s_us, dirs, start_us=900, **kw)
+    assert n == 5 and ahead.n_pulses == 1 + 2 * 5 + 1 == 12   # lead delay + 5 steps + reversal
 
 
 def test_bad_steps_are_refused_with_a_clear_message():
@@ -536,27 +659,56 @@ def test_missing_pigpio_library_names_the_fix():
         pytest.skip("pigpio is installed here")
 
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import example, given, settings, strategies as st  # noqa: E402
+
+
+def shortest_wave_s(times: np.ndarray, budget: int, lookahead: float) -> float:
+    """A lower bound on how long any wave but the last of a stream of `times` lasts, s.
+
+    A wave of k steps needs 2k pulses + 1 per reversal (+ 1 lead delay), at most 3k + 1, so a
+    wave the pulse budget cuts short holds k >= (budget - 1) // 3 steps; it starts at (or before)
+    its first step and ends where the next wave's first step group begins (at most the DIR setup
+    before that step), so it lasts at least k consecutive step intervals less the setup, less 1 us
+    of rounding. A wave the span cuts short lasts at least the span less pulse width and setup,
+    and the span is lookahead/2: with one wave playing (at most lookahead/2 of it left) the room
+    for the next is at least lookahead/2."""
+    k = max(1, (budget - 1) // 3)
+    by_span = lookahead / 2 - PW_S - SETUP_S - 1e-6
+    if times.size <= k:
+        return by_span
+    return min(by_span, float(np.min(times[k:] - times[:-k])) - SETUP_S - 1e-6)
 
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31), lookahead=st.sampled_from([0.05, 0.1, 0.3, 1.0]),
        max_pulses=st.sampled_from([40, 300, 12000]), poll_frac=st.floats(0.05, 0.45),
        n=st.integers(1, 3000), rate=st.sampled_from([200.0, 2000.0, 6142.0, 20000.0]))
+# once failed: the poll (5 ms, from the mean rate) was longer than a 4 ms wave of 5 fast steps
+@example(seed=1, lookahead=0.3, max_pulses=40, poll_frac=0.25, n=850, rate=200.0)
 def test_property_any_motion_reproduced_exactly_within_limits(seed, lookahead, max_pulses, poll_frac, n, rate):
+    """Any motion the hardware can be kept fed with plays every step at its time, to 0.5 us.
+
+    Feasible means: pigpio holds one playing and one waiting wave, so after a wave ends the feeder
+    must submit the next before the waiting one ends, i.e. poll faster than the shortest wave
+    (shortest_wave_s). The poll is poll_frac (<= 0.45) of that bound. A floor on the step
+    intervals keeps the bound >= 0.1 ms / poll_frac, so the poll stays >= 0.1 ms (test run time):
+    a small budget then caps the step rate (40 pulses, 13 a wave: k = 4 steps >= 0.5 ms apart at
+    poll_frac 0.05), as it would on the Pi."""
     clock = ManualClock(123.456789)
     pi = RecordingPi(clock, max_pulses=max_pulses, max_cbs=3 * max_pulses, lookahead_s=lookahead)
     out = make_output(clock, pi, lookahead)
+    k = max(1, (out.max_pulses - 1) // 3)
+    dt_min = max(2.2e-5, (1e-4 / poll_frac + SETUP_S + 2e-6) / k)   # every legal spacing, incl. reversals
     rng = np.random.default_rng(seed)
-    dt = rng.exponential(1.0 / rate, n) + 2.2e-5            # every legal spacing, incl. reversals
+    dt = rng.exponential(1.0 / rate, n) + dt_min
     dirs = np.where(rng.random(n) < 0.02, -1, 1).cumprod().astype(np.int8)
     times = clock.now() + rng.uniform(0.003, 2 * lookahead) + np.cumsum(dt)  # >= the 2 ms start lead
     out.queue(times, dirs)
-    # poll fast enough for the smallest waves the pulse budget allows
-    wave_s = min(lookahead / 2, (out.max_pulses // 3) / rate)
-    pump(out, pi, clock, lookahead, poll=max(1e-4, poll_frac * wave_s))
+    poll = poll_frac * shortest_wave_s(times, out.max_pulses, lookahead)
+    assert poll >= 1e-4
+    pump(out, pi, clock, lookahead, poll=poll)
     edges = step_edges(pi)
     assert edges.size == n
     assert np.max(np.abs(edges - times)) <= 0.5e-6 + 1e-9
     assert out.position_steps() == int(dirs.astype(np.int64).sum())
-    assert out.underruns() == 0
+    assert out.underruns() == 0 and out.dropped_steps == 0
