@@ -10,6 +10,7 @@ from collections import namedtuple
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from drivers.base import DriverError
 from drivers.clock import ManualClock
@@ -208,6 +209,72 @@ def test_a_full_wave_queue_is_refused_and_the_pins_released():
         make(clock, lg)
     assert ("group_free", STEP) in lg.calls and ("gpiochip_close", 7) in lg.calls
     assert not lg.groups
+
+
+@pytest.mark.parametrize("frees_on_start", [True, False])
+def test_a_host_stall_drops_the_overdue_steps_and_plays_the_rest_on_time(frees_on_start):
+    """Issue 13, on the lgpio path (same feeder as pigpio): after a 1 s host stall the steps whose
+    time has passed are dropped and counted, never played late; the rest plays at its own time."""
+    clock = ManualClock(500.0)
+    lg = RecordingLgpio(clock, frees_on_start=frees_on_start)
+    out = make(clock, lg)
+    n = 2000
+    times = clock.now() + 0.01 + np.arange(n) * 1e-3
+    dirs = np.where(np.arange(n) < 1000, 1, -1).astype(np.int8)   # the reversal falls in the stall
+    out.queue(times, dirs)
+    out.service()
+    dry = max(e[1] for e in lg.tx)        # the queued waves hold motion up to here
+    clock.t += 1.0
+    t_resume = clock.now()
+    pump(out, lg, clock, 0.3)
+    t, sets, _ = replay(lg)
+    edges = t[(sets & 1) != 0]
+    k = np.searchsorted(times, edges - 1e-6)
+    assert np.max(np.abs(times[k] - edges)) <= 0.5e-6 + 1e-9     # each played step at its own time
+    expect = (times < dry) | (times >= t_resume + out.MIN_LEAD_S)
+    assert np.array_equal(k, np.flatnonzero(expect))
+    assert out.underruns() == 1 and out.dropped_steps == n - edges.size
+    assert out.position_steps() == int(dirs[k].astype(np.int64).sum())
+
+
+def shortest_wave_s(times, budget, span_s):
+    """Lower bound on any but the last wave's duration, s (the argument is in test_pigpio_steps'
+    twin): a budget-cut wave holds >= (budget - 1) // 3 steps, a span-cut one lasts >= the span
+    (lookahead / waves outstanding) less pulse width and DIR setup; 1 us of rounding."""
+    k = max(1, (budget - 1) // 3)
+    by_span = span_s - PW_S - SETUP_S - 1e-6
+    if times.size <= k:
+        return by_span
+    return min(by_span, float(np.min(times[k:] - times[:-k])) - SETUP_S - 1e-6)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31), lookahead=st.sampled_from([0.05, 0.3]), capacity=st.sampled_from([2, 3, 10]),
+       frees_on_start=st.booleans(), max_pulses=st.sampled_from([13, 300, 4000]),
+       poll_frac=st.floats(0.05, 0.45), n=st.integers(1, 2000), rate=st.sampled_from([200.0, 2000.0, 20000.0]))
+def test_property_any_feasible_motion_played_exactly(seed, lookahead, capacity, frees_on_start, max_pulses,
+                                                      poll_frac, n, rate):
+    """lgpio keeps up to 4 waves queued, so polling faster than the shortest wave is more than
+    enough to keep it fed (the pigpio test's argument with one waiting wave); then every step
+    plays at its time to 0.5 us, none is dropped, the queue never holds more than the lookahead."""
+    clock = ManualClock(77.123457)
+    lg = RecordingLgpio(clock, capacity=capacity, frees_on_start=frees_on_start, lookahead_s=lookahead)
+    out = LgpioStepOutput(clock, lg, step_pin=STEP, dir_pin=DIR, pulse_width_s=PW_S, dir_setup_s=SETUP_S,
+                          lookahead_s=lookahead, max_pulses=max_pulses, start_thread=False)
+    k = max(1, (out.max_pulses - 1) // 3)
+    rng = np.random.default_rng(seed)
+    dt = rng.exponential(1.0 / rate, n) + max(2.2e-5, (1e-4 / poll_frac + SETUP_S + 2e-6) / k)
+    dirs = np.where(rng.random(n) < 0.02, -1, 1).cumprod().astype(np.int8)
+    times = clock.now() + rng.uniform(0.003, 2 * lookahead) + np.cumsum(dt)
+    out.queue(times, dirs)
+    poll = poll_frac * shortest_wave_s(times, out.max_pulses, out.wave_span_us * 1e-6)
+    assert poll >= 1e-4
+    pump(out, lg, clock, lookahead, poll=poll)
+    t, sets, _ = replay(lg)
+    edges = t[(sets & 1) != 0]
+    assert edges.size == n and np.max(np.abs(edges - times)) <= 0.5e-6 + 1e-9
+    assert out.position_steps() == int(dirs.astype(np.int64).sum())
+    assert out.underruns() == 0 and out.dropped_steps == 0
 
 
 def test_missing_library_names_the_fix():
