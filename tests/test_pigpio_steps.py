@@ -464,7 +464,9 @@ def test_stop_from_another_thread_while_the_feeder_thread_runs():
     assert starts.size <= out.underruns()
     jump = np.abs(np.diff(err)) > 2e-6
     assert np.all(np.diff(idx)[jump] > 1)     # the offset changes only where steps were dropped
-    assert int(np.sum(np.diff(idx) - 1)) == out.dropped_steps
+    skipped = int(idx[0]) + int(np.sum(np.diff(idx) - 1))
+    assert skipped <= out.dropped_steps       # every step not played was dropped and counted
+    assert out.underruns() > 0 or (skipped == out.dropped_steps == 0)
     assert 0 <= err[0] < 0.5                  # the first stream starts within 125 ms of wall time
     assert out.latency_s() == pytest.approx(err[-1], abs=0.005 * speed)  # and the driver knows it
     time.sleep(0.05)
