@@ -14,7 +14,9 @@ from shakebot_tui.engine import api
 from shakebot_tui.engine.api import State
 from shakebot_tui.ui.screens.calibrate import STEPS, CalibrationScreen
 from shakebot_tui.ui.screens.fault import FaultScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+from shakebot_tui.ui.testing import (
+    close_sim_app, on_screen, quick_rig_file, run_virtual_until, screen_text, sim_app, wait_for,
+)
 
 
 def test_calibration_wizard_end_to_end(tmp_path):
@@ -140,6 +142,46 @@ def test_header_shows_calibrating_while_a_step_runs(tmp_path):
                 assert scr.panel("steps").run is not None, screen_text(app)
                 assert any("CALIBRATING" in h for h in headers), headers
                 assert await wait_for(pilot, lambda: "READY" in screen_text(app).splitlines()[0])
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())
+
+
+@pytest.mark.parametrize("key", ["sigma", "gamma"])
+def test_f1_mid_sample_of_a_camera_step_opens_the_fault_dialog(tmp_path, key):
+    """Sigma and gamma drive the bed between camera samples: F1 pressed while the worker is held
+    mid-sample (paced virtual clock) stops the output at once, faults the engine, opens the fault
+    dialog and leaves nothing measured; the step can be run again after the acknowledge."""
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path, camera=True), paced=True)
+        app.calibration_settings = CalibrationSettings(samples=6, frames=2, seed=5, allow_nominal=True)
+        progress: list[str] = []
+        app.add_listener(lambda ev: progress.append(ev.message)
+                         if isinstance(ev, api.CalibrationProgress) else None)
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.press("c")
+                scr = await on_screen(pilot, CalibrationScreen)
+                app.rig.clock.hold()
+                scr.run_step(key)
+                # run virtual time until the procedure has taken its second sample, then hold
+                taken = lambda: sum(m.startswith(f"{key}: ") and "/" in m for m in progress)  # noqa: E731
+                assert await run_virtual_until(pilot, lambda: taken() >= 2, 120), progress[-4:]
+                assert taken() < 6                                         # still mid-procedure
+                assert app.engine.state == State.CALIBRATING and "CALIBRATING" in screen_text(app)
+                await pilot.press("f1")
+                assert app.rig.steps.queued_until() <= app.rig.clock.now()   # stopped before the worker wakes
+                n = app.rig.steps.steps_emitted()
+                assert await run_virtual_until(pilot, lambda: app.engine.state == State.FAULTED, 1.0)
+                fault = await on_screen(pilot, FaultScreen, 10)
+                assert fault is not None and fault.fault.reason == "estop"
+                assert app.rig.steps.steps_emitted() == n                   # nothing played after F1
+                app.rig.clock.free()
+                await pilot.press("enter")
+                assert await on_screen(pilot, CalibrationScreen, 10) is scr
+                assert scr.running is None and scr.panel(key).run is None
+                assert not scr.query_one(f"#run-{key}").disabled
         finally:
             close_sim_app(app)
 
