@@ -13,7 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from drivers.base import Clock, DriverError
-from drivers.pulses import PulseTrain, WaveStepOutput, _Sent, dir_level
+from drivers.pulses import PulseTrain, dir_level
+from drivers.wave_feeder import WaveStepOutput, SentWave
 
 TX_WAVE = 1  # lgpio.TX_WAVE
 
@@ -84,7 +85,7 @@ class LgpioStepOutput(WaveStepOutput):
             raise DriverError(f"lgpio step output: tx_wave failed ({r})")
         return None
 
-    def _hw_finished(self, sent: list[_Sent]) -> int:
+    def _hw_finished(self, sent: list[SentWave]) -> int:
         if not self.lg.tx_busy(self.handle, self.step_pin, TX_WAVE):
             return len(sent)
         waiting = self._capacity - int(self.lg.tx_room(self.handle, self.step_pin, TX_WAVE))

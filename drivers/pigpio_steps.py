@@ -12,7 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 from drivers.base import Clock, DriverError
-from drivers.pulses import PulseTrain, WaveStepOutput, _Sent, dir_level
+from drivers.pulses import PulseTrain, dir_level
+from drivers.wave_feeder import WaveStepOutput, SentWave
 
 WAVE_MODE_ONE_SHOT_SYNC = 2   # pigpio.WAVE_MODE_ONE_SHOT_SYNC
 NO_TX_WAVE = 9999             # pigpio: wave_tx_at() when nothing is transmitting
@@ -110,7 +111,7 @@ class PigpioStepOutput(WaveStepOutput):
             self.pi.wave_send_using_mode(wid, WAVE_MODE_ONE_SHOT_SYNC)
         return wid
 
-    def _hw_finished(self, sent: list[_Sent]) -> int:
+    def _hw_finished(self, sent: list[SentWave]) -> int:
         if not self.pi.wave_tx_busy():
             return len(sent)
         at = self.pi.wave_tx_at()
