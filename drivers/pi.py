@@ -17,16 +17,18 @@ LGPIO_CHIPS = (0, 4)  # Pi 5: the RP1 header GPIOs are gpiochip0 on new kernels,
 
 def open_steps(cfg: RigConfig, clock: Clock) -> StepOutput:
     st, mech = cfg.stepper, cfg.mechanics
-    common = dict(step_pin=st.step_pin, dir_pin=st.dir_pin, pulse_width_s=st.pulse_width_s,
-                  dir_setup_s=mech.dir_setup_s, lookahead_s=st.lookahead_s, invert_dir=st.invert_dir)
     if st.backend == "lgpio":
         from drivers.lgpio_steps import LgpioStepOutput, import_lgpio
 
         lg = import_lgpio()
-        return LgpioStepOutput(clock, lg, chip=find_lgpio_chip(lg), **common)
+        return LgpioStepOutput(clock, lg, chip=find_lgpio_chip(lg), step_pin=st.step_pin, dir_pin=st.dir_pin,
+                               pulse_width_s=st.pulse_width_s, dir_setup_s=mech.dir_setup_s,
+                               lookahead_s=st.lookahead_s, invert_dir=st.invert_dir)
     from drivers.pigpio_steps import PigpioStepOutput
 
-    return PigpioStepOutput(clock, None, enable_pin=st.enable_pin, **common)
+    return PigpioStepOutput(clock, None, enable_pin=st.enable_pin, step_pin=st.step_pin, dir_pin=st.dir_pin,
+                            pulse_width_s=st.pulse_width_s, dir_setup_s=mech.dir_setup_s,
+                            lookahead_s=st.lookahead_s, invert_dir=st.invert_dir)
 
 
 def find_lgpio_chip(lg: Any) -> int:
@@ -109,7 +111,8 @@ def build_pi_rig(cfg: RigConfig, *, clock: Clock | None = None,
     if cfg.kind != "pi":
         raise DriverError(f"build_pi_rig: rig {cfg.name!r} is kind = {cfg.kind!r}, not \"pi\"")
     clock = clock or MonotonicClock()
-    use = {"steps": open_steps, "inputs": open_inputs, "accel": open_accelerometer, "camera": open_camera}
+    use: dict[str, Callable[[RigConfig, Clock], Any]] = {
+        "steps": open_steps, "inputs": open_inputs, "accel": open_accelerometer, "camera": open_camera}
     use.update(openers or {})
     opened: dict[str, Any] = {}
     errors: list[str] = []

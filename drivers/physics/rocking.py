@@ -203,15 +203,15 @@ class _State:
 
 def _integrate(tg: np.ndarray, r: np.ndarray, st: _State, geo: BlockGeometry, impacts: list,
                record: bool) -> tuple[np.ndarray, np.ndarray, int]:
-    """Advance st over the grid tg with a_g/g = r (piecewise linear). Returns the traces (zeros
+    """Advance st over the grid tg with a_g/g = r (piecewise linear). Returns the traces (empty
     when not recording) and the index reached (len-1 unless it toppled)."""
     alpha, p, ee = geo.alpha, geo.p, geo.restitution
     p2 = p * p
     sa, ca = math.sin(alpha), math.cos(alpha)
     n = len(tg)
     over = np.abs(r) > sa / ca  # where a block at rest would uplift
-    th_out = np.zeros(n) if record else None
-    om_out = np.zeros(n) if record else None
+    th_out = np.zeros(n if record else 0)
+    om_out = np.zeros(n if record else 0)
     w_rest = _REST_FRACTION * p * alpha
     tg_list = tg.tolist()
     r_list = r.tolist()

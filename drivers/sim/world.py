@@ -264,6 +264,11 @@ class SimWorld:
 
     def _build_schedule(self, sim: SimConfig) -> list[tuple[float, Callable[[], None]]]:
         f, F = sim.faults, self.faults
+
+        def lose_camera() -> None:
+            if F.camera is not None:
+                F.camera.lost = True
+
         items: list[tuple[float | None, Callable[[], None]]] = [
             (f.estop_at_s, lambda: setattr(F, "estop", True)),
             (f.estop_release_at_s, lambda: setattr(F, "estop", False)),
@@ -272,7 +277,7 @@ class SimWorld:
             (f.right_limit_at_s, lambda: F.forced_limits.add("right_limit")),
             (f.accel_unplug_at_s, lambda: setattr(F, "accel_unplugged", True)),
             (f.accel_garbage_at_s, lambda: setattr(F, "accel_garbage", True)),
-            (f.camera_lost_at_s, lambda: F.camera is not None and setattr(F.camera, "lost", True)),
+            (f.camera_lost_at_s, lose_camera),
         ]
         return sorted(((t, fn) for t, fn in items if t is not None), key=lambda it: it[0])
 

@@ -159,7 +159,7 @@ class PlaybackScreen(ConsoleScreen):
     def settings(self) -> tuple[float | None, bool, float | None, list[str]]:
         fit = self.query_one("#rec-fit", Checkbox).value
         errs = []
-        scale = 1.0
+        scale: float | None = 1.0
         if not fit:
             scale, e = parse_number(self.query_one("#rec-scale", Input).value, "scale", "x", hi=100.0)
             if e:
@@ -228,7 +228,7 @@ class PlaybackScreen(ConsoleScreen):
 
     def request(self) -> api.MotionRequest | None:
         scale, fit, lam, errs = self.settings()
-        if errs or self.record_path is None:
+        if errs or self.record_path is None or scale is None or lam is None:  # no error: both parsed
             return None
         return api.MotionRequest("record", record_path=str(self.record_path),
                                  scale=1.0 if fit else scale, fit=fit, time_scale=lam)
