@@ -90,7 +90,7 @@ def _session(realtime: bool, motion, data_dir: Path, use_camera: bool = False) -
         stop.set()
         eng.shutdown()
         rig.close()
-    if not done or done[-1].row["outcome"] != "completed":
+    if not done or done[-1].row["outcome"] != "completed" or done[-1].report is None:
         raise RuntimeError(f"benchmark trial did not complete: {done[-1].row if done else 'no row'}")
     return {"row": done[-1].row, "stream": done[-1].report["stream"], "wall": wall, "virtual": virt,
             "polls": polls, "idle": idle, "lookahead": rig.config.stepper.lookahead_s}

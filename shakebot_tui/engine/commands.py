@@ -5,10 +5,15 @@ SetResponse, Shutdown. Values only; construction raises ValueError for values th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 from shakebot_tui.motion.request import finite_number as _finite
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
+
+if TYPE_CHECKING:  # the console imports the commands at start-up; calibration loads with the first Engine
+    from drivers.rigconfig import Mechanics
+    from shakebot_tui.calibration.procedures import CalibrationSettings
+    from shakebot_tui.calibration.record import CalibrationRecord
 
 RESPONSES = ("toppled", "balanced", "unknown")
 MAX_MOVE_M = 5.0  # absurdity bound of a jog / move target, m (the envelope refuses much less)
@@ -65,7 +70,7 @@ class EnvelopeCaps:
             if v is not None:
                 object.__setattr__(self, name, _finite(name, v, 0.0, hi, lo_open=True, unit=unit))
 
-    def apply(self, mech: Any) -> Any:
+    def apply(self, mech: Mechanics) -> Mechanics:
         """The rig's drivers.rigconfig.Mechanics with these caps (never looser than the rig)."""
         import dataclasses
 
@@ -149,8 +154,8 @@ class Calibrate:
     settings: calibration.procedures.CalibrationSettings (default ones)."""
 
     what: str
-    settings: Any = None
-    base: Any = None
+    settings: CalibrationSettings | None = None
+    base: CalibrationRecord | None = None
 
     def __post_init__(self) -> None:
         from shakebot_tui.calibration.procedures import WHAT

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from shakebot_tui.engine.commands import Command
 from shakebot_tui.engine.faults import Fault
 from shakebot_tui.engine.states import State
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
+
+if TYPE_CHECKING:  # the console imports the events at start-up; calibration loads with the first Engine
+    from shakebot_tui.calibration.homing import HomingResult
+    from shakebot_tui.calibration.procedures import CalibrationRun
 
 
 @dataclass(frozen=True)
@@ -38,8 +43,8 @@ class TrialCompleted:
       "stream": {"chunks", "late_chunks", "min_queued_s", "steps_queued", "underruns", "t_stop",
                  "t_start"} of the motion's step streaming."""
 
-    row: dict
-    report: Any = None
+    row: dict[str, Any]                  # heterogeneous columns: numbers, text, None
+    report: dict[str, Any] | None = None  # heterogeneous sections (see above)
 
 
 @dataclass(frozen=True)
@@ -51,14 +56,14 @@ class Faulted:
 class HomingDone:
     ok: bool
     message: str = ""
-    result: Any = None
+    result: HomingResult | None = None
 
 
 @dataclass(frozen=True)
 class Refused:
     """A command was not carried out; reason says why (and nothing moved)."""
 
-    command: Any
+    command: Command
     reason: str
 
 
@@ -82,7 +87,7 @@ class CalibrationDone:
 
     what: str
     ok: bool
-    run: Any = None
+    run: CalibrationRun | None = None
     error: str = ""
 
 

@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 from shakebot_tui.engine.commands import COMMAND_TYPES, Command
 from shakebot_tui.engine.events import Event
 from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.states import State
+
+if TYPE_CHECKING:  # the worker's stack (numpy, calibration, storage) loads with the first Engine
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
+    from shakebot_tui.engine.sensors import ChunkInfo
+    from shakebot_tui.storage.session import Session
 
 
 class Engine:
@@ -27,9 +34,10 @@ class Engine:
     `homed_at_rest` (homed, shut down at rest, no fault), so the step count is still x.
     """
 
-    def __init__(self, rig: Any, *, data_dir: str | Path, session_name: str | None = None,
-                 calibration: Any = None, clock: Any = None, policy: InterlockPolicy | None = None,
-                 session_dir: str | Path | None = None, profile: Mapping[str, Any] | None = None,
+    def __init__(self, rig: Rig, *, data_dir: str | Path, session_name: str | None = None,
+                 calibration: CalibrationRecord | None = None, clock: Clock | None = None,
+                 policy: InterlockPolicy | None = None, session_dir: str | Path | None = None,
+                 profile: Mapping[str, Any] | None = None,  # Any: session.toml [profile] values
                  use_camera: bool | None = None, homed: bool = False) -> None:
         # imported here, not at the top: the console imports engine.api at start-up for the value
         # types, and the worker's numpy / perception stack should load with the first Engine
@@ -69,7 +77,7 @@ class Engine:
         engine ends FAULTED until Acknowledge(). Used by engine.signals; estop() is trip("estop")."""
         return self._worker.trip(reason, detail)
 
-    def add_chunk_hook(self, hook: Any) -> None:
+    def add_chunk_hook(self, hook: Callable[[ChunkInfo], None]) -> None:
         """Call hook(ChunkInfo) in the worker thread between streamed chunks (tests, benchmarks).
         An exception raised by a hook is a worker exception (fault)."""
         self._worker.chunk_hooks.append(hook)
@@ -84,7 +92,7 @@ class Engine:
         return self._worker.state
 
     @property
-    def session(self) -> Any:
+    def session(self) -> Session:
         """The storage.session.Session being written (folder, trial rows)."""
         return self._worker.session
 

@@ -9,9 +9,13 @@ stop Event; the worker notices between chunks and records/reports it. Nothing cl
 from __future__ import annotations
 
 import threading
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Callable
 
 from shakebot_tui.engine.faults import Fault
+
+if TYPE_CHECKING:
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
 
 _INPUT_REASONS = {
     "estop": "estop",
@@ -22,7 +26,7 @@ _INPUT_REASONS = {
 
 
 class Interlocks:
-    def __init__(self, rig: Any, clock: Any, on_trip: Callable[[Fault], None] | None = None) -> None:
+    def __init__(self, rig: Rig, clock: Clock, on_trip: Callable[[Fault], None] | None = None) -> None:
         self.rig = rig
         self.clock = clock
         self.event = threading.Event()          # set while a fault is pending or active
@@ -45,11 +49,10 @@ class Interlocks:
             t = 0.0
         f = Fault(reason=reason, detail=detail, t=t, requires_ack=requires_ack)
         with self._lock:
-            first = self._fault is None
-            if first:
-                self._fault = f
+            if self._fault is None:
+                self._fault, first = f, True
             else:
-                f = self._fault
+                f, first = self._fault, False
         self.event.set()
         try:
             self.rig.steps.stop()

@@ -4,12 +4,17 @@ and a sensor sample after it; a stall (steps already due) becomes a step_stall f
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Callable
 
 from drivers.streamer import StepStreamer, StreamStall, StreamStats, StreamTick
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.sensors import Command, Recorder, Sensors
 from shakebot_tui.motion.plan import merge_window_s
+from shakebot_tui.motion.stepgen import StepSchedule
+from shakebot_tui.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from drivers.rigtypes import Rig
 
 MOVE_SPEED_MPS = 0.1       # positioning moves (jog, move-to, to/from a trial's start)
 MOVE_ACCEL_MPS2 = 1.0
@@ -27,7 +32,7 @@ class Interrupted(Exception):
 class Mover:
     """Streams motions for one worker. check() raises Interrupted; sensors sample between chunks."""
 
-    def __init__(self, rig: Any, streamer: StepStreamer, sensors: Sensors, interlocks: Interlocks,
+    def __init__(self, rig: Rig, streamer: StepStreamer, sensors: Sensors, interlocks: Interlocks,
                  check: Callable[[], None], *, step_m: float, chunk_s: float) -> None:
         self.rig, self.streamer, self.sensors, self.interlocks = rig, streamer, sensors, interlocks
         self.check = check
@@ -45,8 +50,8 @@ class Mover:
         live = self.rig.steps.underruns() - self._u0 if self._u0 is not None else 0
         return self._motion_underruns + live
 
-    def stream(self, schedule: Any, traj: Any, *, x0: float | None, phase: str, rec: Recorder | None = None,
-               gamma: float = 1.0) -> StreamStats:
+    def stream(self, schedule: StepSchedule, traj: Trajectory, *, x0: float | None, phase: str,
+               rec: Recorder | None = None, gamma: float = 1.0) -> StreamStats:
         """Stream `schedule` (times relative to the trajectory start): interlocks checked before
         every refill, sensors sampled after it. A stall is a fault: nothing late plays."""
         motion = phase == "motion"

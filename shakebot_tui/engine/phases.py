@@ -3,32 +3,41 @@ with the interlocks armed, so the header, the e-stop and the fault dialog work a
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+import threading
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 from drivers.streamer import StreamStall
 from shakebot_tui.engine.commands import Calibrate
-from shakebot_tui.engine.events import CalibrationDone, CalibrationProgress, HomingDone
+from shakebot_tui.engine.events import CalibrationDone, CalibrationProgress, Event, HomingDone
+from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.states import State
+from shakebot_tui.engine.telemetry import Telemetry
+
+if TYPE_CHECKING:
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
 
 
 class Host(Protocol):
     """What a procedure uses of its worker."""
 
-    rig: Any
-    clock: Any
-    telemetry: Any
-    interlocks: Any
-    data_dir: Any
-    calibration_record: Any
+    rig: Rig
+    clock: Clock
+    telemetry: Telemetry
+    interlocks: Interlocks
+    data_dir: Path
+    calibration_record: CalibrationRecord
     step_m: float
     homed: bool
-    halt: Any          # threading.Event: any reason to stop the current motion
-    abort: Any         # threading.Event: the operator's Abort
-    shutting_down: Any  # threading.Event
+    halt: threading.Event           # any reason to stop the current motion
+    abort: threading.Event          # the operator's Abort
+    shutting_down: threading.Event
 
     def position_m(self) -> float | None: ...
     def set_state(self, new: State) -> None: ...
-    def emit(self, ev: Any) -> None: ...
+    def emit(self, ev: Event) -> None: ...
     def enter_fault(self, *, moving: bool) -> None: ...
 
 

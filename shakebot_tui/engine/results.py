@@ -6,7 +6,7 @@ from __future__ import annotations
 import traceback
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,11 +14,18 @@ from drivers.streamer import StreamStats
 from shakebot_tui.engine.sensors import Recorder
 from shakebot_tui.engine.trial import TrialPlan, achieved_peaks
 
+if TYPE_CHECKING:
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
+    from shakebot_tui.motion.stepgen import StepSchedule
+    from shakebot_tui.perception.report import AchievedReport
+
 TIMESERIES_DT = 0.005      # trial-NNNN.csv grid, s
 PEAK_KEYS = ("pga_g", "pgv_mps", "pgd_m")
 
 
-def perception_report(plan: TrialPlan, rec: Recorder, t0: float, *, gamma: float, settle_s: float) -> Any:
+def perception_report(plan: TrialPlan, rec: Recorder, t0: float, *, gamma: float,
+                      settle_s: float) -> AchievedReport:
     """perception.report.achieved_report on the trial's tags + accelerometer (commanded = gamma x
     desired). Raises ValueError / LinAlgError when the data cannot support a report."""
     from shakebot_tui.perception.report import achieved_report
@@ -30,8 +37,8 @@ def perception_report(plan: TrialPlan, rec: Recorder, t0: float, *, gamma: float
                            accel=(np.asarray(rec.acc_t), acc), t0=t0, kind=d.kind, settle_s=settle_s)
 
 
-def achieved_into_row(row: dict, rec: Recorder, plan: TrialPlan, t0: float | None, *, complete: bool,
-                      gamma: float, settle_s: float) -> tuple[Any, str | None]:
+def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: float | None, *, complete: bool,
+                      gamma: float, settle_s: float) -> tuple[AchievedReport | None, str | None]:
     """Achieved peaks (and, for a complete trial with enough data, the perception report's) into
     `row`. Returns (report or None, why the report is missing or None)."""
     if t0 is None:
@@ -49,8 +56,9 @@ def achieved_into_row(row: dict, rec: Recorder, plan: TrialPlan, t0: float | Non
     return rep, None
 
 
-def trial_report(row: dict, perception: Any, stats: StreamStats | None, specimen_response: Any) -> dict:
-    """The TrialCompleted report (see api.TrialCompleted)."""
+def trial_report(row: dict[str, Any], perception: AchievedReport | None, stats: StreamStats | None,
+                 specimen_response: str | None) -> dict[str, Any]:
+    """The TrialCompleted report (see api.TrialCompleted; sections of several types)."""
     return {"desired": {k: row.get(f"desired_{k}") for k in PEAK_KEYS},
             "achieved": {k: row.get(f"achieved_{k}") for k in PEAK_KEYS},
             "specimen_response": specimen_response,
@@ -58,7 +66,8 @@ def trial_report(row: dict, perception: Any, stats: StreamStats | None, specimen
             "stream": asdict(stats) if stats else None}
 
 
-def timeseries(rec: Recorder, plan: TrialPlan, sched: Any, t0: float | None, stats: StreamStats | None, *,
+def timeseries(rec: Recorder, plan: TrialPlan, sched: StepSchedule | None, t0: float | None,
+               stats: StreamStats | None, *,
                gamma: float, t_end: float) -> dict[str, np.ndarray]:
     """The trial's columns on a TIMESERIES_DT grid from the recording's start to t_end (clock s):
     t relative to the motion's t = 0, desired, commanded (gamma x desired), stepped (the schedule
@@ -87,7 +96,7 @@ def interp_or_nan(grid: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
         return np.full(grid.size, np.nan)
     order = np.argsort(t, kind="stable")
     t, y = t[order], y[order]
-    out = np.interp(grid, t, y)
+    out: np.ndarray = np.interp(grid, t, y)
     out[(grid < t[0]) | (grid > t[-1])] = np.nan
     return out
 
@@ -99,14 +108,14 @@ def exc_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}{where}"
 
 
-def rig_section(rig: Any) -> dict:
-    """session.toml [rig]."""
+def rig_section(rig: Rig) -> dict[str, Any]:
+    """session.toml [rig] (TOML values of several types)."""
     cfg = rig.config
     return {"name": cfg.name, "kind": cfg.kind, "source": cfg.source, "mechanics": asdict(cfg.mechanics),
             "lookahead_s": cfg.stepper.lookahead_s}
 
 
-def calibration_section(cal: Any) -> dict:
+def calibration_section(cal: CalibrationRecord) -> dict[str, Any]:
     """session.toml [calibration]: the whole record, or the nominal values it stands for."""
     if not cal.nominal:
         return cal.to_toml_dict()

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
 
@@ -14,6 +14,13 @@ from drivers.base import SensorHealth
 from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
+from shakebot_tui.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
+    from shakebot_tui.perception.reader import PerceptionReader
 
 
 @dataclass(frozen=True)
@@ -33,12 +40,12 @@ class Recorder:
     """Sensor data of one trial (absolute clock times, s; accelerations m/s^2; positions m)."""
 
     t_begin: float
-    acc_t: list = field(default_factory=list)
-    acc_x: list = field(default_factory=list)
-    acc_y: list = field(default_factory=list)
-    acc_z: list = field(default_factory=list)
-    cam_t: list = field(default_factory=list)
-    cam_x: list = field(default_factory=list)
+    acc_t: list[float] = field(default_factory=list)
+    acc_x: list[float] = field(default_factory=list)
+    acc_y: list[float] = field(default_factory=list)
+    acc_z: list[float] = field(default_factory=list)
+    cam_t: list[float] = field(default_factory=list)
+    cam_x: list[float] = field(default_factory=list)
     cam_bad_since: float | None = None
     bias: np.ndarray | None = None       # accelerometer mean over the still baseline (gravity + bias)
 
@@ -54,14 +61,20 @@ class Recorder:
             self.bias = np.array([np.mean(self.acc_x), np.mean(self.acc_y), np.mean(self.acc_z)])
 
 
+class Monitored(Protocol):
+    """A device that reports its health (drivers.base.Camera, Accelerometer)."""
+
+    def health(self) -> SensorHealth: ...
+
+
 class HealthMonitor:
     """Polls a device's health() on its own thread and keeps the latest answer, so the worker never
     waits on a driver lock (the sim camera renders a batch of frames under its lock)."""
 
-    def __init__(self, device: Any, period_s: float = 0.02) -> None:
+    def __init__(self, device: Monitored, period_s: float = 0.02) -> None:
         self.device = device
         self.period_s = period_s
-        self._latest: Any = None
+        self._latest: SensorHealth | None = None   # set by start()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="shakebot-health", daemon=True)
 
@@ -76,7 +89,8 @@ class HealthMonitor:
             except Exception as exc:  # noqa: BLE001 - a failing health() is an unhealthy device
                 self._latest = SensorHealth(ok=False, message=f"health() failed: {exc}")
 
-    def latest(self) -> Any:
+    def latest(self) -> SensorHealth | None:
+        """The last answer; None only before start()."""
         return self._latest
 
     def stop(self) -> None:
@@ -101,7 +115,7 @@ class Owner(Protocol):
 class Command:
     """The motion being streamed, to compare sensors with: bed x = x0 + gamma * traj(t - t0)."""
 
-    traj: Any
+    traj: Trajectory
     t0: float
     x0: float
     gamma: float = 1.0
@@ -116,15 +130,15 @@ class Command:
 class Sensors:
     """Accelerometer + camera sampling, perception and the sensor interlocks for one engine."""
 
-    def __init__(self, rig: Any, clock: Any, policy: InterlockPolicy, telemetry: Telemetry,
+    def __init__(self, rig: Rig, clock: Clock, policy: InterlockPolicy, telemetry: Telemetry,
                  interlocks: Interlocks, owner: Owner, *, use_camera: bool) -> None:
         self.rig, self.clock, self.policy = rig, clock, policy
         self.telemetry, self.interlocks, self.owner = telemetry, interlocks, owner
         self.use_camera = use_camera
-        self.reader: Any = None
+        self.reader: PerceptionReader | None = None   # on rig.camera, built by start_perception()
         self.expect: Callable[[np.ndarray], np.ndarray] | None = None   # commanded x at frame times
         self._monitor: HealthMonitor | None = None
-        self._accel_health: Any = None
+        self._accel_health: SensorHealth | None = None
         self._n = 0
 
     def start(self) -> None:
@@ -138,10 +152,15 @@ class Sensors:
             self._monitor.stop()
 
     # ---------------------------------------------------------------- health
-    def camera_health(self) -> Any:
-        """The camera's health: the monitor's latest in real time (never blocks), else asked now."""
+    def camera_health(self) -> SensorHealth:
+        """The camera's health: the monitor's latest in real time (never blocks), else asked now.
+        Only for a rig with a camera."""
         if self._monitor is not None:
-            return self._monitor.latest()
+            latest = self._monitor.latest()
+            if latest is not None:   # always, once started
+                return latest
+        if self.rig.camera is None:
+            raise RuntimeError("camera_health(): the rig has no camera")
         return self.rig.camera.health()
 
     def camera_fps(self) -> float:
@@ -153,7 +172,7 @@ class Sensors:
             return 0.0
 
     # ---------------------------------------------------------------- perception
-    def start_perception(self, x_ref_m: float, calibration: Any) -> None:
+    def start_perception(self, x_ref_m: float, calibration: CalibrationRecord) -> None:
         """Build (once) the perception reader and take a fresh reference with the bed still at
         x_ref_m. Real-time clock: the reader runs on its own thread; virtual clock: the worker feeds
         it synchronously every chunk (deterministic, no frame lost to a racing thread)."""
@@ -165,11 +184,12 @@ class Sensors:
             fit = getattr(calibration, "intrinsics", None)
             intr = fit.to_camera_intrinsics() if fit is not None else None
             self.reader = PerceptionReader.for_rig(self.rig, sigma=float(calibration.sigma), intrinsics=intr)
-        self.rig.camera.read()  # frames of the move are not part of this trial
-        self.reader.rereference(x_ref_m)
-        self.reader.drain()
+        r = self.reader
+        r.camera.read()  # rig.camera: frames of the move are not part of this trial
+        r.rereference(x_ref_m)
+        r.drain()
         if self.clock.realtime:
-            self.reader.start()
+            r.start()
 
     def await_perception(self, rec: Recorder, until_t: float, check: Callable[[], None],
                          max_wait_s: float = 1.5) -> None:
@@ -193,7 +213,7 @@ class Sensors:
         if r is None:
             return None
         if not r.running:
-            r.process(self.rig.camera.read())
+            r.process(r.camera.read())   # r.camera is rig.camera
         ds = r.drain()
         if not ds:
             return None
@@ -264,9 +284,12 @@ class Sensors:
             pos = self.owner.position_m()
             cmd, vel = np.full(tt.size, np.nan if pos is None else pos), np.zeros(tt.size)
         accel = ax - bias if ts.size else np.full(tt.size, np.nan)
-        have_cam = meas is not None and meas[0].size > 0
-        measured = (np.interp(tt, meas[0], meas[1], left=np.nan, right=meas[1][-1]) if have_cam
-                    else np.full(tt.size, np.nan))
+        measured_m: float | None = None   # the latest camera x
+        if meas is not None and meas[0].size > 0:
+            measured = np.interp(tt, meas[0], meas[1], left=np.nan, right=meas[1][-1])
+            measured_m = float(meas[1][-1])
+        else:
+            measured = np.full(tt.size, np.nan)
         self.telemetry.push(t=tt, commanded=cmd, measured=measured, velocity=vel, acceleration=accel)
         self._n += 1
         if self.rig.accel is not None and (self._accel_health is None or self._n % 10 == 0):
@@ -276,7 +299,7 @@ class Sensors:
         self.telemetry.update(
             t=now, position_m=o.position_m(), commanded_m=float(cmd[-1]) if np.isfinite(cmd[-1]) else None,
             velocity_mps=float(vel[-1]), acceleration_mps2=float(accel[-1]) if np.isfinite(accel[-1]) else 0.0,
-            measured_m=float(meas[1][-1]) if have_cam else None, camera_fps=self.camera_fps(),
+            measured_m=measured_m, camera_fps=self.camera_fps(),
             accel_rate_hz=float(health.rate_hz) if health is not None else 0.0,
             trial_progress=float(min(max(progress, 0.0), 1.0)), queued_s=float(queued_s),
             min_queued_s=min_queued, underruns=o.underruns(), homed=o.homed,

@@ -9,18 +9,25 @@ conventional status. `install` returns a function that restores the previous han
 from __future__ import annotations
 
 import signal
-from typing import Any, Callable, Iterable
+from types import FrameType
+from typing import TYPE_CHECKING, Any, Callable, Iterable
+
+if TYPE_CHECKING:
+    from shakebot_tui.engine.facade import Engine
+
+#: What signal.signal() returns: a handler, SIG_DFL / SIG_IGN (ints), or None (not set from Python).
+_Handler = Callable[[int, FrameType | None], Any] | int | None
 
 DEFAULT_SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None))
                         if s is not None)
 
 
-def install(engine: Any, signals: Iterable[int] = DEFAULT_SIGNALS, *, exit: bool = True,
+def install(engine: Engine, signals: Iterable[int] = DEFAULT_SIGNALS, *, exit: bool = True,
             timeout_s: float = 5.0, on_signal: Callable[[int], None] | None = None) -> Callable[[], None]:
     """Install the stop-then-exit handler for `signals`; returns a restore() function."""
-    previous: dict[int, Any] = {}
+    previous: dict[int, _Handler] = {}
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         engine.trip("signal", f"{name} received: motion stopped before exit")
         if on_signal is not None:

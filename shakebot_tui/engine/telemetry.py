@@ -79,7 +79,7 @@ class Telemetry:
             return self._ring.arrays()
 
     # ---- worker side ----------------------------------------------------------------------------
-    def update(self, **values: Any) -> None:
+    def update(self, **values: Any) -> None:  # Any: TelemetrySnapshot fields of many types
         bad = set(values) - _SNAP_FIELDS
         if bad:
             raise KeyError(f"unknown telemetry fields: {sorted(bad)}")

@@ -6,13 +6,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drivers.rigconfig import G, RigConfig
 from shakebot_tui.motion.plan import Plan, PlanError, plan_motion
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
+from shakebot_tui.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from shakebot_tui.calibration.record import CalibrationRecord
 
 
 class PreflightError(PlanError):
@@ -26,11 +30,11 @@ class TrialPlan:
 
     request: MotionRequest
     specimen: SpecimenInfo
-    desired: Any                 # the desired Trajectory (relative displacement from 0)
-    commanded: Any               # desired scaled by gamma (what the steps realise), for the envelope
+    desired: Trajectory          # the desired motion (relative displacement from 0)
+    commanded: Trajectory        # desired scaled by gamma (what the steps realise), for the envelope
     start_m: float               # bed x the motion starts from
     scale: float                 # amplitude scale actually used (fit resolved)
-    info: dict = field(default_factory=dict)  # amplitude_m, frequency_hz, ... for the row
+    info: dict[str, Any] = field(default_factory=dict)  # amplitude_m, frequency_hz, record, ... for the row
     plan: Plan | None = None     # the planner's full answer (verdict, max scale)
 
 
@@ -47,10 +51,14 @@ def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *
 
 
 def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: SpecimenInfo,
-             calibration: Any, started_at: datetime | None = None) -> dict[str, Any]:
-    """The trial row before the outcome is known (storage.session.TRIAL_COLUMNS names)."""
-    plan = plan_or_req if isinstance(plan_or_req, TrialPlan) else None
-    req = plan.request if plan else plan_or_req
+             calibration: CalibrationRecord | None, started_at: datetime | None = None) -> dict[str, Any]:
+    """The trial row before the outcome is known (storage.session.TRIAL_COLUMNS names; values of
+    several types, hence Any)."""
+    plan: TrialPlan | None
+    if isinstance(plan_or_req, TrialPlan):
+        plan, req = plan_or_req, plan_or_req.request
+    else:
+        plan, req = None, plan_or_req
     info = plan.info if plan else {}
     row: dict[str, Any] = {
         "trial": trial,

@@ -6,31 +6,42 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
-from shakebot_tui.engine.commands import RunTrial
-from shakebot_tui.engine.events import Message, TrialCompleted, TrialStarted
+from drivers.base import Specimen
+from shakebot_tui.engine.commands import Command, RunTrial
+from shakebot_tui.engine.events import Event, Message, TrialCompleted, TrialStarted
+from shakebot_tui.engine.faults import InterlockPolicy
+from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.states import State
 from shakebot_tui.engine.mover import Interrupted, Mover
 from shakebot_tui.engine.results import achieved_into_row, exc_text, timeseries, trial_report
 from shakebot_tui.engine.sensors import Recorder, Sensors
+from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
+from shakebot_tui.motion.stepgen import StepSchedule
+
+if TYPE_CHECKING:
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
+    from shakebot_tui.storage.session import Session
 
 
 class Host(Protocol):
     """What a trial uses of its worker."""
 
-    rig: Any
-    clock: Any
-    policy: Any
-    session: Any
-    telemetry: Any
-    interlocks: Any
+    rig: Rig
+    clock: Clock
+    policy: InterlockPolicy
+    session: Session
+    telemetry: Telemetry
+    interlocks: Interlocks
     sensors: Sensors
     mover: Mover
-    calibration_record: Any
+    calibration_record: CalibrationRecord
     gamma: float
     step_m: float
     homed: bool
@@ -38,8 +49,8 @@ class Host(Protocol):
 
     def position_m(self) -> float | None: ...
     def set_state(self, new: State) -> None: ...
-    def emit(self, ev: Any) -> None: ...
-    def refuse(self, cmd: Any, reason: str) -> None: ...
+    def emit(self, ev: Event) -> None: ...
+    def refuse(self, cmd: Command, reason: str) -> None: ...
     def finish_interrupted(self, it: Interrupted, *, moving: bool) -> None: ...
 
 
@@ -48,9 +59,9 @@ class _Shake:
     """What the motion phase left behind."""
 
     rec: Recorder | None = None
-    sched: Any = None
+    sched: StepSchedule | None = None
     interrupted: Interrupted | None = None
-    specimen_response: Any = None
+    specimen_response: str | None = None   # "toppled" / "balanced" (a simulated specimen only)
 
 
 def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
@@ -115,7 +126,7 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
     out = _Shake()
     mover = w.mover
     try:
-        mover.move(plan.start_m - w.position_m(), phase="moving to start", x0=w.position_m())
+        mover.move(plan.start_m - _here(w), phase="moving to start", x0=w.position_m())
         _reset_specimen(w.rig.specimen, cmd)
         out.rec = rec = Recorder(t_begin=w.clock.now())
         w.sensors.expect = _constant(plan.start_m)
@@ -128,7 +139,7 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
         if w.rig.specimen is not None:
             out.specimen_response = w.rig.specimen.response()
-        mover.move(plan.start_m - w.position_m(), phase="returning", x0=w.position_m())
+        mover.move(plan.start_m - _here(w), phase="returning", x0=w.position_m())
     except Interrupted as it:
         out.interrupted = it
         w.rig.steps.stop()
@@ -138,16 +149,25 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
     return out
 
 
-def _record(w: Host, n: int, row: dict, plan: TrialPlan, shake: _Shake, steps0: int) -> tuple[dict, Any]:
+def _here(w: Host) -> float:
+    """The bed x (m) of the homed rig a trial runs on (preflight refuses an unhomed one)."""
+    x = w.position_m()
+    if x is None:
+        raise RuntimeError("the rig is no longer homed")
+    return x
+
+
+def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake,
+            steps0: int) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The row (written whatever fails after the table shook: a full disk, a bad sample) and the
-    report. Returns (stored row, report)."""
+    report. Returns (stored row, report); both hold values of several types."""
     stats = w.mover.motion_stats
     t0 = stats.t_start if stats is not None else None   # the motion's t = 0 on the rig clock
     it = shake.interrupted
     row.update(outcome="completed" if it is None else "aborted", reason=None if it is None else it.reason,
                steps_emitted=w.rig.steps.steps_emitted() - steps0,
                underruns=stats.underruns if stats else 0, min_queued_s=stats.min_queued_s if stats else None)
-    report = None
+    report: dict[str, Any] | None = None
     rec = shake.rec
     if rec is not None:
         perception = None
@@ -167,7 +187,7 @@ def _record(w: Host, n: int, row: dict, plan: TrialPlan, shake: _Shake, steps0: 
     return w.session.append_trial(row), report
 
 
-def _reset_specimen(specimen: Any, cmd: RunTrial) -> None:
+def _reset_specimen(specimen: Specimen | None, cmd: RunTrial) -> None:
     if specimen is None:
         return
     sp = cmd.specimen

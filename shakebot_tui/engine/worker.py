@@ -15,14 +15,15 @@ import queue
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from drivers.streamer import StepStreamer, StreamStats
 from shakebot_tui.engine import phases, trial_run
 from shakebot_tui.engine.commands import (
-    JOG_UNHOMED_MAX_M, Abort, Acknowledge, Calibrate, Home, Jog, MoveTo, RunTrial, SetResponse, Shutdown,
+    JOG_UNHOMED_MAX_M, Abort, Acknowledge, Calibrate, Command, Home, Jog, MoveTo, RunTrial, SetResponse,
+    Shutdown,
 )
-from shakebot_tui.engine.events import Faulted, Message, Refused, StateChanged
+from shakebot_tui.engine.events import Event, Faulted, Message, Refused, StateChanged
 from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.mover import Interrupted, Mover
@@ -31,12 +32,19 @@ from shakebot_tui.engine.sensors import ChunkInfo, Sensors
 from shakebot_tui.engine.states import ACCEPTS, MOVING, State, check_transition
 from shakebot_tui.engine.telemetry import Telemetry
 
+if TYPE_CHECKING:
+    from drivers.base import Clock
+    from drivers.rigtypes import Rig
+    from shakebot_tui.calibration.record import CalibrationRecord
+    from shakebot_tui.storage.session import Session
+
 
 class Worker:
     """See the module docstring; engine.api.Engine is its public face."""
 
-    def __init__(self, rig: Any, *, data_dir: Path, session_name: str | None, calibration: Any, clock: Any,
-                 policy: InterlockPolicy, session_dir: str | Path | None, profile: dict,
+    def __init__(self, rig: Rig, *, data_dir: Path, session_name: str | None,
+                 calibration: CalibrationRecord | None, clock: Clock, policy: InterlockPolicy,
+                 session_dir: str | Path | None, profile: dict[str, Any],  # Any: session.toml [profile]
                  use_camera: bool | None = None, homed: bool = False) -> None:
         from shakebot_tui.calibration.record import CalibrationRecord
 
@@ -52,8 +60,8 @@ class Worker:
         self.halt = threading.Event()          # any reason to stop the current motion
         self.abort = threading.Event()         # the operator's Abort
         self.shutting_down = threading.Event()
-        self._q: queue.Queue = queue.Queue()
-        self._events: collections.deque = collections.deque(maxlen=10_000)
+        self._q: queue.Queue[Command] = queue.Queue()
+        self._events: collections.deque[Event] = collections.deque(maxlen=10_000)
         self._ev_lock = threading.Lock()
         self._cond = threading.Condition()
         self._pending = 0
@@ -77,7 +85,7 @@ class Worker:
                               trial_number=self.session.next_trial - 1, state=self._state,
                               homed=self.homed, position_m=self.position_m())
 
-    def _open_session(self, name: str | None, folder: str | Path | None, profile: dict) -> Any:
+    def _open_session(self, name: str | None, folder: str | Path | None, profile: dict[str, Any]) -> Session:
         from shakebot_tui.storage.session import Session
 
         if folder is not None:
@@ -107,7 +115,7 @@ class Worker:
         self._thread = threading.Thread(target=self._run, name="shakebot-engine", daemon=True)
         self._thread.start()
 
-    def submit(self, cmd: Any) -> None:
+    def submit(self, cmd: Command) -> None:
         if isinstance(cmd, Abort):
             self.abort.set()
             self.halt.set()
@@ -143,7 +151,7 @@ class Worker:
                                   and self._state in (State.READY, State.IDLE))
             self.session.discard_if_empty()  # opening the console and leaving leaves no clutter
 
-    def poll_events(self) -> list:
+    def poll_events(self) -> list[Event]:
         with self._ev_lock:
             out = list(self._events)
             self._events.clear()
@@ -160,7 +168,7 @@ class Worker:
         return True
 
     # ================================================================ worker thread: bookkeeping
-    def emit(self, ev: Any) -> None:
+    def emit(self, ev: Event) -> None:
         with self._ev_lock:
             self._events.append(ev)
 
@@ -183,12 +191,14 @@ class Worker:
     def underruns(self) -> int:
         return self.mover.underruns()
 
-    def refuse(self, cmd: Any, reason: str) -> None:
+    def refuse(self, cmd: Command, reason: str) -> None:
         self.telemetry.update(message=f"refused: {reason}")
         self.emit(Refused(cmd, reason))
 
     def enter_fault(self, *, moving: bool) -> None:
         f = self.interlocks.fault
+        if f is None:  # every caller records one first; never FAULTED without the Fault that says why
+            f = self.interlocks.trip("worker_exception", "entered the fault state without a recorded fault")
         self.rig.steps.stop()
         if moving:
             self.homed = False  # an abrupt stop may have lost steps: home again after acknowledging
@@ -228,7 +238,7 @@ class Worker:
                 self._busy = False
                 self._cond.notify_all()
 
-    def _serve(self, cmd: Any) -> bool:
+    def _serve(self, cmd: Command) -> bool:
         """Carry out one command; False for Shutdown (the loop ends)."""
         with self._cond:
             self._busy = True
@@ -269,7 +279,7 @@ class Worker:
 
         return max(0.0, (datetime.now(cal.created_at.tzinfo) - cal.created_at).total_seconds())
 
-    def _dispatch(self, cmd: Any) -> None:
+    def _dispatch(self, cmd: Command) -> None:
         if isinstance(cmd, SetResponse):
             try:
                 self.session.set_response(cmd.trial, cmd.response)
@@ -356,7 +366,7 @@ class Worker:
         away = "left_limit" if cmd.delta_m > 0 else "right_limit"
         self._positioning(cmd.delta_m, ignore=frozenset({away}) if getattr(st, away) else frozenset())
 
-    def _move_to(self, cmd: Any, target: float) -> None:
+    def _move_to(self, cmd: Jog | MoveTo, target: float) -> None:
         lo, hi = self._travel_limits()
         here = self.position_m()
         if here is None or not lo <= target <= hi:
@@ -365,7 +375,7 @@ class Worker:
             return
         self._positioning(target - here)
 
-    def _positioning(self, distance: float, ignore: frozenset = frozenset()) -> None:
+    def _positioning(self, distance: float, ignore: frozenset[str] = frozenset()) -> None:
         self.set_state(State.POSITIONING)
         self._ignore_limits = ignore
         try:
