@@ -75,6 +75,25 @@ def strictly_increasing(times: np.ndarray) -> np.ndarray:
     return t
 
 
+@dataclass
+class _Run:
+    """One stream in progress: its absolute schedule and how far it has been handed over."""
+
+    times: np.ndarray          # absolute clock times, s
+    dirs: np.ndarray
+    stats: StreamStats
+    idx: int = 0               # steps handed to the output
+    handed: float | None = None  # clock time up to which steps were handed over, s
+
+    @property
+    def n(self) -> int:
+        return int(self.times.size)
+
+    def tick(self, now: float, t0: float) -> StreamTick:
+        queued = max(0.0, (self.handed if self.handed is not None else now) - now)
+        return StreamTick(now, t0, self.idx, self.n, queued, self.stats.min_queued_s)
+
+
 class StepStreamer:
     """Feeds a step output from a schedule with a bounded lookahead (see the module docstring).
 
@@ -125,58 +144,57 @@ class StepStreamer:
         landed while queuing, the chunk is discarded and check() raises); on_chunk(tick) after
         every refill (True: end now, the output is stopped). On any exception the output is stopped
         first. Raises StreamStall (output stopped) when a refill comes too late."""
-        steps, clock = self.steps, self.clock
-        la = self.lookahead_s
-        chunk = self.chunk_s if chunk_s is None else max(1e-4, min(float(chunk_s), la / 3.0))
+        clock = self.clock
+        chunk = self.chunk_s if chunk_s is None else max(1e-4, min(float(chunk_s), self.lookahead_s / 3.0))
         t0 = self.earliest_start() if t0 is None else float(t0)
-        times = np.asarray(times_s, dtype=float) + t0
-        dirs = np.asarray(dirs, dtype=np.int8)
-        n = int(times.size)
-        end_t = t0 + (float(duration_s) if duration_s is not None else (float(times_s[-1]) if n else 0.0))
-        st = StreamStats(t_start=t0)
-        self.last = st
-        u0 = steps.underruns()
-        idx = 0
-        handed: float | None = None
+        run = _Run(np.asarray(times_s, dtype=float) + t0, np.asarray(dirs, dtype=np.int8), StreamStats(t_start=t0))
+        end_t = t0 + (float(duration_s) if duration_s is not None else (float(times_s[-1]) if run.n else 0.0))
+        self.last = run.stats
+        u0 = self.steps.underruns()
         try:
             while True:
                 if check is not None:
                     check()
                 now = clock.now()
-                if idx < n:
-                    if handed is not None:
-                        margin = handed - now
-                        st.min_queued_s = margin if st.min_queued_s is None else min(st.min_queued_s, margin)
-                        if margin < 0:
-                            st.late_chunks += 1
-                    late = now - times[idx]
-                    if late > STALL_TOLERANCE_S:
-                        raise StreamStall(late, n - idx)
-                    j = int(np.searchsorted(times, now + la, side="right"))
-                    if j > idx:
-                        steps.queue(times[idx:j], dirs[idx:j])
-                        if tripped is not None and tripped():   # never play a chunk queued under a fault
-                            steps.stop()
-                            if check is not None:
-                                check()
-                        st.steps_queued += j - idx
-                        idx = j
-                    handed = now + la
-                st.chunks += 1
-                if on_chunk is not None:
-                    tick = StreamTick(now, t0, idx, n, max(0.0, (handed or now) - now), st.min_queued_s)
-                    if on_chunk(tick):
-                        steps.stop()
-                        st.ended_early = True
-                        st.t_stop = clock.now()
-                        break
-                if idx >= n and now >= end_t and steps.queued_until() <= clock.now():
+                self._refill(run, now, check, tripped)
+                if on_chunk is not None and on_chunk(run.tick(now, t0)):
+                    self.steps.stop()
+                    run.stats.ended_early = True
+                    run.stats.t_stop = clock.now()
+                    break
+                if run.idx >= run.n and now >= end_t and self.steps.queued_until() <= clock.now():
                     break
                 clock.sleep_until(now + chunk)   # one chunk after this refill began
         except BaseException:
-            steps.stop()
-            st.t_stop = clock.now()
+            self.steps.stop()
+            run.stats.t_stop = clock.now()
             raise
         finally:
-            st.underruns = steps.underruns() - u0
-        return st
+            run.stats.underruns = self.steps.underruns() - u0
+        return run.stats
+
+    def _refill(self, run: _Run, now: float, check: Callable[[], None] | None,
+                tripped: Callable[[], bool] | None) -> None:
+        """Queue the steps due up to now + lookahead (the stall rule first)."""
+        st = run.stats
+        st.chunks += 1
+        if run.idx >= run.n:
+            return
+        if run.handed is not None:
+            margin = run.handed - now
+            st.min_queued_s = margin if st.min_queued_s is None else min(st.min_queued_s, margin)
+            if margin < 0:
+                st.late_chunks += 1
+        late = now - float(run.times[run.idx])
+        if late > STALL_TOLERANCE_S:
+            raise StreamStall(late, run.n - run.idx)
+        j = int(np.searchsorted(run.times, now + self.lookahead_s, side="right"))
+        if j > run.idx:
+            self.steps.queue(run.times[run.idx:j], run.dirs[run.idx:j])
+            if tripped is not None and tripped():   # never play a chunk queued under a fault
+                self.steps.stop()
+                if check is not None:
+                    check()
+            st.steps_queued += j - run.idx
+            run.idx = j
+        run.handed = now + self.lookahead_s
