@@ -1,0 +1,140 @@
+"""drivers.streamer.StepStreamer against a recording step output on a manual clock: every step is
+handed over before its time and never more than the lookahead ahead, a stall stops the output
+without playing anything overdue, on_chunk can end a stream, and a chunk queued under a fault is
+discarded."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.base import StepOutput
+from drivers.clock import ManualClock
+from drivers.streamer import STALL_TOLERANCE_S, StepStreamer, StreamStall, strictly_increasing
+
+
+class _Recorder(StepOutput):
+    """Keeps every queue() call with the clock time it came at; a step 'plays' when its time has
+    passed and it was not stopped before."""
+
+    def __init__(self, clock: ManualClock) -> None:
+        self.clock = clock
+        self.calls: list[tuple[float, np.ndarray]] = []
+        self.pending = np.zeros(0)
+        self.played: list[float] = []
+        self.stops = 0
+
+    def _play(self) -> None:
+        due = self.pending <= self.clock.now()
+        self.played.extend(self.pending[due].tolist())
+        self.pending = self.pending[~due]
+
+    def queue(self, times_s, dirs):
+        self._play()
+        times_s = np.asarray(times_s, dtype=float)
+        assert times_s[0] >= self.clock.now() - STALL_TOLERANCE_S, "a step handed over after its time"
+        self.calls.append((self.clock.now(), times_s))
+        self.pending = np.concatenate([self.pending, times_s])
+
+    def queued_until(self):
+        self._play()
+        return float(self.pending[-1]) if self.pending.size else self.clock.now()
+
+    def position_steps(self):
+        return len(self.played)
+
+    def steps_emitted(self):
+        self._play()
+        return len(self.played)
+
+    def stop(self):
+        self._play()
+        self.pending = np.zeros(0)
+        self.stops += 1
+
+    def zero(self, position_steps=0):
+        pass
+
+
+def _setup(lookahead=0.3, chunk=0.05):
+    clock = ManualClock(10.0)
+    out = _Recorder(clock)
+    return clock, out, StepStreamer(out, clock, lookahead_s=lookahead, chunk_s=chunk)
+
+
+def test_every_step_plays_on_time_with_a_bounded_lookahead():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(2000, 1e-3))            # 2 s of 1 kHz steps
+    st = streamer.stream(times, np.ones(2000, dtype=np.int8))
+    assert len(out.played) == 2000 and st.steps_queued == 2000
+    np.testing.assert_allclose(out.played, st.t_start + times)
+    for when, batch in out.calls:
+        assert batch[-1] - when <= streamer.lookahead_s + 1e-12     # never more than the lookahead
+    assert st.min_queued_s >= streamer.lookahead_s - streamer.chunk_s - 1e-9
+    assert st.late_chunks == 0 and st.t_start >= 10.0 + streamer.lead_s - 1e-12
+
+
+def test_a_stall_stops_the_output_and_never_plays_overdue_steps():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(2000, 1e-3))
+    frozen = []
+
+    def freeze(tick):
+        if tick.elapsed_s > 0.5 and not frozen:      # the host freezes for 1 s
+            frozen.append(clock.now())
+            clock.sleep(1.0)
+    with pytest.raises(StreamStall, match="stalled"):
+        streamer.stream(times, np.ones(2000, dtype=np.int8), on_chunk=freeze)
+    t_freeze = frozen[0]
+    assert out.stops >= 1 and out.pending.size == 0
+    # what had been handed over before the freeze played; nothing was handed over after it
+    assert all(when <= t_freeze for when, _ in out.calls)
+    assert max(out.played) <= t_freeze + streamer.lookahead_s + 1e-9
+    assert len(out.played) < 2000
+
+
+def test_a_refill_barely_late_is_not_a_stall():
+    clock, out, streamer = _setup(lookahead=0.06, chunk=0.02)
+    times = np.cumsum(np.full(300, 1e-3))
+    late = []
+
+    def slow(tick):   # come back later than the queued horizon, but within the stall tolerance
+        if tick.elapsed_s > 0.05 and not late:
+            late.append(True)
+            clock.sleep(streamer.lookahead_s + 0.5 * STALL_TOLERANCE_S)
+    st = streamer.stream(times, np.ones(300, dtype=np.int8), on_chunk=slow)
+    assert len(out.played) == 300 and st.late_chunks >= 1
+    lateness = max(when - batch[0] for when, batch in out.calls)
+    assert 0 < lateness <= STALL_TOLERANCE_S                        # late, but within the tolerance
+
+
+def test_on_chunk_can_end_a_stream_early_and_the_output_stops():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(2000, 1e-3))
+    st = streamer.stream(times, np.ones(2000, dtype=np.int8), on_chunk=lambda tick: tick.elapsed_s > 0.2)
+    assert st.ended_early and out.pending.size == 0 and 150 < len(out.played) < 400
+
+
+def test_a_chunk_queued_under_a_fault_is_discarded_before_it_plays():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(2000, 1e-3))
+    fault = {"on": False}
+
+    def check():
+        if fault["on"]:
+            raise RuntimeError("fault")
+
+    def tripped():   # the fault lands while the second chunk is being queued
+        if len(out.calls) == 2:
+            fault["on"] = True
+        return fault["on"]
+    with pytest.raises(RuntimeError, match="fault"):
+        streamer.stream(times, np.ones(2000, dtype=np.int8), check=check, tripped=tripped)
+    second = out.calls[1][1]
+    assert not set(second.tolist()) & set(out.played)               # none of that chunk played
+    assert out.pending.size == 0
+
+
+def test_strictly_increasing_separates_equal_times():
+    t = strictly_increasing(np.array([0.1, 0.2, 0.2, 0.2, 0.3]))
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.3)
