@@ -246,3 +246,20 @@ def test_a_fault_raised_while_a_chunk_is_being_queued_never_lets_that_chunk_play
     finally:
         rig.steps.queue = real_queue
         eng.shutdown()
+
+
+def test_a_trip_with_an_unlisted_reason_still_stops_the_motor_and_says_so():
+    from types import SimpleNamespace
+
+    from drivers.clock import ManualClock
+    from shakebot_tui.engine.api import FaultReason
+    from shakebot_tui.engine.interlocks import Interlocks
+
+    stops = []
+    steps = SimpleNamespace(stop=lambda: stops.append(1), steps_emitted=lambda: 7)
+    il = Interlocks(SimpleNamespace(steps=steps), ManualClock(2.0))
+    f = il.trip("bed_on_fire", "smoke")
+    assert stops and il.event.is_set()
+    assert f.reason is FaultReason.WORKER_EXCEPTION and "bed_on_fire" in f.detail and "smoke" in f.detail
+    assert il.trip("estop").reason is FaultReason.WORKER_EXCEPTION          # the first fault wins
+    assert f"{f.reason}" == "worker_exception" and f.describe().startswith("worker_exception: ")

@@ -20,7 +20,7 @@ Units are SI (m, s, m/s, m/s^2, kg); g only in `pga_g`. Bed coordinate x = 0 at 
 """
 
 from shakebot_tui.engine.commands import (
-    COMMAND_TYPES, JOG_UNHOMED_MAX_M, MAX_MOVE_M, RESPONSES, Abort, Acknowledge, Calibrate, Command,
+    COMMAND_TYPES, JOG_UNHOMED_MAX_M, MAX_MOVE_M, Abort, Acknowledge, Calibrate, Command,
     EnvelopeCaps, Home, Jog, MoveTo, RunTrial, SetResponse, Shutdown,
 )
 from shakebot_tui.engine.events import (
@@ -28,13 +28,14 @@ from shakebot_tui.engine.events import (
     TrialCompleted, TrialStarted,
 )
 from shakebot_tui.engine.facade import Engine
-from shakebot_tui.engine.faults import FAULT_REASONS, Fault, InterlockPolicy
+from shakebot_tui.engine.faults import FAULT_REASONS, Fault, FaultReason, InterlockPolicy
+from shakebot_tui.engine.snapshot import TelemetrySnapshot
+from shakebot_tui.engine.states import ACCEPTS, MOVING, TRANSITIONS, State, TransitionError, check_transition
 from shakebot_tui.motion.request import (
     MAX_MASS_KG, MAX_PGA_G, MAX_PGV_PGA_S, MAX_SCALE, MAX_TIME_SCALE, MOTION_KINDS, RECORD_UNITS,
     MotionRequest, SpecimenInfo,
 )
-from shakebot_tui.engine.snapshot import TelemetrySnapshot
-from shakebot_tui.engine.states import ACCEPTS, MOVING, TRANSITIONS, State, TransitionError, check_transition
+from shakebot_tui.storage.trialrow import RESPONSES
 
 __all__ = [
     # states
@@ -46,7 +47,7 @@ __all__ = [
     "Home", "Jog", "JOG_UNHOMED_MAX_M", "MoveTo", "MAX_MOVE_M", "EnvelopeCaps", "RunTrial", "Abort",
     "Acknowledge", "SetResponse", "RESPONSES", "Shutdown", "Calibrate", "Command", "COMMAND_TYPES",
     # values published by the engine
-    "FAULT_REASONS", "Fault", "InterlockPolicy", "TelemetrySnapshot",
+    "FAULT_REASONS", "FaultReason", "Fault", "InterlockPolicy", "TelemetrySnapshot",
     # events
     "StateChanged", "TrialStarted", "TrialCompleted", "Faulted", "HomingDone", "Refused", "Message",
     "CalibrationProgress", "CalibrationDone", "Event",

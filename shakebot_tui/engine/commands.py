@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING
 
 from shakebot_tui.motion.request import finite_number as _finite
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
+from shakebot_tui.storage.trialrow import RESPONSES
 
 if TYPE_CHECKING:  # the console imports the commands at start-up; calibration loads with the first Engine
     from drivers.rigconfig import Mechanics
     from shakebot_tui.calibration.procedures import CalibrationSettings
     from shakebot_tui.calibration.record import CalibrationRecord
 
-RESPONSES = ("toppled", "balanced", "unknown")
 MAX_MOVE_M = 5.0  # absurdity bound of a jog / move target, m (the envelope refuses much less)
 
 

@@ -2,24 +2,29 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 from shakebot_tui.motion.request import finite_number as _finite
 
-# Fault reasons (Fault.reason). The detail carries the specifics.
-FAULT_REASONS = (
-    "estop",               # hardware e-stop input or Engine.estop()
-    "limit_switch",        # a limit switch tripped outside homing
-    "driver_alarm",        # the CL86T alarm output
-    "accelerometer_lost",  # no accelerometer samples for longer than the policy allows
-    "camera_lost",         # no camera frames for longer than the policy allows
-    "position_deviation",  # measured bed position far from the commanded one
-    "worker_exception",    # a bug or device error inside the worker
-    "signal",              # SIGTERM / SIGHUP (SSH drop)
-    "homing_failed",
-    "step_stall",          # the step stream fell behind: steps already due were not played
-    "calibration_failed",  # a calibration procedure the engine ran stopped on a rig problem
-)
+class FaultReason(enum.StrEnum):
+    """Why the engine faulted (Fault.reason; its value is what rows and dialogs show). The fault's
+    detail carries the specifics."""
+
+    ESTOP = "estop"                            # hardware e-stop input or Engine.estop()
+    LIMIT_SWITCH = "limit_switch"              # a limit switch tripped outside homing
+    DRIVER_ALARM = "driver_alarm"              # the CL86T alarm output
+    ACCELEROMETER_LOST = "accelerometer_lost"  # no accelerometer samples for longer than allowed
+    CAMERA_LOST = "camera_lost"                # no camera frames for longer than allowed
+    POSITION_DEVIATION = "position_deviation"  # measured bed position far from the commanded one
+    WORKER_EXCEPTION = "worker_exception"      # a bug or device error inside the worker
+    SIGNAL = "signal"                          # SIGTERM / SIGHUP (SSH drop)
+    HOMING_FAILED = "homing_failed"            # a switch missing, stuck or chattering
+    STEP_STALL = "step_stall"                  # the step stream fell behind: due steps were not played
+    CALIBRATION_FAILED = "calibration_failed"  # a calibration move was stopped by the rig
+
+
+FAULT_REASONS: tuple[str, ...] = tuple(r.value for r in FaultReason)
 
 
 @dataclass(frozen=True)
@@ -27,7 +32,7 @@ class Fault:
     """Why the engine stopped. `t` is the rig clock time, s. requires_ack: the engine stays
     FAULTED until Acknowledge()."""
 
-    reason: str
+    reason: FaultReason
     detail: str = ""
     t: float = 0.0
     requires_ack: bool = True

@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 from typing import TYPE_CHECKING, Callable
 
-from shakebot_tui.engine.faults import Fault
+from shakebot_tui.engine.faults import Fault, FaultReason
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -47,7 +47,11 @@ class Interlocks:
             t = float(self.clock.now())
         except Exception:  # noqa: BLE001 - a clock failure must not prevent the stop
             t = 0.0
-        f = Fault(reason=reason, detail=detail, t=t, requires_ack=requires_ack)
+        try:
+            why = FaultReason(reason)
+        except ValueError:   # a reason nobody listed still stops the motor, and says so
+            why, detail = FaultReason.WORKER_EXCEPTION, f"unknown fault reason {reason!r}: {detail}"
+        f = Fault(reason=why, detail=detail, t=t, requires_ack=requires_ack)
         with self._lock:
             if self._fault is None:
                 self._fault, first = f, True
