@@ -138,7 +138,8 @@ class StepStreamer:
                t0: float | None = None) -> StreamStats:
         """Play `times_s` (relative to the schedule start, s; strictly increasing) with `dirs` (+1/-1).
 
-        The schedule starts at t0 (default `earliest_start()`) and the stream ends once every step
+        The schedule starts at t0 (default `earliest_start()` right after the first check(); read it
+        back from the ticks or the returned stats) and the stream ends once every step
         has been emitted and `duration_s` (default the last step time) has passed. check() runs
         before every refill (raise to stop); tripped() right after every queue() (True: a fault
         landed while queuing, the chunk is discarded and check() raises); on_chunk(tick) after
@@ -146,6 +147,9 @@ class StepStreamer:
         first. Raises StreamStall (output stopped) when a refill comes too late."""
         clock = self.clock
         chunk = self.chunk_s if chunk_s is None else max(1e-4, min(float(chunk_s), self.lookahead_s / 3.0))
+        if check is not None:
+            check()
+        # anchored after the first check: time spent before the first refill never makes it late
         t0 = self.earliest_start() if t0 is None else float(t0)
         run = _Run(np.asarray(times_s, dtype=float) + t0, np.asarray(dirs, dtype=np.int8), StreamStats(t_start=t0))
         end_t = t0 + (float(duration_s) if duration_s is not None else (float(times_s[-1]) if run.n else 0.0))

@@ -180,7 +180,6 @@ class _Driver:
         p0 = rig.steps.position_steps()
         t_start = rig.clock.now()
         rel = (np.arange(n_total) + 0.5) * dt
-        t0 = self.streamer.earliest_start()
         watch = self.hub.watch(until) if until is not None else None
         edge: list[float] = []
         t_prev = [t_start]
@@ -196,12 +195,13 @@ class _Driver:
             return False
 
         try:
-            self.streamer.stream(rel, np.full(n_total, direction, dtype=np.int8), t0=t0, chunk_s=poll_s,
-                                 check=lambda: self._check(rig.inputs.state()), on_chunk=on_chunk)
+            st = self.streamer.stream(rel, np.full(n_total, direction, dtype=np.int8), chunk_s=poll_s,
+                                      check=lambda: self._check(rig.inputs.state()), on_chunk=on_chunk)
         finally:
             if watch is not None:
                 self.hub.unwatch(watch)
         if edge:
+            t0 = float(st.t_start if st.t_start is not None else t_start)
             n_edge = int(np.searchsorted(t0 + rel, edge[0], side="right"))
             return self._done(True, edge[0], p0 + direction * n_edge, p0, t_start)
         rig.steps.stop()

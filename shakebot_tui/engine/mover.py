@@ -55,21 +55,23 @@ class Mover:
         """Stream `schedule` (times relative to the trajectory start): interlocks checked before
         every refill, sensors sampled after it. A stall is a fault: nothing late plays."""
         motion = phase == "motion"
-        t0 = self.streamer.earliest_start()
-        command = Command(traj, t0, x0, gamma) if x0 is not None else None
         if motion:
             self._u0 = self.rig.steps.underruns()
-            if command is not None:
-                self.sensors.expect = command.position
         dur = max(traj.duration_s, 1e-9)
+        command: Command | None = None   # bed x = x0 + gamma * traj(t - t0), once the stream knows t0
 
         def on_chunk(tick: StreamTick) -> bool:
+            nonlocal command
+            if command is None and x0 is not None:
+                command = Command(traj, tick.t0, x0, gamma)
+                if motion:
+                    self.sensors.expect = command.position
             self.sensors.sample(phase=phase, rec=rec, command=command, progress=tick.elapsed_s / dur,
                                 queued_s=tick.queued_s, min_queued=tick.min_queued_s)
             return False
 
         try:
-            return self.streamer.stream(schedule.times_s, schedule.dirs, duration_s=traj.duration_s, t0=t0,
+            return self.streamer.stream(schedule.times_s, schedule.dirs, duration_s=traj.duration_s,
                                         check=self.check, on_chunk=on_chunk, tripped=self.interlocks.event.is_set)
         except StreamStall as exc:
             f = self.interlocks.trip("step_stall", f"{phase}: {exc}")
