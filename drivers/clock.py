@@ -22,7 +22,7 @@ class MonotonicClock(Clock):
 
 
 class ManualClock(Clock):
-    """Virtual time that moves only when told, s: sleep(dt)/advance(dt) add dt (negative dt is
+    """Virtual time that moves only when told, s: sleep(dt) adds dt (negative dt is
     ignored) and `t` may be set directly. Nothing else happens on a sleep (unlike the sim's
     SimClock, which also advances the simulated rig), so a test or benchmark drives a driver step by
     step, deterministically."""
@@ -40,4 +40,3 @@ class ManualClock(Clock):
         with self._lock:
             self.t += max(0.0, float(dt))
 
-    advance = sleep

@@ -91,7 +91,6 @@ class CvCamera(Camera):
         self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or int(width or 0)
         self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or int(height or 0)
         self.fps = float(self.cap.get(cv2.CAP_PROP_FPS) or 0.0) or float(fps or 0.0)
-        self.requested = (width, height, fps)
         self._frames: deque[Frame] = deque()
         self._maxlen = max(1, int(buffer_frames))
         self._lock = threading.Lock()

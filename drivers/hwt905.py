@@ -35,7 +35,6 @@ HEADER = 0x55
 T_TIME, T_ACC, T_GYRO, T_ANGLE, T_MAG = 0x50, 0x51, 0x52, 0x53, 0x54
 KNOWN_TYPES = frozenset(range(0x50, 0x5B))  # time .. GPS accuracy
 ACC_FULL_SCALE_G = 16.0
-GYRO_FULL_SCALE_DPS = 2000.0
 ANGLE_FULL_SCALE_DEG = 180.0
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 CHIP_EPOCH = datetime(2000, 1, 1)
@@ -44,7 +43,6 @@ CHIP_EPOCH = datetime(2000, 1, 1)
 RSW_BITS = {"time": 0x001, "acc": 0x002, "gyro": 0x004, "angle": 0x008, "mag": 0x010,
             "port": 0x020, "press": 0x040, "gps": 0x080, "velocity": 0x100, "quater": 0x200,
             "gsa": 0x400}
-FRAME_TYPES = {"time": T_TIME, "acc": T_ACC, "gyro": T_GYRO, "angle": T_ANGLE, "mag": T_MAG}
 # RRATE (0x03) codes, Hz -> code (WIT standard protocol; 0x0A = 125 Hz exists only on the WT931,
 # 0x0C = single output, 0x0D = no output)
 RATE_CODES = {0.2: 0x01, 0.5: 0x02, 1.0: 0x03, 2.0: 0x04, 5.0: 0x05, 10.0: 0x06, 20.0: 0x07,
@@ -52,7 +50,7 @@ RATE_CODES = {0.2: 0x01, 0.5: 0x02, 1.0: 0x03, 2.0: 0x04, 5.0: 0x05, 10.0: 0x06,
 # BAUD (0x04) codes
 BAUD_CODES = {4800: 0x01, 9600: 0x02, 19200: 0x03, 38400: 0x04, 57600: 0x05, 115200: 0x06,
               230400: 0x07, 460800: 0x08, 921600: 0x09}
-REG_SAVE, REG_RSW, REG_RRATE, REG_BAUD = 0x00, 0x02, 0x03, 0x04
+REG_RSW, REG_RRATE, REG_BAUD = 0x02, 0x03, 0x04
 UNLOCK = bytes((0xFF, 0xAA, 0x69, 0x88, 0xB5))
 SAVE = bytes((0xFF, 0xAA, 0x00, 0x00, 0x00))
 
@@ -87,20 +85,10 @@ def encode_acceleration(ax: float, ay: float, az: float, temperature_c: float = 
     return encode_frame(T_ACC, _pack(_i16(ax * k), _i16(ay * k), _i16(az * k), _i16(temperature_c * 100)))
 
 
-def encode_gyro(wx: float, wy: float, wz: float, voltage: int = 0) -> bytes:
-    """0x52 frame from deg/s."""
-    k = 32768.0 / GYRO_FULL_SCALE_DPS
-    return encode_frame(T_GYRO, _pack(_i16(wx * k), _i16(wy * k), _i16(wz * k), voltage))
-
-
 def encode_angle(roll: float, pitch: float, yaw: float, version: int = 0) -> bytes:
     """0x53 frame from degrees."""
     k = 32768.0 / ANGLE_FULL_SCALE_DEG
     return encode_frame(T_ANGLE, _pack(_i16(roll * k), _i16(pitch * k), _i16(yaw * k), version))
-
-
-def encode_magnetic(hx: int, hy: int, hz: int, temperature_c: float = 25.0) -> bytes:
-    return encode_frame(T_MAG, _pack(hx, hy, hz, _i16(temperature_c * 100)))
 
 
 def encode_time(chip_s: float) -> bytes:
@@ -137,11 +125,6 @@ def decode_acceleration(payload: bytes) -> tuple[float, float, float, float]:
 def decode_angle(payload: bytes) -> tuple[float, float, float]:
     """(roll, pitch, yaw) in degrees."""
     k = ANGLE_FULL_SCALE_DEG / 32768.0
-    return (_s16(payload, 0) * k, _s16(payload, 2) * k, _s16(payload, 4) * k)
-
-
-def decode_gyro(payload: bytes) -> tuple[float, float, float]:
-    k = GYRO_FULL_SCALE_DPS / 32768.0
     return (_s16(payload, 0) * k, _s16(payload, 2) * k, _s16(payload, 4) * k)
 
 
@@ -348,7 +331,6 @@ class HWT905Accelerometer(Accelerometer):
         self._chip_offset: float | None = None
         self._chip_offset_t = 0.0
         self._pending_chip: float | None = None
-        self._last_frame_t: float | None = None
         self._last_sample_t: float | None = None
         self.angles: tuple[float, float, float] | None = None
         self.temperature_c: float | None = None
@@ -425,7 +407,6 @@ class HWT905Accelerometer(Accelerometer):
         for fr in self.parser.feed(data):
             t_arr = self._arrival_of(fr.end)
             t_start = t_arr - self.frame_time_s
-            self._last_frame_t = t_arr
             if fr.kind == T_TIME:
                 try:
                     chip = decode_time(fr.payload)

@@ -385,7 +385,6 @@ class SimCamera(Camera):
         self._lock = threading.Lock()
         self._next_k = max(0, math.ceil((clock.now() - self.render_cfg.phase_s) * self.fps - 1e-9))
         self._dropped = 0
-        self._delivered = 0
         self._last_t: float | None = None
         self._closed = False
         self._noise: list[np.ndarray] = []
@@ -394,9 +393,6 @@ class SimCamera(Camera):
             for _ in range(2):
                 z = self._rng.normal(0.0, self.render_cfg.noise_std, (self.height + pad, self.width + pad))
                 self._noise.append(np.round(z).astype(np.int16))
-
-    def frame_time(self, k: int) -> float:
-        return self.render_cfg.phase_s + k / self.fps
 
     def _noise_pick(self) -> tuple[int, int, int] | None:
         """Which noise bank and offset the next frame gets (drawn under the lock: deterministic)."""
@@ -438,7 +434,6 @@ class SimCamera(Camera):
             ts = self.render_cfg.phase_s + ks / self.fps
             picks = [self._noise_pick() for _ in ks]
             occl = frozenset(self.faults.occluded)
-            self._delivered += int(ks.size)
             self._last_t = float(ts[-1])
         seen = ts - self.truth.latency_s
         exp = self.render_cfg.exposure_s

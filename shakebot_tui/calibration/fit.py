@@ -31,10 +31,6 @@ class ScaleFit:
         return int(np.count_nonzero(self.kept))
 
     @property
-    def n_rejected(self) -> int:
-        return int(self.kept.size - self.n_kept)
-
-    @property
     def kept_residuals(self) -> np.ndarray:
         return self.residuals[self.kept]
 
@@ -42,16 +38,6 @@ class ScaleFit:
     def rms(self) -> float:
         r = self.kept_residuals
         return float(np.sqrt(np.mean(r * r))) if r.size else float("nan")
-
-    @property
-    def std_error(self) -> float:
-        """Standard error of the scale (from the residual variance), same unit as the scale."""
-        x = self.x[self.kept]
-        n = x.size
-        if n < 2:
-            return float("nan")
-        s2 = float(np.sum(self.kept_residuals ** 2)) / (n - 1)
-        return float(np.sqrt(s2 / float(np.sum(x * x))))
 
 
 def lstsq_scale(x: np.ndarray, y: np.ndarray) -> float:

@@ -77,10 +77,6 @@ class Fit:
         r = np.asarray(self.residuals, dtype=float)
         return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
 
-    @property
-    def max_abs_m(self) -> float:
-        return float(np.max(np.abs(self.residuals))) if self.residuals else 0.0
-
     def check(self, name: str, value_range: tuple[float, float]) -> None:
         """Raise CalibrationError when this fit may not be saved."""
         lo, hi = value_range
@@ -259,13 +255,6 @@ class CalibrationRecord:
             d["intrinsics"] = {"K": [list(r) for r in i.K], "dist": list(i.dist), "rms_px": i.rms_px,
                                "tolerance_px": i.tolerance_px, "width": i.width, "height": i.height,
                                "views": i.views}
-        return d
-
-    def to_json_dict(self) -> dict[str, Any]:
-        d = self.to_toml_dict()
-        d["created_at"] = self.created_at.isoformat()
-        d["measured"] = list(self.measured)
-        d["path"] = str(self.path) if self.path else None
         return d
 
 

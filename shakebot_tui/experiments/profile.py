@@ -70,13 +70,6 @@ class Profile:
         return [m for m in self.motions for _ in range(self.repeats)]
 
 
-def _motion(make, source: str | Path, key: str, **kw) -> MotionRequest:
-    try:
-        return make(**kw)
-    except ValueError as exc:
-        raise ConfigError(source, key, kw, str(exc)) from None
-
-
 def _pulse(s: Section) -> MotionRequest:
     pga = s.number("pga_g", 0.0, 5.0, lo_open=True, unit="g")
     k = s.number("pgv_pga_s", 0.0, 5.0, lo_open=True, unit="s")

@@ -63,10 +63,6 @@ class StepSchedule:
     def net_steps(self) -> int:
         return int(np.sum(self.dirs, dtype=np.int64))
 
-    def positions_steps(self) -> np.ndarray:
-        """Step count after each step (int64)."""
-        return np.cumsum(self.dirs, dtype=np.int64)
-
     def max_step_rate_hz(self) -> float:
         """1 / shortest interval between consecutive steps (0 if fewer than 2 steps)."""
         if self.times_s.size < 2:

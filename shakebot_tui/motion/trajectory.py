@@ -119,10 +119,6 @@ class Trajectory:
     def x_max(self) -> float:
         return self._x_range[1]
 
-    @property
-    def final_position_m(self) -> float:
-        return float(self.x[-1])
-
     # --- interpolation ----------------------------------------------------------------------
     def cubic_coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per-interval Hermite coefficients (c0..c3) of x in the local variable u in [0, 1]:
@@ -178,19 +174,6 @@ class Trajectory:
         m.update(meta)
         return Trajectory(self.t, self.x * f, self.v * f, self.a * f, self.kind, m)
 
-    def with_tail(self, tail_s: float) -> "Trajectory":
-        """Copy with `tail_s` of rest appended at the final position."""
-        k = int(round(tail_s / self.dt))
-        if k <= 0:
-            return self
-        h = self.dt
-        n = self.t.size + k
-        t = np.arange(n) * h
-        x = np.concatenate([self.x, np.full(k, self.x[-1])])
-        v = np.concatenate([self.v, np.zeros(k)])
-        a = np.concatenate([self.a, np.zeros(k)])
-        return Trajectory(t, x, v, a, self.kind, self.meta)
-
     def summary(self) -> dict[str, float]:
         """Peak values in SI (keys in the JSON/CSV style)."""
         return {
@@ -201,14 +184,6 @@ class Trajectory:
             "x_min_m": self.x_min,
             "x_max_m": self.x_max,
         }
-
-
-def from_samples(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, kind: str,
-                 meta: dict[str, Any] | None = None) -> Trajectory:
-    """Build a Trajectory from uniformly sampled arrays (t = arange(n) * dt)."""
-    n = len(x)
-    return Trajectory(np.arange(n) * float(dt), np.asarray(x), np.asarray(v), np.asarray(a), kind,
-                      meta or {})
 
 
 def cubic_extrema(c1: np.ndarray, c2: np.ndarray, c3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -32,13 +32,6 @@ class BedAcceleration:
     magnitude: bool = False
 
 
-def samples_array(samples) -> tuple[np.ndarray, np.ndarray]:
-    """drivers.base.AccelSample list -> (t (n,), a (n, 3))."""
-    t = np.array([s.t for s in samples], float)
-    a = np.array([[s.ax, s.ay, s.az] for s in samples], float).reshape(-1, 3)
-    return t, a
-
-
 def lowpass(a: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
     """Zero-phase Butterworth low-pass of uniformly sampled data."""
     nyq = rate_hz / 2.0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -68,12 +67,3 @@ class CameraIntrinsics:
         # cv2's stubs omit None for R and P, which OpenCV takes as "no rectification, normalised"
         n = cv2.undistortPointsIter(p, self.K, self.dist, None, None, crit)  # type: ignore[call-overload]
         return n.reshape(-1, 2)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"camera_matrix": self.K.tolist(), "dist_coeffs": self.dist.tolist(),
-                "width": self.width, "height": self.height}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CameraIntrinsics":
-        return cls(K=np.asarray(d["camera_matrix"], float), dist=np.asarray(d["dist_coeffs"], float),
-                   width=int(d["width"]), height=int(d["height"]))
