@@ -28,8 +28,8 @@ from datetime import datetime, timedelta
 from typing import Any, Callable, Iterable
 
 from drivers.base import AccelSample, Accelerometer, Clock, DriverError, SensorHealth
+from drivers.units import G
 
-G = 9.80665
 FRAME_LEN = 11
 HEADER = 0x55
 T_TIME, T_ACC, T_GYRO, T_ANGLE, T_MAG = 0x50, 0x51, 0x52, 0x53, 0x54

@@ -9,9 +9,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping, overload
 
+from drivers.units import G as G  # re-exported: the rig's users take g from here
 from drivers.validate import ConfigError, Section, load_toml
 
-G = 9.80665  # standard gravity, m/s^2
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "profiles"
 DEFAULT_RIG = PROFILES_DIR / "rig-sim.toml"
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from drivers.rigconfig import Mechanics
-from drivers.physics.rocking import G, topples_cosine
+from drivers.physics.rocking import topples_cosine
+from drivers.units import G
 from shakebot_tui.analysis.adaptive import (
     AdaptiveSearch,
     SearchLine,

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-G = 9.80665  # standard gravity, m/s^2 (same value as drivers.rigconfig.G)
+from drivers.units import G
 
 # Internal integration step: at most this fraction of 1/p (RK4 error ~ (p h)^4 per step).
 _MAX_PH = 0.02

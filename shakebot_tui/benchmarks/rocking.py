@@ -9,7 +9,8 @@ import time
 
 import numpy as np
 
-from drivers.physics.rocking import G, rocking_response
+from drivers.physics.rocking import rocking_response
+from drivers.units import G
 from shakebot_tui.benchmarks import BenchResult
 
 

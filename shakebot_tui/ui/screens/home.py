@@ -9,6 +9,7 @@ from textual.binding import Binding
 from textual.containers import Grid, Vertical
 from textual.widgets import Button, Static
 
+from drivers.rigconfig import G
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.text import STATE_HINT
@@ -110,7 +111,7 @@ class HomeScreen(ConsoleScreen):
         t.append(cfg.name, "bold")
         t.append(" (simulated table)" if cfg.simulated else " (real table)", "dim")
         t.append(f"  travel {m.travel_between_switches_m * 1000:.0f} mm, {m.max_velocity_mps:g} m/s, "
-                 f"{m.max_acceleration_mps2 / 9.80665:.2f} g")
+                 f"{m.max_acceleration_mps2 / G:.2f} g")
         return t
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
