@@ -13,7 +13,7 @@ from drivers.validate import ConfigError
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.record import (
     CalibrationRecord, Fit, IntrinsicsFit, calibrations_dir, load, load_latest, load_or_nominal,
-    record_paths, save, slug,
+    record_paths, save,
 )
 
 
@@ -122,10 +122,11 @@ def test_load_latest_none_and_nominal_fallback(cfg, tmp_path):
     assert rec.nominal and rec.step_m == cfg.mechanics.step_m
 
 
-def test_slug():
-    assert slug("Simulated Shakebot") == "simulated-shakebot"
-    assert slug("  Lab #2 / Pi  ") == "lab-2-pi"
-    assert slug("***") == "rig"
+def test_calibration_folder_is_the_folded_rig_name(tmp_path):
+    assert calibrations_dir(tmp_path, "Simulated Shakebot") == tmp_path / "calibrations" / "simulated-shakebot"
+    assert calibrations_dir(tmp_path, "  Lab #2 / Pi  ").name == "lab-2-pi"
+    assert calibrations_dir(tmp_path, "pi_rig v1.2").name == "pi-rig-v1-2"
+    assert calibrations_dir(tmp_path, "***").name == "rig"
 
 
 def test_record_ordering_by_name(cfg, tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 from shakebot_tui.storage import atomic
 from shakebot_tui.storage.session import (
-    TRIAL_COLUMNS, Session, read_timeseries, read_trials, session_slug,
+    TRIAL_COLUMNS, Session, read_timeseries, read_trials,
 )
 
 
@@ -37,7 +37,6 @@ def test_folder_name_and_session_toml(tmp_path):
                 "record", "scale", "time_scale", "specimen", "yaw_deg", "response", "achieved_pga_g",
                 "achieved_pgv_mps", "achieved_pgd_m", "calibration_id", "outcome", "reason"):
         assert col in header
-    assert session_slug("  ") == "session"
 
 
 def test_append_is_on_disk_and_typed(tmp_path):
@@ -128,6 +127,20 @@ def test_new_session_with_same_second_does_not_collide(tmp_path):
     assert Session.find(tmp_path, "nope") is None
 
 
+def test_session_folder_names_keep_case_dots_and_underscores(tmp_path):
+    from datetime import datetime
+    now = datetime(2026, 1, 2, 3, 4, 5)
+    for name, part in (("  ", "session"), ("v1.2_Test run", "v1.2_Test-run"), ("..a//b..", "a-b")):
+        s = Session.create(tmp_path, name, now=now)
+        assert s.path.name == f"20260102-030405-{part}"
+        assert Session.find(tmp_path, name) == s.path
+    # a folder made by an older version (same naming) is found by its session name
+    old = tmp_path / "sessions" / "20250101-000000-PBR-run-1"
+    old.mkdir()
+    (old / "trials.csv").write_text("trial\n")
+    assert Session.find(tmp_path, "PBR run #1") == old
+
+
 def test_non_finite_cells_are_empty(tmp_path):
     s = Session.create(tmp_path, "nf")
     stored = s.append_trial(_row(1, achieved_pga_g=math.nan))
@@ -146,3 +159,13 @@ def test_an_unused_session_folder_is_discarded_but_never_one_with_data(tmp_path)
     assert s2.path.is_dir() and (s2.path / "trial-0001.csv").exists()
     again = Session.open(s2.path)
     assert again.discard_if_empty() is False  # reopened: trial files present
+
+
+def test_slug_forms():
+    from shakebot_tui.storage.paths import slug
+    assert slug("PBR run #1", "session") == "PBR-run-1"
+    assert slug("a--b", "session") == "a--b"
+    assert slug("***", "session") == "session"
+    assert slug("Lab 2.1_Pi", "rig", fold=True) == "lab-2-1-pi"
+    assert slug("a--b", "rig", fold=True) == "a-b"
+    assert slug("***", "rig", fold=True) == "rig"

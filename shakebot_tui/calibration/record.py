@@ -25,6 +25,7 @@ from drivers.validate import ConfigError, Section, load_toml
 from shakebot_tui import __version__
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.storage.atomic import atomic_write_bytes
+from shakebot_tui.storage.paths import slug
 
 FORMAT_VERSION = 1
 
@@ -46,15 +47,9 @@ _STAMP = "%Y%m%d-%H%M%S"
 _NAME_RE = re.compile(r"^(\d{8}-\d{6})(?:_(\d{2,}))?\.toml$")
 
 
-def slug(name: str) -> str:
-    """Rig name -> folder name: lower case, runs of anything but [a-z0-9] become '-'."""
-    s = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
-    return s or "rig"
-
-
 def calibrations_dir(data_dir: str | Path, rig_name: str) -> Path:
-    """``<data>/calibrations/<rig-name-slug>/``."""
-    return Path(data_dir) / "calibrations" / slug(rig_name)
+    """``<data>/calibrations/<rig-name-slug>/`` (lower case; see storage.paths.slug)."""
+    return Path(data_dir) / "calibrations" / slug(rig_name, "rig", fold=True)
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 
@@ -14,3 +15,18 @@ def default_data_dir() -> Path:
     xdg = os.environ.get("XDG_DATA_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".local" / "share"
     return base / "shakebot"
+
+
+def slug(text: str, fallback: str, *, fold: bool = False) -> str:
+    """Text -> a folder-safe name (`fallback` when nothing is left). Two forms, each the one its
+    folders have always used on disk:
+    fold=False (session folders): case kept, runs of anything but [A-Za-z0-9._-] become '-',
+      e.g. "PBR run #1" -> "PBR-run-1";
+    fold=True (calibration folders): lower case, runs of anything but [a-z0-9] become '-',
+      e.g. "Simulated Shakebot" -> "simulated-shakebot".
+    Leading/trailing '-' and '.' are dropped."""
+    if fold:
+        s = re.sub(r"[^a-z0-9]+", "-", text.lower())
+    else:
+        s = re.sub(r"[^A-Za-z0-9._-]+", "-", text)
+    return s.strip("-.") or fallback

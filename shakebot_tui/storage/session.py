@@ -25,6 +25,7 @@ import numpy as np
 import tomli_w
 
 from shakebot_tui.storage.atomic import append_durable, atomic_write_text
+from shakebot_tui.storage.paths import slug
 
 TRIAL_COLUMNS: tuple[str, ...] = (
     "trial", "started_at", "motion_kind", "pga_g", "pgv_pga_s", "amplitude_m", "frequency_hz",
@@ -48,12 +49,6 @@ TRIALS_FILE = "trials.csv"
 _STAMP = "%Y%m%d-%H%M%S"
 _DIR_RE = re.compile(r"^(\d{8}-\d{6})-(.+)$")
 _TS_RE = re.compile(r"^trial-(\d{4,})\.csv$")
-
-
-def session_slug(name: str) -> str:
-    """A session name -> folder-safe text ([A-Za-z0-9._-], other runs become '-')."""
-    s = re.sub(r"[^A-Za-z0-9._-]+", "-", name.strip()).strip("-.")
-    return s or "session"
 
 
 def sessions_dir(data_dir: str | Path) -> Path:
@@ -177,7 +172,7 @@ class Session:
         now = (now or datetime.now()).astimezone().replace(microsecond=0)
         base = sessions_dir(data_dir)
         base.mkdir(parents=True, exist_ok=True)
-        stem = f"{now.strftime(_STAMP)}-{session_slug(name)}"
+        stem = f"{now.strftime(_STAMP)}-{slug(name, 'session')}"
         path = base / stem
         n = 1
         while path.exists():
@@ -216,7 +211,7 @@ class Session:
     @classmethod
     def find(cls, data_dir: str | Path, name: str) -> Path | None:
         """The newest existing session folder named `name` under data_dir, or None."""
-        want = session_slug(name)
+        want = slug(name, "session")
         base = sessions_dir(data_dir)
         if not base.is_dir():
             return None
