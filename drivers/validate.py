@@ -9,6 +9,37 @@ from typing import Any, Mapping
 _MISSING = object()
 
 
+def in_range(v: Any, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> bool:
+    """Whether v is a finite real number (int or float, not bool) in [lo, hi] ((lo, hi] when lo_open)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    fv = float(v)
+    return math.isfinite(fv) and lo <= fv <= hi and not (lo_open and fv == lo)
+
+
+def range_text(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, unit: str = "") -> str:
+    """The range `in_range` accepts, in words: "in (0, 5] g", "> 0 s", "<= 2", or "" for any."""
+    if math.isfinite(lo) and math.isfinite(hi):
+        text = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    elif math.isfinite(lo):
+        text = f"{'>' if lo_open else '>='} {lo:g}"
+    elif math.isfinite(hi):
+        text = f"<= {hi:g}"
+    else:
+        return ""
+    return f"{text} {unit}" if unit else text
+
+
+def finite_number(name: str, v: Any, lo: float = -math.inf, hi: float = math.inf, *,
+                  lo_open: bool = False, unit: str = "") -> float:
+    """float(v) if `in_range(v, lo, hi, lo_open=...)`, else ValueError naming `name`, the allowed
+    range and `unit` ("pga_g must be a finite number in (0, 5] g; got nan")."""
+    if not in_range(v, lo, hi, lo_open=lo_open):
+        rng = range_text(lo, hi, lo_open=lo_open, unit=unit)
+        raise ValueError(f"{name} must be a finite number{' ' + rng if rng else ''}; got {v!r}")
+    return float(v)
+
+
 class ConfigError(ValueError):
     """A configuration value is missing or out of range.
 
@@ -53,15 +84,10 @@ class Section:
                lo_open: bool = False, unit: str = "") -> float:
         """A finite real number in [lo, hi] (or (lo, hi] when lo_open)."""
         v = self._get(name, default)
-        u = f" {unit}" if unit else ""
-        left = "(" if lo_open else "["
-        allowed = f"must be a number in {left}{lo:g}, {hi:g}]{u}"
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(self.source, self.key(name), v, allowed)
-        fv = float(v)
-        if not math.isfinite(fv) or fv < lo or fv > hi or (lo_open and fv == lo):
-            raise ConfigError(self.source, self.key(name), v, allowed)
-        return fv
+        if not in_range(v, lo, hi, lo_open=lo_open):
+            raise ConfigError(self.source, self.key(name), v,
+                              f"must be a number {range_text(lo, hi, lo_open=lo_open, unit=unit)}")
+        return float(v)
 
     def integer(self, name: str, lo: int, hi: int, default: Any = _MISSING) -> int:
         v = self._get(name, default)

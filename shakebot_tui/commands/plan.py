@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from drivers.validate import finite_number
 from shakebot_tui.commands._args import one_line_errors
 from shakebot_tui.motion.plan import Plan, merge_window_s, plan_motion
 from shakebot_tui.motion.request import MotionRequest
@@ -70,12 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(pr)
 
 
-def _finite(name: str, v: float, *, lo: float | None = None, open_lo: bool = False) -> None:
-    if v is None:
-        return
-    if not math.isfinite(v) or (lo is not None and (v < lo or (open_lo and v == lo))):
-        rel = ">" if open_lo else ">="
-        raise ValueError(f"{name} = {v!r}: must be a finite number" + ("" if lo is None else f" {rel} {lo:g}"))
+def _finite(name: str, v: float, *, lo: float = -math.inf, open_lo: bool = False) -> None:
+    if v is not None:  # an option not given
+        finite_number(name, v, lo, lo_open=open_lo)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from drivers.validate import ConfigError, Section, load_toml
+from drivers.validate import ConfigError, Section, in_range, load_toml, range_text
 from shakebot_tui.analysis.adaptive import SearchLine
 from shakebot_tui.motion.processing import TIME_SCALE_MAX
 from shakebot_tui.motion.records import read_record
@@ -126,8 +126,9 @@ def _values(s: Section, name: str, lo: float, hi: float, unit: str) -> list[floa
         raise ConfigError(s.source, key, v, "must be a non-empty list of numbers or {start, stop, step}")
     out = []
     for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not lo < x <= hi:
-            raise ConfigError(s.source, f"{key}[{i}]", x, f"must be a number in ({lo:g}, {hi:g}] {unit}")
+        if not in_range(x, lo, hi, lo_open=True):
+            raise ConfigError(s.source, f"{key}[{i}]", x,
+                              f"must be a number {range_text(lo, hi, lo_open=True, unit=unit)}")
         out.append(float(x))
     return out
 

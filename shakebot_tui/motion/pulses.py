@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from drivers.rigconfig import G
+from drivers.validate import finite_number
 from shakebot_tui.motion.trajectory import Trajectory
 
 DEFAULT_DT = 1e-3  # s: trajectory grid for analytic motions
@@ -28,10 +29,7 @@ def _grid(duration_s: float, dt: float) -> np.ndarray:
 
 
 def _positive(name: str, value: float, unit: str) -> float:
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} = {value!r}: must be a finite number > 0 {unit}".rstrip())
-    return v
+    return finite_number(name, float(value), 0.0, lo_open=True, unit=unit)
 
 
 def cosine_parameters(pga_g: float, pgv_pga_s: float) -> dict[str, float]:

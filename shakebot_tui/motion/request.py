@@ -7,24 +7,10 @@ ValueError naming the field and the allowed range.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-
-def finite_number(name: str, v: Any, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> float:
-    """float(v) if it is a finite number in [lo, hi] ((lo, hi] when lo_open), else ValueError naming
-    `name`, the allowed range and `unit`."""
-    u = f" {unit}" if unit else ""
-    left = "(" if lo_open else "["
-    allowed = f"{name} must be a finite number in {left}{lo:g}, {hi:g}]{u}"
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValueError(f"{allowed}; got {v!r}")
-    fv = float(v)
-    if not math.isfinite(fv) or fv < lo or fv > hi or (lo_open and fv == lo):
-        raise ValueError(f"{allowed}; got {v!r}")
-    return fv
+from drivers.validate import finite_number as finite_number  # the engine's commands check with it too
 
 
 MOTION_KINDS = ("pulse", "record")

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from drivers.validate import in_range
 from shakebot_tui.motion.plan import Plan, plan_motion
 from shakebot_tui.motion.request import MotionRequest
 
@@ -62,7 +63,7 @@ def parse_number(text: str, name: str, unit: str, *, lo: float = 0.0, lo_open: b
         v = float(s)
     except ValueError:
         return None, f"{name}: {text.strip()!r} is not a number ({unit})"
-    if not math.isfinite(v) or v < lo or (lo_open and v == lo) or v > hi:
+    if not in_range(v, lo, hi, lo_open=lo_open):
         rng = f"> {lo:g}" if lo_open else f">= {lo:g}"
         if math.isfinite(hi):
             rng += f" and <= {hi:g}"
