@@ -9,6 +9,7 @@ from typing import Any, Callable
 
 from drivers.base import Accelerometer, Camera, Clock, DriverError, Inputs, StepOutput
 from drivers.clock import MonotonicClock
+from drivers.hwt905 import HWT905Accelerometer
 from drivers.rigconfig import RigConfig
 from drivers.rigtypes import Rig
 
@@ -86,11 +87,6 @@ def open_accelerometer(cfg: RigConfig, clock: Clock, *, serial_module: Any = Non
     if not acc.enabled:
         return None
     port = open_serial(acc.port, acc.baud, serial_module=serial_module)
-    try:
-        from drivers.hwt905 import HWT905Accelerometer  # noqa: PLC0415
-    except ImportError as exc:
-        port.close()
-        raise DriverError(f"accelerometer: the HWT905 driver is missing ({exc})") from exc
     return HWT905Accelerometer(port, clock, baud=acc.baud, close_port=True)  # the rig owns the port
 
 

@@ -14,15 +14,6 @@ COMMANDS = {"console": "console", "plan": "plan", "run-motion": "run_motion", "r
             "calibrate": "calibrate", "analyze": "analyze", "bench": "bench", "doctor": "doctor"}
 
 
-def _load(name: str):
-    try:
-        return importlib.import_module(f"shakebot_tui.commands.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"shakebot_tui.commands.{name}":
-            return None
-        raise
-
-
 def build_parser(only: str | None = None) -> tuple[argparse.ArgumentParser, dict]:
     parser = argparse.ArgumentParser(
         prog="shakebot",
@@ -35,9 +26,7 @@ def build_parser(only: str | None = None) -> tuple[argparse.ArgumentParser, dict
     for word, name in COMMANDS.items():
         if only is not None and word != only:
             continue
-        mod = _load(name)
-        if mod is None:
-            continue
+        mod = importlib.import_module(f"shakebot_tui.commands.{name}")
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
         mods[mod.NAME] = mod

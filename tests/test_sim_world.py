@@ -60,12 +60,22 @@ def test_camera_sees_the_true_bed_position():
         rig.close()
 
 
-def test_missing_camera_module_still_builds(monkeypatch):
+def test_a_missing_sim_module_is_an_error_not_a_rig_without_it(monkeypatch):
+    """A part of the project that does not import is a bug to report: the rig is not built
+    without that sensor (it was, silently, before)."""
     monkeypatch.setitem(sys.modules, "drivers.sim.camera", None)
-    rig = make_rig(camera=True)
-    assert rig.camera is None and rig.steps is not None
-    with pytest.raises(RuntimeError, match="no camera"):
-        rig.sim.faults.camera_lost(True)
+    with pytest.raises(ImportError, match="drivers.sim.camera"):
+        make_rig(camera=True)
+
+
+def test_camera_disabled_in_the_toml_builds_without_one():
+    rig = make_rig(camera=False)
+    try:
+        assert rig.camera is None and rig.steps is not None
+        with pytest.raises(RuntimeError, match=r"no camera \(\[camera\] enabled = false\)"):
+            rig.sim.faults.camera_lost(True)
+    finally:
+        rig.close()
 
 
 def test_specimen_is_driven_by_the_true_bed_acceleration():

@@ -2,8 +2,7 @@
 
 The world (world.py: clock, plant, step output, inputs, faults) is made first; the accelerometer,
 camera and rocking specimen attach to it. The camera (OpenCV) and the accelerometer (pyserial's
-loop:// port) are imported only when the rig TOML enables them; a sensor module that is absent
-leaves the rig without that sensor.
+loop:// port) are imported only when the rig TOML enables them (a rig without them starts faster).
 """
 
 from __future__ import annotations
@@ -13,42 +12,26 @@ from typing import Any
 
 from drivers.rigconfig import RigConfig
 from drivers.rigtypes import Rig
+from drivers.sim import specimen as spec_mod
 from drivers.sim.config import parse_sim
 from drivers.sim.world import SimWorld
 
 
-def _absent(exc: ModuleNotFoundError, module: str) -> None:
-    """Re-raise unless it is `module` itself that is missing (not something it imports)."""
-    if exc.name != module:
-        raise exc
-
-
-def _sensor_modules(cfg: RigConfig) -> tuple[ModuleType | None, ModuleType | None, ModuleType | None]:
-    """(camera, accelerometer, specimen) modules of drivers.sim this rig uses (None: disabled/absent)."""
+def _sensor_modules(cfg: RigConfig) -> tuple[ModuleType | None, ModuleType | None]:
+    """(camera, accelerometer) modules of drivers.sim this rig uses (None: disabled in the TOML)."""
     cam: ModuleType | None = None
     acc: ModuleType | None = None
-    spec: ModuleType | None = None
     if cfg.camera.enabled:
-        try:
-            import drivers.sim.camera as cam
-        except ModuleNotFoundError as exc:
-            _absent(exc, "drivers.sim.camera")
+        import drivers.sim.camera as cam
     if cfg.accelerometer.enabled:
-        try:
-            import drivers.sim.accelerometer as acc
-        except ModuleNotFoundError as exc:
-            _absent(exc, "drivers.sim.accelerometer")
-    try:
-        import drivers.sim.specimen as spec
-    except ModuleNotFoundError as exc:
-        _absent(exc, "drivers.sim.specimen")
-    return cam, acc, spec
+        import drivers.sim.accelerometer as acc
+    return cam, acc
 
 
 def build_sim_rig(cfg: RigConfig, realtime: bool | None = None) -> Rig:
     """Build the simulated rig. `realtime` overrides `[sim] realtime` (False: fast virtual clock)."""
     sim = parse_sim(cfg.sim, cfg.source, realtime=realtime)
-    cam_mod, acc_mod, spec_mod = _sensor_modules(cfg)
+    cam_mod, acc_mod = _sensor_modules(cfg)
     cam_faults: Any = None
     if cam_mod is not None:
         cam_faults = cam_mod.CameraFaults()
@@ -63,8 +46,7 @@ def build_sim_rig(cfg: RigConfig, realtime: bool | None = None) -> Rig:
         if cam_mod is not None:
             camera = cam_mod.SimCamera(world.clock, world.true_position, cfg.camera, cfg.sim, faults=cam_faults,
                                        source=cfg.source)
-        if spec_mod is not None:
-            specimen = spec_mod.SimSpecimen(world.clock, world.true_acceleration, cfg.sim, source=cfg.source)
+        specimen = spec_mod.SimSpecimen(world.clock, world.true_acceleration, cfg.sim, source=cfg.source)
     except BaseException:
         if accel is not None:
             accel.close()

@@ -79,8 +79,7 @@ class SimFaults:
 
     def _need_camera(self) -> Any:
         if self.camera is None:
-            raise RuntimeError("this simulated rig has no camera (drivers.sim.camera is missing "
-                               "or [camera] enabled = false)")
+            raise RuntimeError("this simulated rig has no camera ([camera] enabled = false)")
         return self.camera
 
 

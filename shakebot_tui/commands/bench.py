@@ -49,13 +49,7 @@ def _modules(only: list[str] | None):
             raise ValueError(f"unknown benchmark {unknown[0]!r}: choose from {', '.join(names)}")
         names = [n for n in names if n in only]
     for name in names:
-        try:
-            mod = importlib.import_module(module_name(name))
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name(name):
-                continue  # not built yet
-            raise
-        yield name, mod
+        yield name, importlib.import_module(module_name(name))
 
 
 def _num(v):

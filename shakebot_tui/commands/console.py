@@ -24,10 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_calibration(data_dir: Path, rig_name: str):
-    try:
-        from shakebot_tui.calibration.record import load_latest
-    except ImportError:
-        return None
+    from shakebot_tui.calibration.record import load_latest
+
     try:
         return load_latest(data_dir, rig_name)
     except Exception as exc:  # noqa: BLE001 - a bad record must not stop the console

@@ -158,13 +158,9 @@ def _wait(engine, timeout: float) -> list:
 
 
 def _print_row(row: dict) -> None:
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:  # pragma: no cover
-        for k, v in row.items():
-            print(f"{k:>22}  {'' if v is None else v}")
-        return
+    from rich.console import Console
+    from rich.table import Table
+
     t = Table(title=f"trial {row.get('trial')}", show_header=False)
     t.add_column("field", style="bold")
     t.add_column("value")

@@ -318,11 +318,7 @@ class ShakebotApp(App):
         if self.moving():
             self.notify("The bed is moving: wait for it to stop.", severity="warning")
             return
-        try:
-            cls = getattr(importlib.import_module(mod_name), cls_name)
-        except (ImportError, AttributeError) as exc:
-            self.notify(f"{name} is not available: {exc}", severity="error")
-            return
+        cls = getattr(importlib.import_module(mod_name), cls_name)
         while len(self.screen_stack) > 2 and not self.screen.is_modal:
             self.pop_screen()
         if name in ("profile", "classroom") and "path" not in kwargs and self.start_profile is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Iterable, Sequence
 
+from shakebot_tui.analysis import boundary as ab
 from shakebot_tui.ui.widgets.diagram import DiagramPoint
 
 MIN_POINTS_FOR_FIT = 4
@@ -27,13 +28,9 @@ def diagram_points(rows: Iterable[dict]) -> list[DiagramPoint]:
 
 def fit_boundary(points: Sequence[DiagramPoint]) -> tuple[list[float], list[float]] | None:
     """(PGV/PGA s, PGA g) points of the fitted boundary, or None until there are enough answered
-    points with both outcomes (or while the analysis package is not available)."""
+    points with both outcomes."""
     answered = [p for p in points if p.response in ("toppled", "balanced")]
     if len(answered) < MIN_POINTS_FOR_FIT or len({p.response for p in answered}) < 2:
-        return None
-    try:
-        from shakebot_tui.analysis import boundary as ab
-    except ImportError:
         return None
     kappa = [p.pgv_pga_s for p in answered]
     try:
