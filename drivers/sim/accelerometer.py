@@ -86,9 +86,6 @@ class SimHWT905:
         self._pending: deque[tuple[float, bytes]] = deque()       # (t complete, frame bytes)
         self._backlog: deque[tuple[float, bytes]] = deque()       # complete, not yet in the port
         self._backlog_bytes = 0
-        self.lost_bytes = 0
-        self.cycles_sent = 0
-        self.cycles_skipped = 0
         self.garbage_bytes = 0
         g = self.rotation @ np.array([0.0, 0.0, hw.G])
         roll = math.degrees(math.atan2(g[1], g[2]))
@@ -178,17 +175,14 @@ class SimHWT905:
         while self._backlog_bytes > BACKLOG_MAX:
             _, b = self._backlog.popleft()
             self._backlog_bytes -= len(b)
-            self.lost_bytes += len(b)
 
     def _cycles(self, ts: np.ndarray, garbage: bool) -> None:
         # the line is busy for cycle_time after a cycle starts: later instants until then are skipped
         step = max(1, math.ceil(self.cycle_time_s / self.period_s - 1e-9))
         first = int(np.searchsorted(ts, self._wire_free - 1e-12))
         sel = ts[first::step]
-        self.cycles_skipped += len(ts) - len(sel)
         if len(sel) == 0:
             return
-        self.cycles_sent += len(sel)
         self._wire_free = float(sel[-1]) + self.cycle_time_s
         n = len(sel)
         per_cycle: list[np.ndarray] = []

@@ -203,7 +203,6 @@ class Plant:
         self.motor_enabled = True
         self.lost_steps = 0
         self.end_stop_hits = 0
-        self.steps_moved = 0
         self._hist_t = np.zeros(0)            # the last commanded steps (torque check)
         self._hist_d = np.zeros(0, dtype=np.int8)
         self._pend_t = np.zeros(0)
@@ -346,7 +345,6 @@ class Plant:
         self.gap = st["gap"]
         self.lost_steps += st["lost"]
         self.end_stop_hits += st["hits"]
-        self.steps_moved += n_use - st["lost"]
         keep = 2 * self._ACC_WINDOW
         self._hist_t = np.concatenate([self._hist_t, r.pend_t[:n_use]])[-keep:]
         self._hist_d = np.concatenate([self._hist_d, r.pend_d[:n_use]])[-keep:]

@@ -141,7 +141,6 @@ class DisplacementEstimator:
         self.model: BedModel | None = None
         self._ref_tag_H: dict[int, np.ndarray] = {}
         self._rt: tuple[np.ndarray, np.ndarray] | None = None
-        self.last_translation: np.ndarray | None = None  # plane (x, y) of the last estimate, m (no sigma)
 
     @property
     def ready(self) -> bool:
@@ -172,7 +171,6 @@ class DisplacementEstimator:
             d = self._plane(model, tags, ids)
         if d is None:
             return None
-        self.last_translation = d
         return self.sigma * float(d @ self.axis), len(ids)
 
     def _per_tag(self, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray:

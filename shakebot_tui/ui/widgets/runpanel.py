@@ -44,7 +44,6 @@ class RunPanel(Vertical):
         super().__init__(id=id, classes=classes)
         self.mechanics = mechanics
         self.mass_kg = mass_kg
-        self.refreshes = 0
         self.since: float | None = None   # rig time the current trial started (trace window)
 
     def compose(self) -> ComposeResult:
@@ -74,7 +73,6 @@ class RunPanel(Vertical):
         self.query_one("#run-progress", ProgressBar).update(progress=0)
 
     def update(self, snap: TelemetrySnapshot, traces: dict[str, Any] | None) -> None:
-        self.refreshes += 1
         self.query_one(PositionBar).set_position(snap.position_m, homed=snap.homed)
         self.query_one("#gauge-v", Gauge).set_value(snap.velocity_mps)
         self.query_one("#gauge-a", Gauge).set_value(snap.acceleration_mps2)
