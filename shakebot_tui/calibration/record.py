@@ -25,6 +25,7 @@ from drivers.validate import ConfigError, Section, load_toml
 from shakebot_tui import __version__
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.storage.atomic import atomic_write_bytes
+from shakebot_tui.storage.paths import slug
 
 FORMAT_VERSION = 1
 
@@ -46,15 +47,9 @@ _STAMP = "%Y%m%d-%H%M%S"
 _NAME_RE = re.compile(r"^(\d{8}-\d{6})(?:_(\d{2,}))?\.toml$")
 
 
-def slug(name: str) -> str:
-    """Rig name -> folder name: lower case, runs of anything but [a-z0-9] become '-'."""
-    s = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
-    return s or "rig"
-
-
 def calibrations_dir(data_dir: str | Path, rig_name: str) -> Path:
-    """``<data>/calibrations/<rig-name-slug>/``."""
-    return Path(data_dir) / "calibrations" / slug(rig_name)
+    """``<data>/calibrations/<rig-name-slug>/`` (lower case; see storage.paths.slug)."""
+    return Path(data_dir) / "calibrations" / slug(rig_name, "rig", fold=True)
 
 
 @dataclass(frozen=True)
@@ -76,10 +71,6 @@ class Fit:
     def rms_m(self) -> float:
         r = np.asarray(self.residuals, dtype=float)
         return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
-
-    @property
-    def max_abs_m(self) -> float:
-        return float(np.max(np.abs(self.residuals))) if self.residuals else 0.0
 
     def check(self, name: str, value_range: tuple[float, float]) -> None:
         """Raise CalibrationError when this fit may not be saved."""
@@ -259,13 +250,6 @@ class CalibrationRecord:
             d["intrinsics"] = {"K": [list(r) for r in i.K], "dist": list(i.dist), "rms_px": i.rms_px,
                                "tolerance_px": i.tolerance_px, "width": i.width, "height": i.height,
                                "views": i.views}
-        return d
-
-    def to_json_dict(self) -> dict[str, Any]:
-        d = self.to_toml_dict()
-        d["created_at"] = self.created_at.isoformat()
-        d["measured"] = list(self.measured)
-        d["path"] = str(self.path) if self.path else None
         return d
 
 
