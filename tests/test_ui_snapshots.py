@@ -89,3 +89,17 @@ def test_session(snap_compare, size):
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
 def test_fault(snap_compare, size):
     assert snap_compare(_app(FAULTED), terminal_size=size, press=["_", "_"])
+
+
+def test_the_frozen_engine_and_the_real_one_are_engine_ports(tmp_path):
+    """The console talks to an EnginePort: the scripted double above and the real Engine both are."""
+    from shakebot_tui.engine.api import Engine, EnginePort
+    from simrig import sim_rig
+
+    assert isinstance(FrozenEngine(READY), EnginePort)
+    rig = sim_rig(0.02)
+    try:
+        assert isinstance(Engine(rig, data_dir=tmp_path), EnginePort)
+    finally:
+        rig.close()
+    assert not isinstance(object(), EnginePort)

@@ -28,6 +28,7 @@ from shakebot_tui.engine.events import (
     TrialCompleted, TrialStarted,
 )
 from shakebot_tui.engine.facade import Engine
+from shakebot_tui.engine.port import EnginePort
 from shakebot_tui.engine.faults import FAULT_REASONS, Fault, FaultReason, InterlockPolicy
 from shakebot_tui.engine.snapshot import TelemetrySnapshot
 from shakebot_tui.engine.states import ACCEPTS, MOVING, TRANSITIONS, State, TransitionError, check_transition
@@ -51,6 +52,6 @@ __all__ = [
     # events
     "StateChanged", "TrialStarted", "TrialCompleted", "Faulted", "HomingDone", "Refused", "Message",
     "CalibrationProgress", "CalibrationDone", "Event",
-    # the facade
-    "Engine",
+    # the facade, and what the console needs of it
+    "Engine", "EnginePort",
 ]

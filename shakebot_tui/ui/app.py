@@ -23,8 +23,8 @@ DOUBLE_ESCAPE_S = 0.6
 class ShakebotApp(App):
     """The operator console.
 
-    rig: the drivers.rigtypes.Rig; engine: an api.Engine (started here if it is not running yet);
-    calibration: the CalibrationRecord the engine uses (None: nominal).
+    rig: the drivers.rigtypes.Rig; engine: an api.EnginePort, e.g. an api.Engine (started here if
+    it is not running yet); calibration: the CalibrationRecord the engine uses (None: nominal).
     make_engine(**kw) builds a replacement Engine on the same rig (for a new named session or a
     new calibration); by default `api.Engine(rig, data_dir=data_dir, **kw)`.
     poll_hz: telemetry refresh rate (10-20 Hz). start_screen: "home" (or a screen name, tests).
