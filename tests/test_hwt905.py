@@ -12,6 +12,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from drivers import hwt905 as hw
+from drivers import hwt905_protocol as wit
 from drivers.clock import ManualClock
 
 G = 9.80665
@@ -26,41 +27,41 @@ TIME = bytes.fromhex("55 50 1A 0C 0D 16 37 2A 7B 00 CA")
 
 
 def test_hand_made_acceleration_frame():
-    frames = hw.HWT905Parser().feed(ACC)
+    frames = wit.HWT905Parser().feed(ACC)
     assert len(frames) == 1 and frames[0].kind == 0x51
-    ax, ay, az, temp = hw.decode_acceleration(frames[0].payload)
+    ax, ay, az, temp = wit.decode_acceleration(frames[0].payload)
     assert ax == pytest.approx(G) and ay == pytest.approx(-G) and az == pytest.approx(G)
     assert temp == pytest.approx(25.0)
 
 
 def test_hand_made_angle_and_time_frames():
-    p = hw.HWT905Parser()
+    p = wit.HWT905Parser()
     frames = p.feed(ANGLE + TIME)
     assert [f.kind for f in frames] == [0x53, 0x50]
-    assert hw.decode_angle(frames[0].payload) == pytest.approx((90.0, -90.0, 45.0))
+    assert wit.decode_angle(frames[0].payload) == pytest.approx((90.0, -90.0, 45.0))
     expected = (datetime(2026, 12, 13, 22, 55, 42) - datetime(2000, 1, 1)).total_seconds() + 0.123
-    assert hw.decode_time(frames[1].payload) == pytest.approx(expected, abs=1e-9)
+    assert wit.decode_time(frames[1].payload) == pytest.approx(expected, abs=1e-9)
 
 
 def test_full_scale_and_negative_extremes():
     # raw -32768 = -16 g exactly; raw 32767 = 16 g * 32767/32768
-    f = hw.encode_frame(0x51, bytes.fromhex("00 80 FF 7F 00 00 00 00"))
-    ax, ay, az, _ = hw.decode_acceleration(f[2:10])
+    f = wit.encode_frame(0x51, bytes.fromhex("00 80 FF 7F 00 00 00 00"))
+    ax, ay, az, _ = wit.decode_acceleration(f[2:10])
     assert ax == pytest.approx(-16 * G)
     assert ay == pytest.approx(16 * G * 32767 / 32768)
     assert az == 0.0
 
 
 def test_encoder_reproduces_the_hand_made_frames():
-    assert hw.encode_acceleration(G, -G, G, 25.0) == ACC
-    assert hw.encode_angle(90.0, -90.0, 45.0) == ANGLE
+    assert wit.encode_acceleration(G, -G, G, 25.0) == ACC
+    assert wit.encode_angle(90.0, -90.0, 45.0) == ANGLE
     chip = (datetime(2026, 12, 13, 22, 55, 42) - datetime(2000, 1, 1)).total_seconds() + 0.123
-    assert hw.encode_time(chip) == TIME
+    assert wit.encode_time(chip) == TIME
 
 
 def test_bad_checksum_is_never_accepted():
     bad = ACC[:10] + bytes(((ACC[10] + 1) & 0xFF,))
-    p = hw.HWT905Parser()
+    p = wit.HWT905Parser()
     assert p.feed(bad) == []
     assert p.checksum_errors == 1 and p.dropped_bytes == 11
     # and the next good frame right after it is still found
@@ -68,7 +69,7 @@ def test_bad_checksum_is_never_accepted():
 
 
 def test_resync_after_garbage_with_false_headers():
-    p = hw.HWT905Parser()
+    p = wit.HWT905Parser()
     garbage = bytes.fromhex("00 55 00 FF 55 13 AA")  # two 0x55 followed by non-type bytes
     frames = p.feed(garbage + ACC[:4])
     assert frames == []
@@ -78,7 +79,7 @@ def test_resync_after_garbage_with_false_headers():
 
 
 def test_truncated_frame_waits_and_is_never_emitted_early():
-    p = hw.HWT905Parser()
+    p = wit.HWT905Parser()
     for i in range(10):
         assert p.feed(ACC[i:i + 1]) == []
     assert len(p.feed(ACC[10:])) == 1
@@ -87,20 +88,20 @@ def test_truncated_frame_waits_and_is_never_emitted_early():
 # ----------------------------------------------------------------------- hypothesis property
 _NO_HEADER = st.integers(0, 255).filter(lambda b: b != 0x55)
 _valid = st.tuples(st.sampled_from([0x50, 0x51, 0x52, 0x53, 0x54]),
-                   st.binary(min_size=8, max_size=8)).map(lambda kp: ("ok", hw.encode_frame(*kp)))
+                   st.binary(min_size=8, max_size=8)).map(lambda kp: ("ok", wit.encode_frame(*kp)))
 _garbage = st.lists(_NO_HEADER, min_size=1, max_size=30).map(lambda b: ("garbage", bytes(b)))
 
 
 def _corrupt(args):
     kind, payload, delta = args
-    good = hw.encode_frame(kind, bytes(payload))
+    good = wit.encode_frame(kind, bytes(payload))
     bad_sum = (good[10] + delta) & 0xFF
     return ("corrupt", good[:10] + bytes((bad_sum,)))
 
 
 _corrupted = st.tuples(st.sampled_from([0x50, 0x51, 0x53]), st.lists(_NO_HEADER, min_size=8, max_size=8),
                        st.integers(1, 255)).filter(
-    lambda a: (hw.encode_frame(a[0], bytes(a[1]))[10] + a[2]) & 0xFF != 0x55).map(_corrupt)
+    lambda a: (wit.encode_frame(a[0], bytes(a[1]))[10] + a[2]) & 0xFF != 0x55).map(_corrupt)
 
 
 @settings(max_examples=150, deadline=None)
@@ -108,7 +109,7 @@ _corrupted = st.tuples(st.sampled_from([0x50, 0x51, 0x53]), st.lists(_NO_HEADER,
        cuts=st.lists(st.integers(1, 23), min_size=1, max_size=50))
 def test_every_valid_frame_recovered_none_invalid_accepted(items, cuts):
     stream = b"".join(b for _, b in items)
-    p = hw.HWT905Parser()
+    p = wit.HWT905Parser()
     got = []
     i, c = 0, 0
     while i < len(stream):
@@ -150,10 +151,10 @@ def test_false_headers_in_garbage_never_cost_a_valid_frame(items, last, cuts):
     for a, b in valid_spans:
         inside[a:b] = True
     false_headers = [i for i in range(len(stream) - 1) if not inside[i] and stream[i] == 0x55
-                     and stream[i + 1] in hw.KNOWN_TYPES]
+                     and stream[i + 1] in wit.KNOWN_TYPES]
     # windows of false headers reach at most into the last (valid) frame: all complete
-    assume(all(hw.checksum(stream[i:i + 10]) != stream[i + 10] for i in false_headers))
-    p = hw.HWT905Parser()
+    assume(all(wit.checksum(stream[i:i + 10]) != stream[i + 10] for i in false_headers))
+    p = wit.HWT905Parser()
     got, i, c = [], 0, 0
     while i < len(stream):
         n = cuts[c % len(cuts)]
@@ -168,13 +169,13 @@ def test_false_headers_in_garbage_never_cost_a_valid_frame(items, last, cuts):
 
 # ------------------------------------------------------------------------ config commands
 def test_configuration_commands_bytes():
-    cmds = hw.configuration_commands(200.0, 115200, ("time", "acc", "angle"))
+    cmds = wit.configuration_commands(200.0, 115200, ("time", "acc", "angle"))
     assert cmds == [bytes.fromhex("FF AA 69 88 B5"),   # unlock
                     bytes.fromhex("FF AA 02 0B 00"),   # RSW: TIME|ACC|ANGLE = bits 0,1,3
                     bytes.fromhex("FF AA 03 0B 00"),   # RRATE 200 Hz
                     bytes.fromhex("FF AA 04 06 00"),   # BAUD 115200
                     bytes.fromhex("FF AA 00 00 00")]   # save
-    assert hw.rate_code(10) == 0x06 and hw.baud_code(9600) == 0x02
+    assert wit.rate_code(10) == 0x06 and wit.baud_code(9600) == 0x02
 
 
 def test_rate_codes_follow_the_wit_register_table():
@@ -182,20 +183,20 @@ def test_rate_codes_follow_the_wit_register_table():
     # 07 = 20, 08 = 50, 09 = 100, 0B = 200 Hz (0A = 125 Hz on the WT931 only, 0C once, 0D off)
     table = {0.2: 0x01, 0.5: 0x02, 1: 0x03, 2: 0x04, 5: 0x05, 10: 0x06, 20: 0x07, 50: 0x08,
              100: 0x09, 200: 0x0B}
-    assert {hz: hw.rate_code(hz) for hz in table} == table
+    assert {hz: wit.rate_code(hz) for hz in table} == table
     for unsupported in (0.1, 125):
         with pytest.raises(ValueError, match="must be one of 0.2, 0.5"):
-            hw.rate_code(unsupported)
+            wit.rate_code(unsupported)
     # the baud register: 01 = 4800 ... 06 = 115200 ... 09 = 921600
-    assert [hw.baud_code(b) for b in (4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)] \
+    assert [wit.baud_code(b) for b in (4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)] \
         == list(range(1, 10))
 
 
 def test_bad_rate_and_baud_are_refused_with_the_allowed_values():
     with pytest.raises(ValueError, match="200"):
-        hw.rate_code(150)
+        wit.rate_code(150)
     with pytest.raises(ValueError, match="115200"):
-        hw.baud_code(12345)
+        wit.baud_code(12345)
 
 
 def test_configure_writes_the_commands_to_the_port_and_switches_baud():
@@ -203,7 +204,7 @@ def test_configure_writes_the_commands_to_the_port_and_switches_baud():
     sent = hw.configure(port, 200.0, 115200, delay_s=0)
     written = port.read(4096)
     # the save is preceded by a fresh unlock at the new baud
-    assert written == b"".join(sent[:-1]) + hw.UNLOCK + hw.SAVE
+    assert written == b"".join(sent[:-1]) + wit.UNLOCK + wit.SAVE
     assert port.baudrate == 115200
 
 
@@ -230,8 +231,8 @@ def test_chip_time_frames_give_the_sampling_instant():
     for k, lat in enumerate([0.004, 0.0, 0.002]):  # extra delivery latency of each cycle
         chip = 1000.0 + 0.01 * k
         t_sample = chip + offset
-        acc.ingest(hw.encode_time(chip), [(t_sample + ft + lat, 11)])
-        acc.ingest(hw.encode_acceleration(0, 0, G), [(t_sample + 2 * ft + lat, 11)])
+        acc.ingest(wit.encode_time(chip), [(t_sample + ft + lat, 11)])
+        acc.ingest(wit.encode_acceleration(0, 0, G), [(t_sample + 2 * ft + lat, 11)])
     ts = [x.t for x in acc.read()]
     # after the zero-latency cycle the offset is exact; the first sample carries the 4 ms latency
     assert ts[1:] == pytest.approx([1005.01, 1005.02], abs=5e-6)  # + 100 ppm allowed creep
@@ -253,11 +254,11 @@ def test_a_cycle_whose_time_frame_is_lost_never_puts_a_sample_out_of_order():
     for k in range(40):
         chip = 1000.0 + period * k
         t_sample = chip + offset
-        tf = hw.encode_time(chip)
+        tf = wit.encode_time(chip)
         if k == 20:  # this cycle's time frame arrives with a bad checksum
             tf = tf[:10] + bytes(((tf[10] + 1) & 0xFF,))
         acc.ingest(tf, [(t_sample + ft + lat * (k != 0), 11)])
-        acc.ingest(hw.encode_acceleration(0, 0, G), [(t_sample + 2 * ft + lat * (k != 0), 11)])
+        acc.ingest(wit.encode_acceleration(0, 0, G), [(t_sample + 2 * ft + lat * (k != 0), 11)])
         truth.append(t_sample)
     got = acc.read()
     ts = np.array([x.t for x in got])
@@ -278,8 +279,8 @@ def test_chip_clock_set_back_re_anchors_instead_of_losing_every_sample():
     for k in range(40):
         t_sample = 5000.0 + 0.005 * k
         chip = t_sample - 5.0 - (3600.0 if k >= 20 else 0.0)
-        acc.ingest(hw.encode_time(chip), [(t_sample + ft, 11)])
-        acc.ingest(hw.encode_acceleration(0, 0, G), [(t_sample + 2 * ft, 11)])
+        acc.ingest(wit.encode_time(chip), [(t_sample + ft, 11)])
+        acc.ingest(wit.encode_acceleration(0, 0, G), [(t_sample + 2 * ft, 11)])
         truth.append(t_sample)
     ts = np.array([x.t for x in acc.read()])
     assert len(ts) == 40 and np.all(np.diff(ts) > 0)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import serial
 
-from drivers import hwt905
+from drivers import hwt905_protocol
 from drivers.base import DriverError
 from drivers.clock import MonotonicClock
 from drivers.pi import build_pi_rig, open_accelerometer, open_serial, serial_fix
@@ -111,9 +111,9 @@ def test_accelerometer_opens_the_configured_port_and_parses_real_frames():
     acc = open_accelerometer(cfg, clock, serial_module=_LoopSerial)
     port_name, baud, port = _LoopSerial.opened[-1]
     assert (port_name, baud) == ("/dev/ttyUSB0", 115200)
-    g = hwt905.G
+    g = hwt905_protocol.G
     for k in range(20):
-        port.write(hwt905.encode_acceleration(0.0, 0.01 * k * g, g))
+        port.write(hwt905_protocol.encode_acceleration(0.0, 0.01 * k * g, g))
     deadline = time.monotonic() + 3.0
     samples = []
     while len(samples) < 20 and time.monotonic() < deadline:

@@ -180,13 +180,13 @@ def test_pyserial_stock_loop_port_carries_the_same_samples():
 
 def test_configure_reaches_the_simulated_sensor():
     """hwt905.configure() on the sim's port: the sensor obeys unlock + RSW/RRATE/BAUD."""
-    from drivers import hwt905
+    from drivers import hwt905, hwt905_protocol
 
     rig = make_rig(accel=True)
     dev = rig.sim.accelerometer_device
     collect(rig, 0.5)
     hwt905.configure(dev.port, rate_hz=50.0, baud=115200, content=("acc",), delay_s=0)
-    assert dev.commands[-1] == hwt905.SAVE and dev.ignored_commands == 0
+    assert dev.commands[-1] == hwt905_protocol.SAVE and dev.ignored_commands == 0
     assert dev.frames == ("acc",)
     a = collect(rig, 2.5)
     rate = (len(a) - 1) / (a[-1, 0] - a[0, 0])
@@ -194,7 +194,7 @@ def test_configure_reaches_the_simulated_sensor():
     # without the unlock, writes are ignored (the real sensor locks after 10 s)
     rig.clock.sleep(11.0)
     rig.accel.read()
-    dev.port.write(hwt905.write_register(hwt905.REG_RRATE, hwt905.rate_code(10)))
+    dev.port.write(hwt905_protocol.write_register(hwt905_protocol.REG_RRATE, hwt905_protocol.rate_code(10)))
     assert dev.ignored_commands == 1 and dev.rate_hz == 50.0
 
 

@@ -1,4 +1,4 @@
-"""The simulated HWT905: genuine byte frames (drivers.hwt905's encoder) written into a pyserial
+"""The simulated HWT905: genuine byte frames (drivers.hwt905_protocol's encoder) written into a pyserial
 loop:// port, read back by the real HWT905Accelerometer parser.
 
 What it measures: the specific force of the bed, f = (a_bed, 0, +g) in bed axes, rotated into the
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers import hwt905 as hw
+from drivers import hwt905_protocol as wit
 from drivers.hwt905 import HWT905Accelerometer
 
 if TYPE_CHECKING:
@@ -44,7 +44,7 @@ def _frames(kind: int, payload: np.ndarray) -> np.ndarray:
     """(N, 11) uint8 frames from (N, 8) uint8 payloads, checksums included."""
     n = len(payload)
     f = np.empty((n, 11), dtype=np.uint8)
-    f[:, 0] = hw.HEADER
+    f[:, 0] = wit.HEADER
     f[:, 1] = kind
     f[:, 2:10] = payload
     f[:, 10] = (f[:, :10].astype(np.int64).sum(axis=1) & 0xFF).astype(np.uint8)
@@ -77,7 +77,7 @@ class SimHWT905:
         self.rng = np.random.default_rng([cfg.seed, 905])
         self.usb_flush_s = float(t.usb_flush_s)
         self._flush_phase = float(self.rng.uniform(0.0, self.usb_flush_s)) if self.usb_flush_s > 0 else 0.0
-        self.frame_time_s = hw.FRAME_LEN * hw.BITS_PER_BYTE / self.baud
+        self.frame_time_s = wit.FRAME_LEN * wit.BITS_PER_BYTE / self.baud
         self.cycle_time_s = len(self.frames) * self.frame_time_s
         self.period_s = 1.0 / (self.rate_hz * self.chip_rate)   # in rig time
         self.phase_s = float(self.rng.uniform(0.0, self.period_s))
@@ -90,11 +90,11 @@ class SimHWT905:
         self.cycles_sent = 0
         self.cycles_skipped = 0
         self.garbage_bytes = 0
-        g = self.rotation @ np.array([0.0, 0.0, hw.G])
+        g = self.rotation @ np.array([0.0, 0.0, wit.G])
         roll = math.degrees(math.atan2(g[1], g[2]))
         pitch = math.degrees(math.atan2(-g[0], math.hypot(g[1], g[2])))
         yaw = t.misalignment_deg[2]
-        self._angle = hw.encode_angle(roll, pitch, yaw, version=0x0905)
+        self._angle = wit.encode_angle(roll, pitch, yaw, version=0x0905)
         self._cmd = bytearray()
         self._unlocked_until = -np.inf
         self.commands: list[bytes] = []
@@ -117,22 +117,22 @@ class SimHWT905:
             cmd = bytes(self._cmd[i:i + 5])
             del self._cmd[:i + 5]
             self.commands.append(cmd)
-            if cmd == hw.UNLOCK:
+            if cmd == wit.UNLOCK:
                 self._unlocked_until = now + 10.0
                 continue
             if now > self._unlocked_until:
                 self.ignored_commands += 1
                 continue
             reg, value = cmd[2], cmd[3] | (cmd[4] << 8)
-            if reg == hw.REG_RSW:
-                names = [n for n in ("time", "acc", "gyro", "angle", "mag") if value & hw.RSW_BITS[n]]
+            if reg == wit.REG_RSW:
+                names = [n for n in ("time", "acc", "gyro", "angle", "mag") if value & wit.RSW_BITS[n]]
                 self.frames = tuple(names)
-            elif reg == hw.REG_RRATE:
-                rates = {c: r for r, c in hw.RATE_CODES.items()}
+            elif reg == wit.REG_RRATE:
+                rates = {c: r for r, c in wit.RATE_CODES.items()}
                 if value in rates:
                     self._set_rate(rates[value], now)
-            elif reg == hw.REG_BAUD:
-                bauds = {c: b for b, c in hw.BAUD_CODES.items()}
+            elif reg == wit.REG_BAUD:
+                bauds = {c: b for b, c in wit.BAUD_CODES.items()}
                 if value in bauds:
                     self.baud = bauds[value]
             self._retime()
@@ -144,7 +144,7 @@ class SimHWT905:
         self._next_k = 0
 
     def _retime(self) -> None:
-        self.frame_time_s = hw.FRAME_LEN * hw.BITS_PER_BYTE / self.baud
+        self.frame_time_s = wit.FRAME_LEN * wit.BITS_PER_BYTE / self.baud
         self.cycle_time_s = len(self.frames) * self.frame_time_s
 
     # ----------------------------------------------------------------- truth
@@ -152,7 +152,7 @@ class SimHWT905:
         """Noise-free reading (N, 3) in m/s^2 for bed accelerations a_bed (the hidden truth)."""
         f = np.zeros((len(a_bed), 3))
         f[:, 0] = a_bed
-        f[:, 2] = hw.G
+        f[:, 2] = wit.G
         return f @ self.rotation.T + self.bias
 
     def chip_time(self, t: np.ndarray) -> np.ndarray:
@@ -201,18 +201,18 @@ class SimHWT905:
                 f = self.expected(a)
                 if self.noise > 0:
                     f = f + self.rng.normal(0.0, self.noise, size=f.shape)
-                k = 32768.0 / (hw.ACC_FULL_SCALE_G * hw.G)
+                k = 32768.0 / (wit.ACC_FULL_SCALE_G * wit.G)
                 vals = np.column_stack([f * k, np.full(n, self.temperature_c * 100.0)])
-                per_cycle.append(_frames(hw.T_ACC, _i16_bytes(vals)))
+                per_cycle.append(_frames(wit.T_ACC, _i16_bytes(vals)))
             elif name == "time":
-                per_cycle.append(_frames(hw.T_TIME, _time_payloads(self.chip_time(sel))))
+                per_cycle.append(_frames(wit.T_TIME, _time_payloads(self.chip_time(sel))))
             elif name == "angle":
                 per_cycle.append(np.tile(np.frombuffer(self._angle, dtype=np.uint8), (n, 1)))
             elif name == "gyro":
-                per_cycle.append(_frames(hw.T_GYRO, _i16_bytes(np.zeros((n, 4)))))
+                per_cycle.append(_frames(wit.T_GYRO, _i16_bytes(np.zeros((n, 4)))))
             elif name == "mag":
                 vals = np.column_stack([np.zeros((n, 3)), np.full(n, self.temperature_c * 100.0)])
-                per_cycle.append(_frames(hw.T_MAG, _i16_bytes(vals)))
+                per_cycle.append(_frames(wit.T_MAG, _i16_bytes(vals)))
         ft = self.frame_time_s
         for c in range(n):
             t_s = float(sel[c])

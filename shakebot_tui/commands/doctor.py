@@ -245,13 +245,13 @@ def configure_accelerometer(cfg: Any) -> Check:
 def detect_baud(port: str, bauds: tuple[int, ...] = (115200, 9600, 230400, 57600, 38400, 19200),
                 listen_s: float = 0.4) -> int | None:
     """The baud at which valid HWT905 frames arrive on port, or None."""
-    from drivers import hwt905  # noqa: PLC0415
+    from drivers import hwt905_protocol  # noqa: PLC0415
     from drivers.pi import open_serial  # noqa: PLC0415
 
     for b in bauds:
         ser = open_serial(port, b, timeout_s=0.05)
         try:
-            parser = hwt905.HWT905Parser()
+            parser = hwt905_protocol.HWT905Parser()
             frames = 0
             end = time.monotonic() + listen_s
             while time.monotonic() < end and frames < 3:
