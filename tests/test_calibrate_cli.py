@@ -13,7 +13,7 @@ import pytest
 import tomli_w
 
 from drivers.rigconfig import DEFAULT_RIG, load_rig
-from drivers.sim.camera import camera_truth
+from drivers.sim.camera_model import camera_truth
 from drivers.sim.build import build_sim_rig
 from shakebot_tui.calibration.homing import home
 from shakebot_tui.calibration.moves import move_to, run_trajectory, settle

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from drivers.rigconfig import DEFAULT_RIG, parse_rig
-from drivers.sim.camera import camera_truth, render_board_views
+from drivers.sim.boards import render_board_views
+from drivers.sim.camera_model import camera_truth
 from drivers.base import Frame
 from shakebot_tui.calibration.errors import CalibrationError, CalibrationStopped
 from shakebot_tui.calibration.intrinsics import BoardSpec, calibrate_from_points, calibrate_intrinsics

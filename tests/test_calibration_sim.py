@@ -14,7 +14,7 @@ import pytest
 
 from drivers.base import Inputs
 from drivers.rigconfig import DEFAULT_RIG, parse_rig
-from drivers.sim.camera import camera_truth
+from drivers.sim.camera_model import camera_truth
 from drivers.sim.build import build_sim_rig
 from shakebot_tui.calibration.errors import CalibrationError, HomingError
 from shakebot_tui.calibration.gamma import calibrate_gamma

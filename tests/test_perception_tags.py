@@ -9,7 +9,8 @@ import pytest
 
 from drivers.clock import ManualClock
 from drivers.rigconfig import CameraConfig
-from drivers.sim.camera import CameraFaults, SimCamera, render_board_views
+from drivers.sim.boards import render_board_views
+from drivers.sim.camera import CameraFaults, SimCamera
 from shakebot_tui.benchmarks.detection import HOLD, displacement_accuracy
 from shakebot_tui.calibration.intrinsics import BoardSpec, calibrate_intrinsics
 from shakebot_tui.perception.displacement import DisplacementEstimator

@@ -9,7 +9,9 @@ import pytest
 
 from drivers.clock import ManualClock
 from drivers.rigconfig import CameraConfig
-from drivers.sim.camera import CameraFaults, SimCamera, camera_truth, render_board_views
+from drivers.sim.boards import render_board_views
+from drivers.sim.camera import CameraFaults, SimCamera
+from drivers.sim.camera_model import camera_truth
 from drivers.validate import ConfigError
 
 _PARAMS = cv2.aruco.DetectorParameters()

@@ -2,7 +2,7 @@
 
 Only the tables this module owns are validated here: `[sim]` scalars, `[sim.truth]` (plant),
 `[sim.truth.accelerometer]`, `[sim.faults]`. `[sim.camera]`, `[sim.truth.camera]` and
-`[sim.specimen]` belong to drivers/sim/camera.py and drivers/sim/specimen.py and are passed through.
+`[sim.specimen]` belong to drivers/sim/camera_model.py and drivers/sim/specimen.py and are passed through.
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from drivers.sim.steps import SimStepOutput
 from drivers.validate import ConfigError
 
 if TYPE_CHECKING:
-    from drivers.sim.camera import BoardViews
+    from drivers.sim.boards import BoardViews
 
 MAX_CHUNK_S = 0.25  # longest stretch simulated in one piece, s
 
@@ -135,7 +135,7 @@ class SimWorld:
     def board_views(self, n: int, *, seed: int = 0) -> BoardViews:
         """n views of a calibration board rendered through the hidden TRUE camera of this rig (what
         the operator's photos would be), for the intrinsics calibration on the simulated rig."""
-        from drivers.sim.camera import render_board_views
+        from drivers.sim.boards import render_board_views
 
         cfg = self.rig_config
         return render_board_views(n, seed=seed, camera_cfg=cfg.camera, sim=cfg.sim, source=cfg.source)

@@ -12,7 +12,8 @@ import numpy as np
 
 from drivers.rigconfig import CameraConfig
 from drivers.sim.clock import SimClock
-from drivers.sim.camera import CameraFaults, SimCamera, render_board_views
+from drivers.sim.boards import render_board_views
+from drivers.sim.camera import CameraFaults, SimCamera
 from shakebot_tui.benchmarks import BenchResult, one_cv_thread
 from shakebot_tui.calibration.intrinsics import BoardSpec, calibrate_intrinsics
 from shakebot_tui.perception.displacement import DisplacementEstimator
