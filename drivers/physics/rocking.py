@@ -14,6 +14,7 @@ unless given). It overturns when |theta| >= alpha (the centre of mass passes ove
 This module is shared by the simulated specimen (drivers/sim/specimen.py) and the analysis' rocking
 prediction (shakebot_tui/analysis/prediction.py): one physics, never copied. It imports nothing of
 the rig, so both may depend on it without the analysis reaching into the simulator.
+The integrator itself (RK4 steps, impacts, the free-rocking outcome) is in rocking_ode.py.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from drivers.physics.rocking_ode import BlockState, Dynamics, free_peak_ratio, integrate, resample_ground
 
 G = 9.80665  # standard gravity, m/s^2 (same value as drivers.rigconfig.G)
 
@@ -106,187 +109,81 @@ class RockingResult:
         return len(self.impact_times)
 
 
-def _rk4(theta: float, omega: float, s: float, tau: float, r0: float, r1: float,
-         sa: float, ca: float, p2: float) -> tuple[float, float]:
-    """One RK4 step of length tau on side s with a_g/g varying linearly from r0 to r1.
-
-    sin(alpha s - theta) and cos(...) are expanded with sa = sin(alpha), ca = cos(alpha).
-    """
-    rm = 0.5 * (r0 + r1)
-    ssa = s * sa
-
-    def acc(th: float, r: float) -> float:
-        st = math.sin(th)
-        ct = math.cos(th)
-        # sin(alpha s - th) = s sa ct - ca st ; cos(alpha s - th) = ca ct + s sa st
-        return -p2 * ((ssa * ct - ca * st) + r * (ca * ct + ssa * st))
-
-    h2 = 0.5 * tau
-    k1v = acc(theta, r0)
-    k1x = omega
-    k2x = omega + h2 * k1v
-    k2v = acc(theta + h2 * k1x, rm)
-    k3x = omega + h2 * k2v
-    k3v = acc(theta + h2 * k2x, rm)
-    k4x = omega + tau * k3v
-    k4v = acc(theta + tau * k3x, r1)
-    return (theta + tau / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x),
-            omega + tau / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
+def _dynamics(geo: BlockGeometry) -> Dynamics:
+    """The integrator's constants for this block."""
+    alpha, p = geo.alpha, geo.p
+    return Dynamics(alpha, p * p, math.sin(alpha), math.cos(alpha), geo.restitution, _REST_FRACTION * p * alpha)
 
 
-def _resample(t: np.ndarray, a: np.ndarray, h_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """A grid for the integrator no coarser than h_max carrying the same ground motion.
-
-    Coarse intervals are subdivided (the piecewise-linear input is kept exactly). Input much finer
-    than needed (>= 2 samples per h_max) is decimated after a moving average over one output step,
-    taken from the running integral so the velocity change the block feels is preserved.
-    """
-    dts = np.diff(t)
-    duration = float(t[-1] - t[0])
-    if float(dts.max()) > h_max:
-        k = np.ceil(dts / h_max).astype(int)
-        idx = np.repeat(np.arange(len(dts)), k)
-        frac = (np.arange(len(idx)) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
-        grid = np.append(t[idx] + frac * dts[idx], t[-1])
-        return grid, np.interp(grid, t, a)
-    dt_mean = duration / len(dts)
-    factor = int(h_max / dt_mean)
-    if factor < 2:
-        return t, a
-    m = max(2, int(math.ceil(duration / (dt_mean * factor))))
-    grid = np.linspace(t[0], t[-1], m + 1)
-    H = duration / m
-    V = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * dts)])
-    lo = np.clip(grid - 0.5 * H, t[0], t[-1])
-    hi = np.clip(grid + 0.5 * H, t[0], t[-1])
-    avg = (np.interp(hi, t, V) - np.interp(lo, t, V)) / (hi - lo)
-    return grid, avg
+def _checked_motion(t: np.ndarray, a_ground: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """t and a_ground as float arrays; ValueError unless 1-D, same length >= 2, finite, t increasing."""
+    t = np.asarray(t, dtype=float)
+    a_ground = np.asarray(a_ground, dtype=float)
+    if t.ndim != 1 or a_ground.shape != t.shape or len(t) < 2:
+        raise ValueError(f"t and a_ground must be 1-D arrays of the same length >= 2 "
+                         f"(got shapes {t.shape} and {a_ground.shape})")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a_ground))):
+        raise ValueError("t and a_ground must be finite")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    return t, a_ground
 
 
-def _free_peak_ratio(theta: float, omega: float, s: float, alpha: float, e: float, p2: float
-                     ) -> tuple[bool, float]:
-    """Outcome of free rocking (a_g = 0) from (theta, omega) on side s.
-
-    Energy E = omega^2/2 + p^2 cos(alpha s - theta) is conserved between impacts and multiplied
-    (kinetic part) by e^2 at each impact; the block overturns iff E >= p^2 on an outward swing.
-    Returns (toppled, peak |theta|/alpha still to come).
-    """
-    if s == 0.0:
-        return False, 0.0
-    outward = omega * s > 0.0
-    E = 0.5 * omega * omega + p2 * math.cos(alpha * s - theta)
-    if outward:
-        if E >= p2:
-            return True, 1.0
-        peak = alpha - math.acos(min(1.0, E / p2))
-        return False, peak / alpha
-    # moving inward: impact at theta = 0 with omega0^2 = 2 (E - p^2 cos alpha)
-    w2 = max(0.0, 2.0 * (E - p2 * math.cos(alpha)))
-    E2 = 0.5 * e * e * w2 + p2 * math.cos(alpha)
-    if E2 >= p2:
-        return True, 1.0
-    peak_now = abs(theta) / alpha
-    peak_next = (alpha - math.acos(min(1.0, E2 / p2))) / alpha
-    return False, max(peak_now, peak_next)
+def _initial_state(theta0: float, omega0: float, alpha: float) -> BlockState:
+    """The block at theta0 (rad, |theta0| < alpha) with omega0 (rad/s): rocking on the side it
+    leans or moves to, at rest when both are 0."""
+    if abs(theta0) >= alpha:
+        raise ValueError(f"|theta0| = {abs(theta0)!r} rad must be below alpha = {alpha:.6g} rad")
+    if theta0 != 0.0:
+        s0 = math.copysign(1.0, theta0)
+    elif omega0 != 0.0:
+        s0 = math.copysign(1.0, omega0)
+    else:
+        s0 = 0.0
+    return BlockState(float(theta0), float(omega0), s0, rocked=s0 != 0.0, max_ratio=abs(theta0) / alpha)
 
 
 @dataclass
-class _State:
-    theta: float
-    omega: float
-    s: float               # side: +1 / -1 rocking, 0 at rest
-    rocked: bool = False
-    toppled: bool = False
-    t_topple: float | None = None
-    max_ratio: float = 0.0
+class _Trace:
+    """The pieces of the response trace, joined at the end."""
 
+    t: list[np.ndarray] = field(default_factory=list)
+    theta: list[np.ndarray] = field(default_factory=list)
+    omega: list[np.ndarray] = field(default_factory=list)
 
-def _integrate(tg: np.ndarray, r: np.ndarray, st: _State, geo: BlockGeometry, impacts: list,
-               record: bool) -> tuple[np.ndarray, np.ndarray, int]:
-    """Advance st over the grid tg with a_g/g = r (piecewise linear). Returns the traces (zeros
-    when not recording) and the index reached (len-1 unless it toppled)."""
-    alpha, p, ee = geo.alpha, geo.p, geo.restitution
-    p2 = p * p
-    sa, ca = math.sin(alpha), math.cos(alpha)
-    n = len(tg)
-    over = np.abs(r) > sa / ca  # where a block at rest would uplift
-    th_out = np.zeros(n) if record else None
-    om_out = np.zeros(n) if record else None
-    w_rest = _REST_FRACTION * p * alpha
-    tg_list = tg.tolist()
-    r_list = r.tolist()
-    theta, omega, s = st.theta, st.omega, st.s
-    max_ratio = st.max_ratio
-    i = 0
-    while i < n - 1:
-        if s == 0.0:
-            # at rest: jump to the next sample where the ground can uplift the block
-            nxt = np.flatnonzero(over[i:])
-            if len(nxt) == 0 or i + int(nxt[0]) >= n - 1:
-                i = n - 1
-                break
-            i += int(nxt[0])
-            s = -1.0 if r_list[i] > 0 else 1.0
-            theta, omega = 0.0, 0.0
-            st.rocked = True
+    def add(self, t: np.ndarray, theta: np.ndarray, omega: np.ndarray, record: bool) -> None:
+        self.t.append(t)
         if record:
-            th_out[i] = theta
-            om_out[i] = omega
-        t0 = tg_list[i]
-        h_step = tg_list[i + 1] - t0
-        r0, r1 = r_list[i], r_list[i + 1]
-        u = 0.0  # time already covered inside this step
-        guard = 0
-        while u < h_step and s != 0.0:
-            tau = h_step - u
-            ra = r0 + (r1 - r0) * (u / h_step)
-            th_n, om_n = _rk4(theta, omega, s, tau, ra, r1, sa, ca, p2)
-            if th_n * s >= alpha:
-                # overturned: locate |theta| = alpha by linear interpolation
-                frac = (alpha - theta * s) / max(1e-300, (th_n - theta) * s)
-                st.toppled = True
-                st.t_topple = t0 + u + min(1.0, max(0.0, frac)) * tau
-                theta, omega = th_n, om_n
-                max_ratio = max(max_ratio, 1.0)
-                break
-            if th_n * s < 0.0:
-                # impact: find the crossing time with Newton on the RK4 sub-step length
-                tc = tau * theta / (theta - th_n)
-                for _ in range(4):
-                    rc = ra + (r1 - r0) * (tc / h_step)
-                    thc, omc = _rk4(theta, omega, s, tc, ra, rc, sa, ca, p2)
-                    if omc == 0.0:
-                        break
-                    step = thc / omc
-                    tc = min(tau, max(0.0, tc - step))
-                    if abs(step) < 1e-13:
-                        break
-                rc = ra + (r1 - r0) * (tc / h_step)
-                _, omc = _rk4(theta, omega, s, tc, ra, rc, sa, ca, p2)
-                u += tc
-                impacts.append(t0 + u)
-                omega = ee * omc
-                theta = 0.0
-                s = -s
-                guard += 1
-                if abs(omega) < w_rest or guard > 50 or omega * s <= 0.0:
-                    # the impact left (almost) nothing: back to rest (rocking restarts only if
-                    # the ground uplifts it again)
-                    s, omega = 0.0, 0.0
-                continue
-            theta, omega = th_n, om_n
-            ratio = abs(theta) / alpha
-            if ratio > max_ratio:
-                max_ratio = ratio
-            u = h_step
-        if st.toppled:
-            break
-        i += 1
-    if record:
-        th_out[i] = theta
-        om_out[i] = omega
-    st.theta, st.omega, st.s, st.max_ratio = theta, omega, s, max_ratio
-    return th_out, om_out, i
+            self.theta.append(theta)
+            self.omega.append(omega)
+
+    def arrays(self, record: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not record:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        return np.concatenate(self.t), np.concatenate(self.theta), np.concatenate(self.omega)
+
+
+def _free_after_record(st: BlockState, geo: BlockGeometry, t_end: float, h_max: float, tail_s: float,
+                       impacts: list[float], trace: _Trace, record: bool) -> None:
+    """The ground is at rest after t_end (s): decide the outcome from the energy now, integrate
+    tail_s seconds of the free motion into the trace (when it rocks and is recorded or topples),
+    and set st.toppled / st.t_topple / st.max_ratio accordingly."""
+    top, peak = free_peak_ratio(st.theta, st.omega, st.s, geo.alpha, geo.restitution, geo.p * geo.p)
+    st.max_ratio = max(st.max_ratio, peak)
+    if tail_s > 0 and st.s != 0.0 and (record or top):
+        n_tail = max(1, int(math.ceil(tail_s / h_max)))
+        t_tail = t_end + np.linspace(0.0, tail_s, n_tail + 1)
+        th2, om2, j = integrate(t_tail, np.zeros(n_tail + 1), st, _dynamics(geo), impacts, record)
+        trace.add(t_tail[1: j + 1], th2[1: j + 1], om2[1: j + 1], record)
+    if top:
+        st.toppled = True
+        st.max_ratio = max(st.max_ratio, 1.0)
+        if st.t_topple is None:
+            # decided by the energy, but the fall took longer than the integrated tail
+            st.t_topple = float(trace.t[-1][-1])
+    else:
+        st.toppled = False
+        st.t_topple = None
 
 
 def rocking_response(t: np.ndarray, a_ground: np.ndarray, b: float, h: float, e: float | None = None,
@@ -301,59 +198,18 @@ def rocking_response(t: np.ndarray, a_ground: np.ndarray, b: float, h: float, e:
     t_topple. `record=False` skips storing the trace (faster for boundary scans).
     """
     geo = block_geometry(b, h, e)
-    t = np.asarray(t, dtype=float)
-    a_ground = np.asarray(a_ground, dtype=float)
-    if t.ndim != 1 or a_ground.shape != t.shape or len(t) < 2:
-        raise ValueError(f"t and a_ground must be 1-D arrays of the same length >= 2 "
-                         f"(got shapes {t.shape} and {a_ground.shape})")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a_ground))):
-        raise ValueError("t and a_ground must be finite")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("t must be strictly increasing")
+    t, a_ground = _checked_motion(t, a_ground)
     alpha, p = geo.alpha, geo.p
-    if abs(theta0) >= alpha:
-        raise ValueError(f"|theta0| = {abs(theta0)!r} rad must be below alpha = {alpha:.6g} rad")
+    st = _initial_state(theta0, omega0, alpha)
     h_max = _MAX_PH / p
-    if theta0 != 0.0:
-        s0 = math.copysign(1.0, theta0)
-    elif omega0 != 0.0:
-        s0 = math.copysign(1.0, omega0)
-    else:
-        s0 = 0.0
-    st = _State(float(theta0), float(omega0), s0, rocked=s0 != 0.0,
-                max_ratio=abs(theta0) / alpha)
     impacts: list[float] = []
-    tg, ag = _resample(t, a_ground, h_max)
-    th, om, i = _integrate(tg, ag / G, st, geo, impacts, record)
-    parts_t, parts_th, parts_om = [tg[: i + 1]], [th[: i + 1]] if record else [], \
-        [om[: i + 1]] if record else []
+    tg, ag = resample_ground(t, a_ground, h_max)
+    th, om, i = integrate(tg, ag / G, st, _dynamics(geo), impacts, record)
+    trace = _Trace()
+    trace.add(tg[: i + 1], th[: i + 1], om[: i + 1], record)
     if not st.toppled:
-        # the ground is at rest from here on: the outcome is fixed by the energy now
-        top, peak = _free_peak_ratio(st.theta, st.omega, st.s, alpha, geo.restitution, p * p)
-        st.max_ratio = max(st.max_ratio, peak)
-        if tail_s > 0 and st.s != 0.0 and (record or top):
-            n_tail = max(1, int(math.ceil(tail_s / h_max)))
-            t_tail = tg[-1] + np.linspace(0.0, tail_s, n_tail + 1)
-            th2, om2, j = _integrate(t_tail, np.zeros(n_tail + 1), st, geo, impacts, record)
-            parts_t.append(t_tail[1: j + 1])
-            if record:
-                parts_th.append(th2[1: j + 1])
-                parts_om.append(om2[1: j + 1])
-        if top:
-            st.toppled = True
-            st.max_ratio = max(st.max_ratio, 1.0)
-            if st.t_topple is None:
-                # decided by the energy, but the fall took longer than the integrated tail
-                st.t_topple = float(parts_t[-1][-1])
-        else:
-            st.toppled = False
-            st.t_topple = None
-    if record:
-        tt = np.concatenate(parts_t)
-        th_arr = np.concatenate(parts_th)
-        om_arr = np.concatenate(parts_om)
-    else:
-        tt = th_arr = om_arr = np.zeros(0)
+        _free_after_record(st, geo, float(tg[-1]), h_max, tail_s, impacts, trace, record)
+    tt, th_arr, om_arr = trace.arrays(record)
     return RockingResult(toppled=st.toppled, t_topple=st.t_topple,
                          max_theta_ratio=float(min(st.max_ratio, 1.0) if not st.toppled
                                                else max(st.max_ratio, 1.0)),
