@@ -14,7 +14,8 @@ from drivers.rigconfig import G
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.results import ResultsScreen
-from shakebot_tui.ui.screens.session import SessionScreen, parse_specimen
+from shakebot_tui.ui.screens.session import SessionScreen
+from shakebot_tui.ui.widgets.sessionforms import parse_specimen
 from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 

@@ -1,95 +1,28 @@
 """The PBR session: specimen form, trial form with live envelope check, place-the-PBR confirmation,
-live gauges while it shakes, toppled/balanced/skip, and the response diagram after every trial."""
+live gauges while it shakes, toppled/balanced/skip, and the response diagram after every trial.
+The forms themselves are in shakebot_tui.ui.widgets.sessionforms."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.widgets import Button, ContentSwitcher, DataTable, Input, Label, Static
-
+from textual.widgets import Button, ContentSwitcher, DataTable, Input, Static
 
 from shakebot_tui.engine import api
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, fit_boundary
-from shakebot_tui.ui.preview import Preview, parse_number, pulse_preview
+from shakebot_tui.ui.preview import Preview, pulse_preview
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
-from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
-from shakebot_tui.ui.widgets.number import NumberInput
 from shakebot_tui.ui.widgets.runpanel import RunPanel
-
-SPECIMEN_FIELDS = (
-    ("spec-name", "Name", "e.g. granite-A", ""),
-    ("spec-mass", "Mass (kg)", "0 to 2", "0.5"),
-    ("spec-yaw", "Yaw (deg)", "orientation on the bed", "0"),
-    ("spec-b", "Half-width b (mm)", "optional, for theory", ""),
-    ("spec-h", "Half-height h (mm)", "optional, for theory", ""),
-)
-
-
-def field_row(fid: str, label: str, placeholder: str, value: str, *, number: bool = False) -> Horizontal:
-    """A labelled field; number=True: a NumberInput, so the screen's letter keys work from it."""
-    cls = NumberInput if number else Input
-    return Horizontal(Label(label), cls(value=value, placeholder=placeholder, id=fid, compact=True),
-                      classes="field")
-
-
-def parse_specimen(values: dict[str, str]) -> tuple[api.SpecimenInfo | None, list[str]]:
-    """The specimen form -> SpecimenInfo, or the list of problems (each names the field)."""
-    errors: list[str] = []
-    name = values.get("spec-name", "").strip()
-    if not name:
-        errors.append("Name: give the specimen a name (it names the session folder)")
-    mass, e = parse_number(values.get("spec-mass", ""), "Mass", "kg", lo=0.0, lo_open=False, hi=500.0)
-    if e:
-        errors.append(e)
-    yaw, e = parse_number(values.get("spec-yaw", "") or "0", "Yaw", "deg", lo=-360.0, lo_open=False,
-                          hi=360.0)
-    if e:
-        errors.append(e)
-    geo: list[float | None] = []  # b, h in m (None: not given)
-    for fid, label in (("spec-b", "Half-width b"), ("spec-h", "Half-height h")):
-        txt = values.get(fid, "").strip()
-        if not txt:
-            geo.append(None)
-            continue
-        v, e = parse_number(txt, label, "mm", hi=5000.0)
-        if e:
-            errors.append(e)
-        geo.append(None if v is None else v / 1000.0)
-    if (geo[0] is None) != (geo[1] is None) and not errors:
-        errors.append("give both b and h (or neither) for the rocking prediction")
-    if errors:
-        return None, errors
-    assert mass is not None and yaw is not None  # parse_number gave no error, so a value
-    try:
-        return api.SpecimenInfo(name=name, mass_kg=mass, yaw_deg=yaw, half_width_m=geo[0],
-                                half_height_m=geo[1]), []
-    except ValueError as exc:
-        return None, [str(exc)]
-
-
-def verdict_text(p: Preview) -> Text:
-    t = Text()
-    if p.errors:
-        for e in p.errors:
-            t.append(f"✗ {e}\n", "bold red")
-        return t
-    if p.ok:
-        t.append("✓ envelope passes", "bold green")
-    else:
-        t.append("✗ envelope fails\n", "bold red")
-        for v in p.violations:
-            t.append(f"  {v}\n", "red")
-    if p.max_pga_g is not None:
-        t.append(f"\nlargest PGA at this PGV/PGA: {p.max_pga_g:.3f} g", "bold" if not p.ok else "")
-    return t
+from shakebot_tui.ui.widgets.sessionforms import (SPECIMEN_FIELDS, parse_specimen, placement_message,
+                                                  specimen_view, trial_pane, trial_table_row,
+                                                  verdict_text)
 
 
 class SessionScreen(ConsoleScreen):
@@ -117,29 +50,9 @@ class SessionScreen(ConsoleScreen):
     # ------------------------------------------------------------------------------- layout
     def body(self) -> ComposeResult:
         with ContentSwitcher(initial="specimen", id="session-views"):
-            with Vertical(id="specimen"):
-                with Vertical(id="specimen-form", classes="form-box") as box:
-                    box.border_title = "Specimen: the rock on the bed"
-                    for fid, label, ph, val in SPECIMEN_FIELDS:
-                        yield field_row(fid, label, ph, val)
-                    yield Static("", id="specimen-errors", classes="field-error")
-                    yield Static("Tab / ↑↓ move between fields. The trials are saved under "
-                                 "sessions/<date>-<name>/ in the data folder; an existing session "
-                                 "with that name is resumed.", classes="dim")
-                    with Horizontal(classes="trial-buttons"):
-                        yield Button("Start session (Enter)", id="start-session", variant="primary",
-                                     compact=True)
+            yield specimen_view()
             with Horizontal(id="plan"):
-                with Vertical(id="trial-pane", classes="form-box") as box:
-                    box.border_title = "Next trial: cosine pulse"
-                    yield field_row("pga", "PGA (g)", "e.g. 0.3", "0.3", number=True)
-                    yield field_row("kappa", "PGV/PGA (s)", "e.g. 0.1", "0.1", number=True)
-                    yield Static("", id="trial-preview")
-                    yield Static("", id="verdict")
-                    with Horizontal(classes="trial-buttons"):
-                        yield Button("Run (Enter)", id="run-btn", variant="success", compact=True)
-                        yield Button("Finish", id="finish-btn", compact=True)
-                    yield DataTable(id="trial-table", cursor_type="row", zebra_stripes=True)
+                yield trial_pane()
                 with Vertical(id="plan-right"):
                     with Vertical(id="diagram-pane") as box:
                         box.border_title = "Responses: PGA (g) vs PGV/PGA (s)"
@@ -269,16 +182,8 @@ class SessionScreen(ConsoleScreen):
         nominal = getattr(self.app.snapshot, "calibration_nominal", True)
         cmd = api.RunTrial(api.MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa),
                            self.specimen or api.SpecimenInfo(), accept_nominal=nominal)
-        snap = self.app.snapshot
-        assert p.amplitude_m is not None  # a pulse preview that passed has its amplitude
-        body = (f"Place the PBR '{self.specimen.name if self.specimen else ''}' on the bed, upright, "
-                f"then confirm.\n\nMotion: pulse PGA {pga:g} g, PGV/PGA {kappa:g} s "
-                f"(A {p.amplitude_m * 1000:.1f} mm, {p.duration_s:.2f} s).")
-        if not snap.homed:
-            body += "\nThe bed is not homed: it will home first."
-        if nominal:
-            body += "\nNo calibration saved: the nominal calibration will be used."
-        body += "\n\nKeep clear of the table. F1 or Esc Esc stops it at once."
+        body = placement_message(self.specimen.name if self.specimen else "", pga, kappa, p,
+                                 homed=self.app.snapshot.homed, nominal=nominal)
 
         def go(yes: bool | None) -> None:
             if yes:
@@ -390,11 +295,7 @@ class SessionScreen(ConsoleScreen):
             table.add_columns("#", "PGA g", "PGV/PGA s", "response")
         table.clear()
         for r in reversed(self.rows):
-            # an aborted trial has no answer (its row says 'unknown'): say what happened instead
-            resp = "aborted" if r.get("outcome") == "aborted" else (r.get("response") or "-")
-            style = {"toppled": "bold red", "balanced": "bold green"}.get(resp, "dim")
-            table.add_row(str(r.get("trial", "")), _num(r.get("pga_g")), _num(r.get("pgv_pga_s")),
-                          Text(resp, style))
+            table.add_row(*trial_table_row(r))
 
     def _refresh_diagram(self) -> None:
         self._refresh_table()
@@ -434,10 +335,6 @@ class SessionScreen(ConsoleScreen):
         super().action_back()
 
 
-def _num(v: Any) -> str:
-    return f"{v:.3g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else "-"
-
-
 def _session_rows(engine: Any) -> list[dict]:
     s = getattr(engine, "session", None)
     if s is None:
@@ -446,4 +343,4 @@ def _session_rows(engine: Any) -> list[dict]:
     return [dict(x) for x in (r() if callable(r) else r)]
 
 
-__all__ = ["SessionScreen", "parse_specimen"]
+__all__ = ["SessionScreen"]
