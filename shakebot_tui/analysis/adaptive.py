@@ -91,6 +91,133 @@ def _label(c: list[int]) -> str:
     return "T" if c[0] > c[1] else ("B" if c[1] > c[0] else "?")
 
 
+@dataclass(frozen=True)
+class _LineState:
+    """One line's pooled history and its bracket (PGA levels in g).
+
+    counts: level -> [toppled, balanced]; labels: level -> "T" / "B" / "?" (tie). t_star is the
+    lowest toppling (or tied) level, b_star the highest balanced level below it (None: none yet).
+    """
+
+    counts: dict[float, list[int]]
+    labels: dict[float, str]
+    n: int
+    lo_lim: float
+    hi_lim: float
+    max_trials: int
+    stop_w: float
+    top_levels: list[float]
+    bal_below: list[float]
+
+    @classmethod
+    def of(cls, observations: Sequence[tuple[float, bool]], lo_lim: float, hi_lim: float,
+           tolerance_g: float, max_trials: int) -> _LineState:
+        lv = _levels(observations)
+        labels = {x: _label(c) for x, c in lv.items()}
+        top_levels = sorted(x for x, l in labels.items() if l in ("T", "?"))
+        t_star = top_levels[0] if top_levels else None
+        bal_below = sorted(x for x, l in labels.items() if l == "B" and (t_star is None or x < t_star))
+        return cls(lv, labels, len(observations), lo_lim, hi_lim, max_trials, 1.5 * tolerance_g,
+                   top_levels, bal_below)
+
+    @property
+    def t_star(self) -> float | None:
+        return self.top_levels[0] if self.top_levels else None
+
+    @property
+    def b_star(self) -> float | None:
+        return self.bal_below[-1] if self.bal_below else None
+
+    @property
+    def lo(self) -> float:
+        return self.b_star if self.b_star is not None else self.lo_lim
+
+    @property
+    def hi(self) -> float:
+        return self.t_star if self.t_star is not None else self.hi_lim
+
+    def estimate(self) -> float | None:
+        """The current boundary estimate (g): the bracket's midpoint, or a tied lowest level."""
+        t_star, b_star = self.t_star, self.b_star
+        if t_star is None:
+            return None
+        if self.labels[t_star] == "?" and (b_star is None or t_star - b_star <= self.stop_w):
+            return t_star
+        return 0.5 * (self.lo + self.hi)
+
+    def out(self, pga: float | None, reason: str) -> Suggestion:
+        """Suggest pga (clipped to the range), or stop when the trial budget is used."""
+        bracket = (self.b_star, self.t_star)
+        if pga is not None and self.n >= self.max_trials:
+            return Suggestion(None, True, self.estimate(), bracket,
+                              f"trial budget ({self.max_trials}) used; {reason} was next", self.n)
+        if pga is not None:
+            pga = float(min(self.hi_lim, max(self.lo_lim, pga)))
+        return Suggestion(pga, pga is None, self.estimate(), bracket, reason, self.n)
+
+
+def _widest_gap(pts: Sequence[float]) -> tuple[float, float, float] | None:
+    """(width, a, b) of the widest interval between consecutive points, None for fewer than 2."""
+    gaps = [(b - a, a, b) for a, b in zip(pts[:-1], pts[1:])]
+    return max(gaps) if gaps else None
+
+
+def _before_toppling(st: _LineState, prior_g: float | None, spread: float) -> Suggestion:
+    """Nothing toppled yet: start at the prior (or mid-range), gallop or bisect upwards, and when
+    the top balances probe the widest untested gap for an island."""
+    lo_lim, hi_lim, lo = st.lo_lim, st.hi_lim, st.lo
+    if st.n == 0:
+        first = prior_g if prior_g is not None else 0.5 * (lo_lim + hi_lim)
+        return st.out(first, "fit is most uncertain here" if prior_g is not None
+                      else "bisect the allowed range")
+    if hi_lim not in st.labels:
+        if prior_g is not None:
+            k = len(st.bal_below)
+            return st.out(min(hi_lim, lo + spread * 2 ** (k - 1)), "gallop up from the prior")
+        return st.out(0.5 * (lo + hi_lim) if hi_lim - lo > st.stop_w else hi_lim, "bisect upwards")
+    # the top of the range balances: an island may cover it; probe the widest untested gap
+    gap = _widest_gap([lo_lim] + sorted(st.labels) + ([] if hi_lim in st.labels else [hi_lim]))
+    assert gap is not None  # the levels hold hi_lim, above lo_lim
+    width, a, b = gap
+    if width > 4 * st.stop_w:
+        return st.out(0.5 * (a + b), "nothing toppled at the top: probe below for an island")
+    return Suggestion(None, True, None, (st.b_star, None), f"nothing toppled up to {hi_lim:.4g} g", st.n)
+
+
+def _below_first_topple(st: _LineState, t_star: float, prior_g: float | None, spread: float) -> Suggestion:
+    """Toppled at t_star (g) but nothing balanced below it yet: gallop or bisect downwards."""
+    lo_lim = st.lo_lim
+    if t_star - lo_lim <= st.stop_w:
+        if lo_lim not in st.labels:
+            return st.out(lo_lim, "check the bottom of the range")
+        return Suggestion(None, True, None, (None, t_star),
+                          f"topples already at the bottom of the range ({lo_lim:.4g} g)", st.n)
+    if prior_g is not None:
+        k = len(st.top_levels)
+        return st.out(max(lo_lim, t_star - spread * 2 ** (k - 1)), "gallop down from the prior")
+    return st.out(0.5 * (lo_lim + t_star), "bisect downwards")
+
+
+def _converged(st: _LineState, t_star: float, b_star: float, retest: bool,
+               island_gap_g: float | None) -> Suggestion:
+    """The bracket (b_star, t_star) is within tolerance: re-test its ends, look for a hidden
+    toppling region below it, then stop."""
+    # re-test both ends before trusting the bracket, until each end's outcome leads by two votes
+    # (noise-free: one repeat; a noisy 2-1 end gets tested again)
+    if retest:
+        for x in (t_star, b_star):
+            if abs(st.counts[x][0] - st.counts[x][1]) < 2:
+                return st.out(x, f"re-test the bracket end {x:.4g} g before trusting it")
+    # budget permitting, look for a toppling region hidden below the bracket (an island)
+    if island_gap_g is not None and st.n < st.max_trials:
+        gap = _widest_gap([st.lo_lim] + st.bal_below)
+        if gap is not None:
+            width, a, b = gap
+            if width > max(island_gap_g, st.stop_w):
+                return st.out(0.5 * (a + b), "probe below the bracket for a hidden toppling region")
+    return Suggestion(None, True, st.estimate(), (b_star, t_star), "bracket within tolerance", st.n)
+
+
 def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float, pga_max_g: float,
                  tolerance_g: float = 0.02, max_trials: int = 8, prior_g: float | None = None,
                  prior_spread_g: float | None = None, retest: bool = True,
@@ -111,92 +238,22 @@ def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float
         island_gap_g = 0.25 * (hi_lim - lo_lim)
     if tolerance_g <= 0:
         raise ValueError(f"tolerance_g = {tolerance_g!r}: must be positive")
-    n = len(observations)
-    lv = _levels(observations)
-    labels = {x: _label(c) for x, c in lv.items()}
-    stop_w = 1.5 * tolerance_g
+    st = _LineState.of(observations, lo_lim, hi_lim, tolerance_g, max_trials)
     if prior_spread_g is None and prior_g is not None:
         prior_spread_g = 0.1 * prior_g
     spread = max(2.0 * tolerance_g, prior_spread_g or 0.0)
-
-    top_levels = sorted(x for x, l in labels.items() if l in ("T", "?"))
-    t_star = top_levels[0] if top_levels else None
-    bal_below = sorted(x for x, l in labels.items() if l == "B" and (t_star is None or x < t_star))
-    b_star = bal_below[-1] if bal_below else None
-    lo = b_star if b_star is not None else lo_lim
-    hi = t_star if t_star is not None else hi_lim
-
-    def estimate() -> float | None:
-        if t_star is None:
-            return None
-        if labels[t_star] == "?" and (b_star is None or t_star - b_star <= stop_w):
-            return t_star
-        return 0.5 * (lo + hi)
-
-    def out(pga: float | None, reason: str) -> Suggestion:
-        if pga is not None and n >= max_trials:
-            return Suggestion(None, True, estimate(), (b_star, t_star),
-                              f"trial budget ({max_trials}) used; {reason} was next", n)
-        if pga is not None:
-            pga = float(min(hi_lim, max(lo_lim, pga)))
-        return Suggestion(pga, pga is None, estimate(), (b_star, t_star), reason, n)
-
+    t_star, b_star = st.t_star, st.b_star
     # 1. a level with a tied outcome is re-tested first (breaks noise ties near the boundary)
-    ties = sorted(x for x, l in labels.items() if l == "?" and (b_star is None or x > b_star))
-    if ties and n < max_trials:
-        return out(ties[0], f"outcomes tie at {ties[0]:.4g} g: re-test")
-
-    # 2. no toppling yet
-    if t_star is None:
-        if n == 0:
-            first = prior_g if prior_g is not None else 0.5 * (lo_lim + hi_lim)
-            return out(first, "fit is most uncertain here" if prior_g is not None
-                       else "bisect the allowed range")
-        if hi_lim not in labels:
-            if prior_g is not None:
-                k = len(bal_below)
-                return out(min(hi_lim, lo + spread * 2 ** (k - 1)), "gallop up from the prior")
-            return out(0.5 * (lo + hi_lim) if hi_lim - lo > stop_w else hi_lim, "bisect upwards")
-        # the top of the range balances: an island may cover it; probe the widest untested gap
-        pts = [lo_lim] + sorted(labels) + ([] if hi_lim in labels else [hi_lim])
-        gaps = [(b - a, a, b) for a, b in zip(pts[:-1], pts[1:])]
-        width, a, b = max(gaps)
-        if width > 4 * stop_w:
-            return out(0.5 * (a + b), "nothing toppled at the top: probe below for an island")
-        return Suggestion(None, True, None, (b_star, None),
-                          f"nothing toppled up to {hi_lim:.4g} g", n)
-
-    # 3. toppled somewhere but nothing balanced below it yet
-    if b_star is None:
-        if t_star - lo_lim <= stop_w:
-            if lo_lim not in labels:
-                return out(lo_lim, "check the bottom of the range")
-            return Suggestion(None, True, None, (None, t_star),
-                              f"topples already at the bottom of the range ({lo_lim:.4g} g)", n)
-        if prior_g is not None:
-            k = len(top_levels)
-            return out(max(lo_lim, t_star - spread * 2 ** (k - 1)), "gallop down from the prior")
-        return out(0.5 * (lo_lim + t_star), "bisect downwards")
-
-    # 4. a bracket: bisect it
-    if hi - lo > stop_w:
-        return out(0.5 * (lo + hi), "bisect the bracket")
-
-    # 5. converged: re-test both ends before trusting the bracket, until each end's outcome leads
-    #    by two votes (noise-free: one repeat; a noisy 2-1 end gets tested again)
-    if retest:
-        for x in (t_star, b_star):
-            if abs(lv[x][0] - lv[x][1]) < 2:
-                return out(x, f"re-test the bracket end {x:.4g} g before trusting it")
-    # 6. budget permitting, look for a toppling region hidden below the bracket (an island)
-    if island_gap_g is not None and n < max_trials:
-        pts = [lo_lim] + bal_below
-        gaps = [(b - a, a, b) for a, b in zip(pts[:-1], pts[1:])]
-        if gaps:
-            width, a, b = max(gaps)
-            if width > max(island_gap_g, stop_w):
-                return out(0.5 * (a + b), "probe below the bracket for a hidden toppling region")
-    return Suggestion(None, True, estimate(), (b_star, t_star), "bracket within tolerance", n)
+    ties = sorted(x for x, l in st.labels.items() if l == "?" and (b_star is None or x > b_star))
+    if ties and st.n < max_trials:
+        return st.out(ties[0], f"outcomes tie at {ties[0]:.4g} g: re-test")
+    if t_star is None:                       # 2. no toppling yet
+        return _before_toppling(st, prior_g, spread)
+    if b_star is None:                       # 3. toppled somewhere but nothing balanced below it
+        return _below_first_topple(st, t_star, prior_g, spread)
+    if st.hi - st.lo > st.stop_w:            # 4. a bracket: bisect it
+        return st.out(0.5 * (st.lo + st.hi), "bisect the bracket")
+    return _converged(st, t_star, b_star, retest, island_gap_g)  # 5./6. converged
 
 
 @dataclass
