@@ -133,46 +133,25 @@ def _tick(v: float) -> str:
     return f"{v:.3g}"
 
 
-def response_diagram(pga_g, pgv_pga_s, toppled, *, boundary: tuple | None = None,
-                     band: tuple | None = None, prediction: tuple | None = None,
-                     width: int = 60, height: int = 18, log_x: bool = True, log_y: bool = True,
-                     title: str = "") -> list[str]:
-    """The response diagram as text lines.
-
-    boundary = (pgv_pga_s, pga_g) curve; band = (pgv_pga_s, lower_g, upper_g); prediction = a
-    rocking-theory curve (pgv_pga_s, pga_g) or band (pgv_pga_s, lower_g, upper_g). Toppled trials
-    are 'x', balanced 'o', a cell holding both '*'.
-    """
-    a = np.asarray(pga_g, dtype=float)
-    k = np.asarray(pgv_pga_s, dtype=float)
-    y = np.asarray(toppled, dtype=bool)
+def _diagram_axes(k: np.ndarray, a: np.ndarray, extras: tuple[tuple | None, ...], log_x: bool,
+                  log_y: bool) -> tuple[Axis, Axis]:
+    """Axes spanning the trials (k s, a g) and every extra curve (x first, then its y columns)."""
     xs = [k]
     ys = [a]
-    for extra in (boundary, band, prediction):
+    for extra in extras:
         if extra is not None:
             xs.append(np.asarray(extra[0], dtype=float))
             for c in extra[1:]:
                 ys.append(np.asarray(c, dtype=float))
-    x_axis = axis_for(np.concatenate(xs) if xs else [], log=log_x)
-    y_axis = axis_for(np.concatenate(ys) if ys else [], log=log_y)
-    g = CharGrid(width, height, x_axis, y_axis)
-    if band is not None:
-        g.curve(band[0], band[1], BAND)
-        g.curve(band[0], band[2], BAND)
-    if prediction is not None:
-        for c in prediction[1:]:
-            g.curve(prediction[0], c, PREDICTION)
-    if boundary is not None:
-        g.curve(boundary[0], boundary[1], BOUNDARY)
-    g.points(k[~y], a[~y], BALANCED)
-    g.points(k[y], a[y], TOPPLED, merge={BALANCED: BOTH, BOTH: BOTH})
+    return (axis_for(np.concatenate(xs) if xs else [], log=log_x),
+            axis_for(np.concatenate(ys) if ys else [], log=log_y))
 
-    body = g.lines()
-    label_w = 8
-    out = []
-    if title:
-        out.append(title)
-    out.append(f"{'PGA g':>{label_w}}")
+
+def _framed(body: list[str], y_axis: Axis, x_axis: Axis, width: int, height: int,
+            label_w: int = 8) -> list[str]:
+    """The plot lines framed, with three y tick labels (top, middle, bottom) on the left and three
+    x tick labels (left, middle, right) under it."""
+    out = [f"{'PGA g':>{label_w}}"]
     for i, line in enumerate(body):
         if i in (0, height // 2, height - 1):
             frac = 1.0 - (i + 0.5) / height
@@ -189,12 +168,47 @@ def response_diagram(pga_g, pgv_pga_s, toppled, *, boundary: tuple | None = None
         start = max(0, min(len(row) - len(text), pos - len(text) // 2 + 2))
         row[start:start + len(text)] = list(text)
     out.append(" " * label_w + "".join(row).rstrip() + "   PGV/PGA s")
+    return out
+
+
+def _legend(boundary: bool, band: bool, prediction: bool, label_w: int = 8) -> str:
+    """The legend line: the trial marks, then the curves that are drawn."""
     legend = f"{' ' * label_w}  {TOPPLED} toppled  {BALANCED} balanced  {BOTH} both"
-    if boundary is not None:
+    if boundary:
         legend += f"  {BOUNDARY} fitted boundary"
-    if band is not None:
+    if band:
         legend += f"  {BAND} confidence band"
-    if prediction is not None:
+    if prediction:
         legend += f"  {PREDICTION} rocking theory"
-    out.append(legend)
+    return legend
+
+
+def response_diagram(pga_g, pgv_pga_s, toppled, *, boundary: tuple | None = None,
+                     band: tuple | None = None, prediction: tuple | None = None,
+                     width: int = 60, height: int = 18, log_x: bool = True, log_y: bool = True,
+                     title: str = "") -> list[str]:
+    """The response diagram as text lines.
+
+    boundary = (pgv_pga_s, pga_g) curve; band = (pgv_pga_s, lower_g, upper_g); prediction = a
+    rocking-theory curve (pgv_pga_s, pga_g) or band (pgv_pga_s, lower_g, upper_g). Toppled trials
+    are 'x', balanced 'o', a cell holding both '*'.
+    """
+    a = np.asarray(pga_g, dtype=float)
+    k = np.asarray(pgv_pga_s, dtype=float)
+    y = np.asarray(toppled, dtype=bool)
+    x_axis, y_axis = _diagram_axes(k, a, (boundary, band, prediction), log_x, log_y)
+    g = CharGrid(width, height, x_axis, y_axis)
+    if band is not None:
+        g.curve(band[0], band[1], BAND)
+        g.curve(band[0], band[2], BAND)
+    if prediction is not None:
+        for c in prediction[1:]:
+            g.curve(prediction[0], c, PREDICTION)
+    if boundary is not None:
+        g.curve(boundary[0], boundary[1], BOUNDARY)
+    g.points(k[~y], a[~y], BALANCED)
+    g.points(k[y], a[y], TOPPLED, merge={BALANCED: BOTH, BOTH: BOTH})
+    out = [title] if title else []
+    out += _framed(g.lines(), y_axis, x_axis, width, height)
+    out.append(_legend(boundary is not None, band is not None, prediction is not None))
     return out
