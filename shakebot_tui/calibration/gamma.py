@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from drivers.rigconfig import Mechanics
 from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.fit import fit_scale
@@ -96,6 +97,69 @@ def min_duration_s(amplitude_m: float, v_max: float, a_max: float) -> float:
     return max(math.pi * A / (2.0 * v_max), math.sqrt(math.pi ** 2 * A / (2.0 * a_max)))
 
 
+def _move_travel(mech: Mechanics, amplitudes_m: tuple[float, float], durations_s: tuple[float, float]
+                 ) -> tuple[float, float]:
+    """The travel (lo, hi), m, the moves may use (inside the switches' margins); ValueError when
+    the amplitude (m) or duration (s) ranges do not fit."""
+    a_lo, a_hi = amplitudes_m
+    t_lo, t_hi = durations_s
+    lo = mech.travel_margin_m
+    hi = mech.travel_between_switches_m - mech.travel_margin_m
+    if not (0.001 <= a_lo <= a_hi <= hi - lo - 2 * TAKE_UP_M):
+        raise ValueError(f"amplitudes_m = {amplitudes_m}: need 0.001 <= lo <= hi <= {hi - lo - 2 * TAKE_UP_M:.3f} m")
+    if not (0.05 <= t_lo <= t_hi <= 20.0):
+        raise ValueError(f"durations_s = {durations_s}: need 0.05 <= lo <= hi <= 20 s")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class _Move:
+    """One random half-cosine move: from start_m (m, the bed's position) by sign x amplitude_m."""
+
+    start_m: float
+    sign: int
+    amplitude_m: float
+    duration_s: float
+
+
+def _next_move(rig: Rig, rng: np.random.Generator, step_m: float, travel: tuple[float, float],
+               amplitudes_m: tuple[float, float], durations_s: tuple[float, float],
+               stop_event: threading.Event | None) -> _Move:
+    """A random move that fits the travel from where the bed is (after going back to the centre
+    when it fits in neither direction), no faster than SPEED_FRACTION of the rig's limits."""
+    lo, hi = travel
+    mech = rig.config.mechanics
+    A = float(rng.uniform(*amplitudes_m))
+    x = rig.steps.position_steps() * step_m
+    dirs = [s for s in (+1, -1) if lo <= x + s * (TAKE_UP_M + A) <= hi]
+    if not dirs:
+        move_to(rig, 0.5 * (lo + hi), step_m, stop_event=stop_event, what="gamma")
+        x = rig.steps.position_steps() * step_m
+        dirs = [s for s in (+1, -1) if lo <= x + s * (TAKE_UP_M + A) <= hi]
+    sgn = int(rng.choice(dirs))
+    v_max = SPEED_FRACTION * mech.max_velocity_mps
+    a_max = SPEED_FRACTION * mech.max_acceleration_for(0.0)
+    T = max(float(rng.uniform(*durations_s)), min_duration_s(A, v_max, a_max))
+    return _Move(x, sgn, A, T)
+
+
+def _measure_move(rig: Rig, view: TagView, move: _Move, *, step_m: float, sigma: float,
+                  command_gamma: float, settle_s: float, stop_event: threading.Event | None
+                  ) -> tuple[float, float]:
+    """Take up the backlash, run the move and read the tags at rest before and after it.
+    Returns (desired D, achieved D' = sigma x tag change, NaN when a tag read failed), m."""
+    sgn, A = move.sign, move.amplitude_m
+    move_to(rig, move.start_m + sgn * TAKE_UP_M, step_m, stop_event=stop_event, what="gamma take-up")
+    settle(rig, settle_s, stop_event)
+    before = view.read()
+    n = run_trajectory(rig, half_cosine(sgn * A, move.duration_s), step_m, gamma=command_gamma,
+                       stop_event=stop_event, what="gamma move")
+    settle(rig, settle_s, stop_event)
+    after = view.read()
+    achieved = np.nan if before is None or after is None else sigma * (after.value - before.value)
+    return n * step_m / command_gamma, achieved
+
+
 def calibrate_gamma(rig: Rig, *, step_m: float, sigma: float | None = None, samples: int = 8,
                     amplitudes_m: tuple[float, float] = (0.03, 0.15), durations_s: tuple[float, float] = (0.4, 1.2),
                     intrinsics: CameraIntrinsics | IntrinsicsFit | None = None, seed: int | None = None,
@@ -110,17 +174,7 @@ def calibrate_gamma(rig: Rig, *, step_m: float, sigma: float | None = None, samp
                                "calibration first, or pass the current record's sigma)")
     if samples < min_samples:
         raise CalibrationError(f"gamma: {samples} moves requested, at least {min_samples} are needed")
-    a_lo, a_hi = amplitudes_m
-    t_lo, t_hi = durations_s
-    mech = rig.config.mechanics
-    lo = mech.travel_margin_m
-    hi = mech.travel_between_switches_m - mech.travel_margin_m
-    if not (0.001 <= a_lo <= a_hi <= hi - lo - 2 * TAKE_UP_M):
-        raise ValueError(f"amplitudes_m = {amplitudes_m}: need 0.001 <= lo <= hi <= {hi - lo - 2 * TAKE_UP_M:.3f} m")
-    if not (0.05 <= t_lo <= t_hi <= 20.0):
-        raise ValueError(f"durations_s = {durations_s}: need 0.05 <= lo <= hi <= 20 s")
-    v_max = SPEED_FRACTION * mech.max_velocity_mps
-    a_max = SPEED_FRACTION * mech.max_acceleration_for(0.0)
+    lo, hi = _move_travel(rig.config.mechanics, amplitudes_m, durations_s)
     progress = progress or (lambda f, m: None)
     view = TagView(rig, intrinsics, frames=frames, stop_event=stop_event, refine=refine)
     rng = np.random.default_rng(seed)
@@ -128,32 +182,18 @@ def calibrate_gamma(rig: Rig, *, step_m: float, sigma: float | None = None, samp
     try:
         if home_first:
             home(rig, step_m=step_m, progress=lambda f, m: progress(0.1 * f, m), stop_event=stop_event)
-        centre = 0.5 * (lo + hi)
-        move_to(rig, centre, step_m, stop_event=stop_event, what="gamma")
+        move_to(rig, 0.5 * (lo + hi), step_m, stop_event=stop_event, what="gamma")
         settle(rig, settle_s, stop_event)
         view.set_reference()
         for i in range(samples):
-            A = float(rng.uniform(a_lo, a_hi))
-            x = rig.steps.position_steps() * step_m
-            dirs = [s for s in (+1, -1) if lo <= x + s * (TAKE_UP_M + A) <= hi]
-            if not dirs:
-                move_to(rig, centre, step_m, stop_event=stop_event, what="gamma")
-                x = rig.steps.position_steps() * step_m
-                dirs = [s for s in (+1, -1) if lo <= x + s * (TAKE_UP_M + A) <= hi]
-            sgn = int(rng.choice(dirs))
-            T = max(float(rng.uniform(t_lo, t_hi)), min_duration_s(A, v_max, a_max))
-            move_to(rig, x + sgn * TAKE_UP_M, step_m, stop_event=stop_event, what="gamma take-up")
-            settle(rig, settle_s, stop_event)
-            before = view.read()
-            n = run_trajectory(rig, half_cosine(sgn * A, T), step_m, gamma=command_gamma,
-                               stop_event=stop_event, what="gamma move")
-            settle(rig, settle_s, stop_event)
-            after = view.read()
-            desired.append(n * step_m / command_gamma)
-            achieved.append(np.nan if before is None or after is None else sigma * (after.value - before.value))
-            durs.append(T)
-            progress(0.1 + 0.85 * (i + 1) / samples,
-                     f"gamma: move {i + 1}/{samples}: {sgn * A * 1e3:+.1f} mm in {T:.2f} s")
+            mv = _next_move(rig, rng, step_m, (lo, hi), amplitudes_m, durations_s, stop_event)
+            d, d_achieved = _measure_move(rig, view, mv, step_m=step_m, sigma=sigma, command_gamma=command_gamma,
+                                          settle_s=settle_s, stop_event=stop_event)
+            desired.append(d)
+            achieved.append(d_achieved)
+            durs.append(mv.duration_s)
+            progress(0.1 + 0.85 * (i + 1) / samples, f"gamma: move {i + 1}/{samples}: "
+                     f"{mv.sign * mv.amplitude_m * 1e3:+.1f} mm in {mv.duration_s:.2f} s")
     except BaseException:
         rig.steps.stop()
         raise

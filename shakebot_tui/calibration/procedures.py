@@ -77,6 +77,55 @@ def board_images(rig: Rig, settings: CalibrationSettings) -> tuple[str | Path | 
                            "with this camera")
 
 
+def _base_record(rig: Rig, data_dir: str | Path | None, todo: tuple[str, ...]) -> CalibrationRecord:
+    """The record the procedures start from: the rig's newest saved one, else the nominal one. A
+    corrupt newest record is an error for a partial calibration (it would carry values over) and
+    is replaced by a whole one."""
+    base = CalibrationRecord.nominal_for(rig.config)
+    if data_dir is None:
+        return base
+    try:
+        return load_or_nominal(data_dir, rig.config)
+    except ConfigError as exc:
+        if set(todo) != set(_ORDER):  # a partial calibration carries the rest over
+            raise ConfigError(exc.source, exc.key, exc.value,
+                              f"{exc.allowed} (the newest calibration record; move it away or "
+                              f"run the whole calibration, which replaces it)") from None
+        # a whole calibration measures everything again: a corrupt last record is replaced
+        return base
+
+
+def _check_inputs(todo: tuple[str, ...], base: CalibrationRecord) -> None:
+    """CalibrationError when sigma or gamma would run on a nominal input they need calibrated."""
+    if "sigma" in todo and "steps" not in todo and base.step_fit is None:
+        raise CalibrationError("sigma needs a calibrated step size: run the steps calibration first "
+                               "(or all), or allow nominal inputs")
+    if "gamma" in todo and "sigma" not in todo and base.sigma_fit is None:
+        raise CalibrationError("gamma needs a calibrated sigma: run the sigma calibration first "
+                               "(or all), or allow nominal inputs")
+
+
+def _share(progress: Progress, todo: tuple[str, ...], name: str) -> Progress:
+    """Progress of procedure `name` (0..1) mapped onto its share of the whole run's bar."""
+    total = sum(_WEIGHT[t] for t in todo)
+    lo = sum(_WEIGHT[t] for t in todo[:todo.index(name)]) / total
+    w = _WEIGHT[name] / total
+    return lambda f, m: progress(min(1.0, lo + w * max(0.0, min(1.0, f))), m)
+
+
+def _intrinsics_for(rig: Rig, s: CalibrationSettings, progress: Progress,
+                    stop_event: threading.Event | None) -> IntrinsicsResult:
+    """The intrinsics calibration from the board views; CalibrationError when the images are not
+    the rig camera's size."""
+    imgs, board = board_images(rig, s)
+    res = calibrate_intrinsics(imgs, board, progress=progress, stop_event=stop_event)
+    cam = rig.config.camera
+    if (res.fit.width, res.fit.height) != (cam.width, cam.height):
+        raise CalibrationError(f"intrinsics: the images are {res.fit.width}x{res.fit.height} px but "
+                               f"the rig's camera is {cam.width}x{cam.height} px")
+    return res
+
+
 def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
                     settings: CalibrationSettings | None = None, base: CalibrationRecord | None = None,
                     save_record: bool = True, progress: Progress | None = None,
@@ -84,67 +133,37 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
     """Run the asked procedures on the rig and save one record (see module docstring)."""
     s = settings or CalibrationSettings()
     todo = steps_for(what)
-    progress = progress or (lambda f, m: None)
+    bar: Progress = progress or (lambda f, m: None)
     if base is None:
-        base = CalibrationRecord.nominal_for(rig.config)
-        if data_dir is not None:
-            try:
-                base = load_or_nominal(data_dir, rig.config)
-            except ConfigError as exc:
-                if set(todo) != set(_ORDER):  # a partial calibration carries the rest over
-                    raise ConfigError(exc.source, exc.key, exc.value,
-                                      f"{exc.allowed} (the newest calibration record; move it away or "
-                                      f"run the whole calibration, which replaces it)") from None
-                # a whole calibration measures everything again: a corrupt last record is replaced
-    total = sum(_WEIGHT[t] for t in todo)
-    done = 0.0
-
-    def sub(name: str) -> Progress:
-        lo = done / total
-        w = _WEIGHT[name] / total
-        return lambda f, m: progress(min(1.0, lo + w * max(0.0, min(1.0, f))), m)
-
+        base = _base_record(rig, data_dir, todo)
     if not s.allow_nominal:
-        if "sigma" in todo and "steps" not in todo and base.step_fit is None:
-            raise CalibrationError("sigma needs a calibrated step size: run the steps calibration first "
-                                   "(or all), or allow nominal inputs")
-        if "gamma" in todo and "sigma" not in todo and base.sigma_fit is None:
-            raise CalibrationError("gamma needs a calibrated sigma: run the sigma calibration first "
-                                   "(or all), or allow nominal inputs")
+        _check_inputs(todo, base)
     intr_res = travel = sig = gam = None
     intrinsics = base.intrinsics
     step_m, sigma = base.step_m, base.sigma
     homed = False
     seed = s.seed
     if "intrinsics" in todo:
-        imgs, board = board_images(rig, s)
-        intr_res = calibrate_intrinsics(imgs, board, progress=sub("intrinsics"), stop_event=stop_event)
-        cam = rig.config.camera
-        if (intr_res.fit.width, intr_res.fit.height) != (cam.width, cam.height):
-            raise CalibrationError(f"intrinsics: the images are {intr_res.fit.width}x{intr_res.fit.height} px but "
-                                   f"the rig's camera is {cam.width}x{cam.height} px")
+        intr_res = _intrinsics_for(rig, s, _share(bar, todo, "intrinsics"), stop_event)
         intrinsics = intr_res.fit
-        done += _WEIGHT["intrinsics"]
     if "steps" in todo:
         travel = measure_travel(rig, travel_m=s.travel_m, passes=s.passes, speed_mps=s.homing_speed_mps,
-                                slow_mps=s.homing_slow_mps, progress=sub("steps"), stop_event=stop_event)
+                                slow_mps=s.homing_slow_mps, progress=_share(bar, todo, "steps"),
+                                stop_event=stop_event)
         travel.fit().check("step_m", (1e-7, 1e-2))
         step_m = travel.step_m
         homed = True
-        done += _WEIGHT["steps"]
     if "sigma" in todo:
         sig = calibrate_sigma(rig, step_m=step_m, samples=s.samples, intrinsics=intrinsics,
                               seed=None if seed is None else seed + 1, home_first=not homed, frames=s.frames,
-                              progress=sub("sigma"), stop_event=stop_event)
+                              progress=_share(bar, todo, "sigma"), stop_event=stop_event)
         sigma = sig.sigma
         homed = True
-        done += _WEIGHT["sigma"]
     if "gamma" in todo:
         gam = calibrate_gamma(rig, step_m=step_m, sigma=sigma, samples=s.samples, intrinsics=intrinsics,
                               amplitudes_m=s.amplitudes_m, durations_s=s.durations_s,
                               seed=None if seed is None else seed + 2, home_first=not homed, frames=s.frames,
-                              progress=sub("gamma"), stop_event=stop_event)
-        done += _WEIGHT["gamma"]
+                              progress=_share(bar, todo, "gamma"), stop_event=stop_event)
     record = base.updated(step=travel.fit() if travel else None, sigma=sig.fit() if sig else None,
                           gamma=gam.fit() if gam else None, intrinsics=intr_res.fit if intr_res else None)
     record.check()
@@ -152,5 +171,5 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
         if data_dir is None:
             raise ValueError("data_dir is required to save the record")
         record = save(record, data_dir)
-    progress(1.0, f"calibration saved: {record.path}" if record.path else "calibration done")
+    bar(1.0, f"calibration saved: {record.path}" if record.path else "calibration done")
     return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam)

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from drivers.rigconfig import Mechanics
 from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.fit import fit_scale
@@ -92,6 +93,37 @@ def random_positions(n: int, lo_m: float, hi_m: float, rng: np.random.Generator)
     return p
 
 
+def _usable_travel(mech: Mechanics, margin_m: float | None) -> tuple[float, float]:
+    """The travel (lo, hi), m, the positions may use: inside the margin from each switch (default
+    the rig's travel margin), leaving the approach move below the lowest."""
+    margin = mech.travel_margin_m if margin_m is None else margin_m
+    lo = margin + APPROACH_M
+    hi = mech.travel_between_switches_m - margin
+    if hi - lo < 0.02:
+        raise CalibrationError(f"sigma: usable travel {lo:.3f}..{hi:.3f} m is too short")
+    return lo, hi
+
+
+def _approach(rig: Rig, x: float, step_m: float, settle_s: float, stop_event: threading.Event | None) -> int:
+    """Go to x (m) with a final +x move of APPROACH_M (same backlash everywhere), let the bed
+    settle; returns the step position reached."""
+    move_to(rig, x - APPROACH_M, step_m, stop_event=stop_event, what="sigma")
+    n = move_to(rig, x, step_m, stop_event=stop_event, what="sigma")
+    settle(rig, settle_s, stop_event)
+    return n
+
+
+def _check_sigma(res: SigmaResult, intrinsics_given: bool) -> None:
+    """CalibrationError when the fit is out of range or too noisy (hinting at the intrinsics when
+    they are nominal)."""
+    try:
+        res.fit().check("sigma", (0.5, 2.0))
+    except CalibrationError as exc:
+        if not intrinsics_given:
+            raise CalibrationError(f"{exc} (the camera intrinsics are nominal: calibrate them first)") from None
+        raise
+
+
 def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
                     intrinsics: CameraIntrinsics | IntrinsicsFit | None = None, seed: int | None = None,
                     home_first: bool = True, settle_s: float = 0.25, frames: int = 4,
@@ -105,32 +137,20 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
     if samples < min_samples:
         raise CalibrationError(f"sigma: {samples} samples requested, at least {min_samples} are needed")
     progress = progress or (lambda f, m: None)
-    mech = rig.config.mechanics
-    margin = mech.travel_margin_m if margin_m is None else margin_m
-    lo = margin + APPROACH_M
-    hi = mech.travel_between_switches_m - margin
-    if hi - lo < 0.02:
-        raise CalibrationError(f"sigma: usable travel {lo:.3f}..{hi:.3f} m is too short")
+    lo, hi = _usable_travel(rig.config.mechanics, margin_m)
     view = TagView(rig, intrinsics, frames=frames, stop_event=stop_event, refine=refine)
     try:
         if home_first:
             home(rig, step_m=step_m, progress=lambda f, m: progress(0.1 * f, m), stop_event=stop_event)
         rng = np.random.default_rng(seed)
         targets = random_positions(samples, lo + APPROACH_M, hi, rng)
-
-        def go(x: float) -> int:
-            move_to(rig, x - APPROACH_M, step_m, stop_event=stop_event, what="sigma")
-            n = move_to(rig, x, step_m, stop_event=stop_event, what="sigma")
-            settle(rig, settle_s, stop_event)
-            return n
-
         progress(0.1, "sigma: reference position")
-        n_ref = go(lo)
+        n_ref = _approach(rig, lo, step_m, settle_s, stop_event)
         t_ref = rig.clock.now()
         view.set_reference()
         d, r, ts = [], [], []
         for i, x in enumerate(targets):
-            n = go(float(x))
+            n = _approach(rig, float(x), step_m, settle_s, stop_event)
             ts.append(rig.clock.now())
             reading = view.read()
             d.append((n - n_ref) * step_m)
@@ -147,11 +167,6 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
     res = sigma_from_measurements(np.array(d), np.array(r), step_m=step_m, positions_m=targets,
                                   min_samples=min_samples, tolerance_m=tolerance_m)
     res = replace(res, times_s=np.array(ts), ref_time_s=t_ref)
-    try:
-        res.fit().check("sigma", (0.5, 2.0))
-    except CalibrationError as exc:
-        if intrinsics is None:
-            raise CalibrationError(f"{exc} (the camera intrinsics are nominal: calibrate them first)") from None
-        raise
+    _check_sigma(res, intrinsics is not None)
     progress(1.0, f"sigma = {res.sigma:.5f} (RMS {res.rms_m * 1e6:.1f} um over {res.samples} positions)")
     return res
