@@ -106,8 +106,14 @@ def _f(v) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def analyze(args: argparse.Namespace) -> dict:
-    """Everything `analyze` reports, as a JSON-ready dict (raises OutcomeError / ValueError)."""
+def _curve(k, a, lo, hi) -> list[dict]:
+    """Boundary points as JSON: PGV/PGA s, PGA g and its band, g (None where not finite)."""
+    return [{"pgv_pga_s": float(x), "pga_g": _f(y), "lower_g": _f(l), "upper_g": _f(u)}
+            for x, y, l, u in zip(k, a, lo, hi)]
+
+
+def _check_args(args: argparse.Namespace) -> list[str]:
+    """The response columns asked for; ValueError for out-of-range folds, bootstrap or size."""
     responses: list[str] = []
     for item in args.response_column or [DEFAULT_RESPONSE_COLUMN]:
         responses.extend(c.strip() for c in item.split(",") if c.strip())
@@ -117,86 +123,110 @@ def analyze(args: argparse.Namespace) -> dict:
         raise ValueError(f"--bootstrap {args.bootstrap}: must be a count in [0, {MAX_BOOTSTRAP}]")
     if args.width < 10 or args.height < 5:
         raise ValueError("--width must be >= 10 and --height >= 5")
-    sets = load_outcomes(args.path, pga_column=args.pga_column, pgv_pga_column=args.pgv_pga_column,
-                         response_columns=responses, specimen_column=args.specimen_column)
-    if all(s.n == 0 for s in sets):
-        raise OutcomeError(f"{sets[0].source}: no rows with a known response "
-                           f"(column {', '.join(responses)})")
-    path = Path(args.path)
+    return responses
+
+
+def _geometry(args: argparse.Namespace, path: Path) -> tuple[float | None, float | None, float | None]:
+    """Rocking geometry (b, h m, e) for the prediction: the flags, else the session's specimen."""
     b, h, e = args.half_width_m, args.half_height_m, args.restitution
     if (b is None) != (h is None):
         raise ValueError("give both --half-width-m and --half-height-m for the rocking prediction")
     if b is None:
         b, h, e2 = _session_geometry(path)
         e = e if e is not None else e2
-    result: dict = {"source": sets[0].source, "specimens": []}
-    for s in sets:
-        entry: dict = {"name": s.name, "n": s.n, "n_toppled": s.n_toppled, "dropped": s.dropped,
-                       "accuracy": None, "train_accuracy": None, "folds": args.folds,
-                       "boundary": [], "coef": None, "note": ""}
-        result["specimens"].append(entry)
-        entry["_data"] = s
-        if s.n < 4 or s.n_toppled == 0 or s.n_toppled == s.n:
-            entry["note"] = ("cannot fit a boundary: needs both toppled and balanced outcomes "
-                             f"({s.n_toppled} toppled of {s.n})")
-            continue
-        curv = not args.no_curvature and len(np.unique(np.round(s.pgv_pga_s, 9))) >= 3
-        fit = fit_boundary(s.pga_g, s.pgv_pga_s, s.toppled, curvature=curv)
-        folds = min(args.folds, s.n_toppled, s.n - s.n_toppled)
-        if folds >= 2:
-            entry["accuracy"] = cross_validated_accuracy(s.pga_g, s.pgv_pga_s, s.toppled,
-                                                         folds=folds, seed=args.seed,
-                                                         curvature=curv)
-        entry["folds"] = folds
-        entry["train_accuracy"] = fit.train_accuracy
-        names = ["intercept", "ln_pga", "ln_pgv_pga"] + (["ln_pgv_pga_sq"] if curv else [])
-        entry["coef"] = dict(zip(names, [float(c) for c in fit.coef]))
-        if not fit.increasing:
-            entry["note"] = "the fit does not topple more with PGA: no boundary"
-            continue
-        grid = log_grid(*fit.pgv_pga_range, 12) if fit.pgv_pga_range[1] > fit.pgv_pga_range[0] \
-            else np.array([fit.pgv_pga_range[0]])
-        pga = fit.boundary_pga(grid)
-        if args.bootstrap > 0:
-            band = bootstrap_band(s.pga_g, s.pgv_pga_s, s.toppled, grid, n_boot=args.bootstrap,
-                                  seed=args.seed, curvature=curv)
-            lo, hi = band.lower_g, band.upper_g
-            entry["band_level"] = band.level
-        else:
-            lo = hi = np.full(grid.shape, np.nan)
-        entry["boundary"] = [{"pgv_pga_s": float(k), "pga_g": _f(a), "lower_g": _f(l), "upper_g": _f(u)}
-                             for k, a, l, u in zip(grid, pga, lo, hi)]
-        entry["_fit"] = fit
-    if b is not None:
-        from shakebot_tui.analysis.prediction import rocking_prediction
+    return b, h, e
 
-        ks = np.unique(np.concatenate([s.pgv_pga_s for s in sets if s.n]))
-        grid = log_grid(ks.min(), ks.max(), 8) if ks.max() > ks.min() else ks[:1]
-        top = max(float(np.max(s.pga_g)) for s in sets if s.n)
-        pga_max = max(1.5, 1.5 * top)
-        pred = rocking_prediction(b, h, grid, restitution=e, pga_max_g=pga_max)
-        result["prediction"] = {
-            "half_width_m": b, "half_height_m": h, "restitution": pred.restitution,
+
+def _fit_specimen(s, args: argparse.Namespace) -> dict:
+    """One specimen's entry: the boundary fit, its cross-validated accuracy, coefficients and the
+    boundary with its bootstrap band (or a note saying why there is none)."""
+    entry: dict = {"name": s.name, "n": s.n, "n_toppled": s.n_toppled, "dropped": s.dropped,
+                   "accuracy": None, "train_accuracy": None, "folds": args.folds,
+                   "boundary": [], "coef": None, "note": ""}
+    entry["_data"] = s
+    if s.n < 4 or s.n_toppled == 0 or s.n_toppled == s.n:
+        entry["note"] = ("cannot fit a boundary: needs both toppled and balanced outcomes "
+                         f"({s.n_toppled} toppled of {s.n})")
+        return entry
+    curv = not args.no_curvature and len(np.unique(np.round(s.pgv_pga_s, 9))) >= 3
+    fit = fit_boundary(s.pga_g, s.pgv_pga_s, s.toppled, curvature=curv)
+    folds = min(args.folds, s.n_toppled, s.n - s.n_toppled)
+    if folds >= 2:
+        entry["accuracy"] = cross_validated_accuracy(s.pga_g, s.pgv_pga_s, s.toppled,
+                                                     folds=folds, seed=args.seed,
+                                                     curvature=curv)
+    entry["folds"] = folds
+    entry["train_accuracy"] = fit.train_accuracy
+    names = ["intercept", "ln_pga", "ln_pgv_pga"] + (["ln_pgv_pga_sq"] if curv else [])
+    entry["coef"] = dict(zip(names, [float(c) for c in fit.coef]))
+    if not fit.increasing:
+        entry["note"] = "the fit does not topple more with PGA: no boundary"
+        return entry
+    grid = log_grid(*fit.pgv_pga_range, 12) if fit.pgv_pga_range[1] > fit.pgv_pga_range[0] \
+        else np.array([fit.pgv_pga_range[0]])
+    pga = fit.boundary_pga(grid)
+    if args.bootstrap > 0:
+        band = bootstrap_band(s.pga_g, s.pgv_pga_s, s.toppled, grid, n_boot=args.bootstrap,
+                              seed=args.seed, curvature=curv)
+        lo, hi = band.lower_g, band.upper_g
+        entry["band_level"] = band.level
+    else:
+        lo = hi = np.full(grid.shape, np.nan)
+    entry["boundary"] = _curve(grid, pga, lo, hi)
+    entry["_fit"] = fit
+    return entry
+
+
+def _prediction(sets, b: float, h: float, e: float | None) -> tuple[dict, object]:
+    """The Housner prediction over the sessions' PGV/PGA span, as JSON and as the band object."""
+    from shakebot_tui.analysis.prediction import rocking_prediction
+
+    ks = np.unique(np.concatenate([s.pgv_pga_s for s in sets if s.n]))
+    grid = log_grid(ks.min(), ks.max(), 8) if ks.max() > ks.min() else ks[:1]
+    top = max(float(np.max(s.pga_g)) for s in sets if s.n)
+    pga_max = max(1.5, 1.5 * top)
+    pred = rocking_prediction(b, h, grid, restitution=e, pga_max_g=pga_max)
+    return {"half_width_m": b, "half_height_m": h, "restitution": pred.restitution,
             "uplift_g": pred.uplift_g, "pga_max_g": pga_max,
-            "boundary": [{"pgv_pga_s": float(k), "pga_g": _f(a), "lower_g": _f(l), "upper_g": _f(u)}
-                         for k, a, l, u in zip(pred.pgv_pga_s, pred.pga_g, pred.lower_g, pred.upper_g)]}
-        result["_pred"] = pred
+            "boundary": _curve(pred.pgv_pga_s, pred.pga_g, pred.lower_g, pred.upper_g)}, pred
+
+
+def _compare_with_prediction(entry: dict, pred) -> None:
+    """Add to a specimen's entry how much of its fitted boundary lies in the theory band, and how
+    often its confidence interval overlaps the band."""
+    pts = [q for q in entry["boundary"] if q["pga_g"] is not None]
+    if not pts:
+        return
+    inside = pred.contains([q["pgv_pga_s"] for q in pts], [q["pga_g"] for q in pts])
+    entry["in_prediction_band"] = float(np.mean(inside))
+    banded = [q for q in pts if q["lower_g"] is not None and q["upper_g"] is not None]
+    if banded:
+        # the fit's confidence interval and the theory band share some PGA
+        lk = np.log(pred.pgv_pga_s)
+        k = np.log([q["pgv_pga_s"] for q in banded])
+        t_lo = np.interp(k, lk, pred.lower_g)
+        t_hi = np.interp(k, lk, pred.upper_g)
+        f_lo = np.array([q["lower_g"] for q in banded])
+        f_hi = np.array([q["upper_g"] for q in banded])
+        entry["prediction_overlap"] = float(np.mean((f_lo <= t_hi) & (f_hi >= t_lo)))
+
+
+def analyze(args: argparse.Namespace) -> dict:
+    """Everything `analyze` reports, as a JSON-ready dict (raises OutcomeError / ValueError)."""
+    responses = _check_args(args)
+    sets = load_outcomes(args.path, pga_column=args.pga_column, pgv_pga_column=args.pgv_pga_column,
+                         response_columns=responses, specimen_column=args.specimen_column)
+    if all(s.n == 0 for s in sets):
+        raise OutcomeError(f"{sets[0].source}: no rows with a known response "
+                           f"(column {', '.join(responses)})")
+    path = Path(args.path)
+    b, h, e = _geometry(args, path)
+    result: dict = {"source": sets[0].source, "specimens": [_fit_specimen(s, args) for s in sets]}
+    if b is not None:
+        assert h is not None  # _geometry gives both or neither
+        result["prediction"], result["_pred"] = _prediction(sets, b, h, e)
         for entry in result["specimens"]:
-            pts = [q for q in entry["boundary"] if q["pga_g"] is not None]
-            if not pts:
-                continue
-            inside = pred.contains([q["pgv_pga_s"] for q in pts], [q["pga_g"] for q in pts])
-            entry["in_prediction_band"] = float(np.mean(inside))
-            banded = [q for q in pts if q["lower_g"] is not None and q["upper_g"] is not None]
-            if banded:
-                # the fit's confidence interval and the theory band share some PGA
-                lk = np.log(pred.pgv_pga_s)
-                k = np.log([q["pgv_pga_s"] for q in banded])
-                t_lo = np.interp(k, lk, pred.lower_g)
-                t_hi = np.interp(k, lk, pred.upper_g)
-                f_lo = np.array([q["lower_g"] for q in banded])
-                f_hi = np.array([q["upper_g"] for q in banded])
-                entry["prediction_overlap"] = float(np.mean((f_lo <= t_hi) & (f_hi >= t_lo)))
+            _compare_with_prediction(entry, result["_pred"])
     accs = [x["accuracy"] for x in result["specimens"] if x["accuracy"] is not None]
     result["accuracy"] = min(accs) if accs else None
     if path.is_dir():
