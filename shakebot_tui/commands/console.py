@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 NAME = "console"
 HELP = "open the operator console (default when no command is given)"
@@ -35,35 +36,55 @@ def _load_calibration(data_dir: Path, rig_name: str):
         return None
 
 
-def run(args: argparse.Namespace) -> int:
-    from drivers.base import DriverError
-    from drivers.rig import build_rig
+class _SetupError(Exception):
+    """The console cannot start: the message says why (printed as `shakebot: <message>`)."""
+
+
+def _rig_and_data(args: argparse.Namespace) -> tuple[Any, Path]:
+    """The rig config and the data folder (created if needed) the console runs with."""
     from drivers.rigconfig import load_rig
     from drivers.validate import ConfigError
-    from shakebot_tui.engine.api import Engine
     from shakebot_tui.storage.paths import default_data_dir
 
     try:
         cfg = load_rig(args.rig)
     except ConfigError as exc:
-        print(f"shakebot: {exc}", file=sys.stderr)
-        return 1
+        raise _SetupError(str(exc)) from exc
     data_dir = Path(args.data).expanduser() if args.data else default_data_dir()
     try:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f"shakebot: cannot use the data folder {data_dir}: {exc}", file=sys.stderr)
-        return 1
+        raise _SetupError(f"cannot use the data folder {data_dir}: {exc}") from exc
     if args.fast and not cfg.simulated:
-        print("shakebot: --fast only applies to a simulated rig", file=sys.stderr)
-        return 1
+        raise _SetupError("--fast only applies to a simulated rig")
+    return cfg, data_dir
 
-    from shakebot_tui.ui.app import ShakebotApp
 
-    def connect():
-        """Open the rig and its engine (runs on a worker thread while the first screen is up)."""
+def _start(args: argparse.Namespace) -> tuple[str, Path | None]:
+    """The first screen and the profile it opens: home, or the --profile's profile / classroom."""
+    if not getattr(args, "profile", None):
+        return "home", None
+    from drivers.validate import ConfigError
+    from shakebot_tui.experiments.profile import load_profile
+
+    try:
+        prof = load_profile(args.profile)
+    except ConfigError as exc:
+        raise _SetupError(str(exc)) from exc
+    return ("classroom" if prof.kind == "lesson" else "profile"), Path(args.profile).resolve()
+
+
+def _connector(cfg: Any, fast: bool, data_dir: Path, calibration: Any) -> Callable[[], tuple[Any, Any]]:
+    """The function that opens the rig and its engine (the app runs it on a worker thread while
+    the first screen is up)."""
+    from drivers.base import DriverError
+    from drivers.rig import build_rig
+    from drivers.validate import ConfigError
+    from shakebot_tui.engine.api import Engine
+
+    def connect() -> tuple[Any, Any]:
         try:
-            rig = build_rig(cfg, realtime=(not args.fast) if cfg.simulated else None)
+            rig = build_rig(cfg, realtime=(not fast) if cfg.simulated else None)
         except (DriverError, ConfigError, OSError) as exc:
             raise RuntimeError(f"cannot open the rig: {exc}") from exc
         try:
@@ -73,25 +94,15 @@ def run(args: argparse.Namespace) -> int:
             raise
         return rig, engine
 
-    start_screen, start_profile = "home", None
-    if getattr(args, "profile", None):
-        from shakebot_tui.experiments.profile import load_profile
+    return connect
 
-        try:
-            prof = load_profile(args.profile)
-        except ConfigError as exc:
-            print(f"shakebot: {exc}", file=sys.stderr)
-            return 1
-        start_screen = "classroom" if prof.kind == "lesson" else "profile"
-        start_profile = Path(args.profile).resolve()
-    calibration = _load_calibration(data_dir, cfg.name)
-    app = ShakebotApp(None, None, data_dir=data_dir, calibration=calibration, config=cfg,
-                      connect=connect, start_screen=start_screen, start_profile=start_profile,
-                      make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw))
 
+def _stop_on_signals(app: Any) -> list[int]:
+    """SIGHUP / SIGTERM (SSH drop / kill) stop the motor, then the app; returns the list the
+    signals received are appended to."""
     got_signal: list[int] = []
 
-    def stop(signum, _frame) -> None:  # SSH drop / kill: stop the motor before anything else
+    def stop(signum, _frame) -> None:  # stop the motor before anything else
         got_signal.append(signum)
         try:
             app.stop_motion(f"signal {signal.Signals(signum).name}")
@@ -103,6 +114,25 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(sig, stop)
         except (ValueError, OSError):
             pass
+    return got_signal
+
+
+def run(args: argparse.Namespace) -> int:
+    from shakebot_tui.engine.api import Engine
+
+    try:
+        cfg, data_dir = _rig_and_data(args)
+        from shakebot_tui.ui.app import ShakebotApp
+
+        start_screen, start_profile = _start(args)
+    except _SetupError as exc:
+        print(f"shakebot: {exc}", file=sys.stderr)
+        return 1
+    calibration = _load_calibration(data_dir, cfg.name)
+    app = ShakebotApp(None, None, data_dir=data_dir, calibration=calibration, config=cfg,
+                      connect=_connector(cfg, args.fast, data_dir, calibration), start_screen=start_screen,
+                      start_profile=start_profile, make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw))
+    got_signal = _stop_on_signals(app)
     try:
         app.run()
     finally:
