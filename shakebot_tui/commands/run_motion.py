@@ -16,6 +16,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 NAME = "run-motion"
 HELP = "run one ground motion (cosine pulse or record) and print the trial row"
@@ -67,25 +68,81 @@ def _say(args: argparse.Namespace, msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+class _Failed(Exception):
+    """The run cannot go on: the message is printed as the one-line error (exit status 1)."""
+
+
+def _requests(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The motion and specimen the flags ask for (ValueError naming the bad flag or file)."""
+    from shakebot_tui.engine.api import MotionRequest, SpecimenInfo
+
+    if args.motion_kind == "pulse":
+        motion = MotionRequest("pulse", pga_g=args.pga, pgv_pga_s=args.pgv_pga)
+    else:
+        motion = MotionRequest("record", record_path=args.file, units=args.units, dt=args.dt,
+                               scale=args.scale, fit=args.fit, time_scale=args.time_scale)
+        if not Path(args.file).is_file():
+            raise ValueError(f"record file not found: {args.file}")
+    return motion, SpecimenInfo(args.specimen, args.specimen_mass, args.yaw, args.half_width, args.half_height)
+
+
+def _home(engine: Any, timeout_s: float) -> None:
+    """Home the bed; _Failed with the engine's reason when homing fails or times out."""
+    from shakebot_tui.engine.api import Home, HomingDone
+
+    engine.submit(Home())
+    events = _wait(engine, timeout_s)
+    homed = [e for e in events if isinstance(e, HomingDone)]
+    if not homed or not homed[-1].ok:
+        why = homed[-1].message if homed else "the engine did not answer (timeout)"
+        raise _Failed(f"homing failed: {why}")
+
+
+def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace) -> tuple[dict, Any]:
+    """Submit the trial and follow its events (reported on stderr) until it completes; returns its
+    row and report. _Failed when it is refused, or does not finish within args.timeout wall s."""
+    from shakebot_tui.engine.api import Faulted, Refused, RunTrial, TrialCompleted, TrialStarted
+
+    engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal))
+    deadline = time.monotonic() + args.timeout
+    done: tuple[dict, Any] | None = None
+    while done is None:
+        for ev in engine.poll_events():
+            if isinstance(ev, Refused):
+                raise _Failed(f"trial refused: {ev.reason}")
+            if isinstance(ev, TrialStarted):
+                _say(args, f"trial {ev.trial} started: {motion.describe()}")
+            if isinstance(ev, Faulted):
+                _say(args, f"FAULT {ev.fault.describe()}")
+            if isinstance(ev, TrialCompleted):
+                done = dict(ev.row), ev.report
+        if done is None:
+            if time.monotonic() > deadline or not engine.alive:
+                raise _Failed("the trial did not finish (timeout)")
+            time.sleep(0.01)
+    return done
+
+
+def _record_sim_response(engine: Any, row: dict, report: Any) -> None:
+    """On a rig with a simulated specimen, record its toppled/balanced response in the row."""
+    from shakebot_tui.engine.api import SetResponse
+
+    sim_resp = (report or {}).get("specimen_response")
+    if sim_resp in ("toppled", "balanced") and row["outcome"] == "completed":
+        engine.submit(SetResponse(row["trial"], sim_resp))
+        engine.wait_idle(10.0)
+        row["response"] = sim_resp
+
+
 def run(args: argparse.Namespace) -> int:
     from drivers.rig import build_rig
     from drivers.validate import ConfigError
     from shakebot_tui.engine import signals
-    from shakebot_tui.engine.api import (
-        Engine, Faulted, HomingDone, Home, MotionRequest, Refused, RunTrial, SetResponse, SpecimenInfo,
-        TrialCompleted, TrialStarted,
-    )
+    from shakebot_tui.engine.api import Engine
     from shakebot_tui.storage.paths import default_data_dir
 
     try:
-        if args.motion_kind == "pulse":
-            motion = MotionRequest("pulse", pga_g=args.pga, pgv_pga_s=args.pgv_pga)
-        else:
-            motion = MotionRequest("record", record_path=args.file, units=args.units, dt=args.dt,
-                                   scale=args.scale, fit=args.fit, time_scale=args.time_scale)
-            if not Path(args.file).is_file():
-                return _err(f"record file not found: {args.file}")
-        specimen = SpecimenInfo(args.specimen, args.specimen_mass, args.yaw, args.half_width, args.half_height)
+        motion, specimen = _requests(args)
     except ValueError as exc:
         return _err(str(exc))
     if not (args.timeout > 0):
@@ -111,35 +168,11 @@ def run(args: argparse.Namespace) -> int:
             engine.start()
             _say(args, f"session {engine.session.path}")
             _say(args, "homing ...")
-            engine.submit(Home())
-            events = _wait(engine, args.timeout)
-            homed = [e for e in events if isinstance(e, HomingDone)]
-            if not homed or not homed[-1].ok:
-                why = homed[-1].message if homed else "the engine did not answer (timeout)"
-                return _err(f"homing failed: {why}")
-            engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal))
-            row = None
-            report = None
-            deadline = time.monotonic() + args.timeout
-            while row is None:
-                for ev in engine.poll_events():
-                    if isinstance(ev, Refused):
-                        return _err(f"trial refused: {ev.reason}")
-                    if isinstance(ev, TrialStarted):
-                        _say(args, f"trial {ev.trial} started: {motion.describe()}")
-                    if isinstance(ev, Faulted):
-                        _say(args, f"FAULT {ev.fault.describe()}")
-                    if isinstance(ev, TrialCompleted):
-                        row, report = dict(ev.row), ev.report
-                if row is None:
-                    if time.monotonic() > deadline or not engine.alive:
-                        return _err("the trial did not finish (timeout)")
-                    time.sleep(0.01)
-            sim_resp = (report or {}).get("specimen_response")
-            if sim_resp in ("toppled", "balanced") and row["outcome"] == "completed":
-                engine.submit(SetResponse(row["trial"], sim_resp))
-                engine.wait_idle(10.0)
-                row["response"] = sim_resp
+            _home(engine, args.timeout)
+            row, report = _run_trial(engine, motion, specimen, args)
+            _record_sim_response(engine, row, report)
+        except _Failed as exc:
+            return _err(str(exc))
         finally:
             engine.shutdown()
             restore()
