@@ -18,6 +18,7 @@ Pipeline (all zero-phase, so no time shift):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
@@ -67,11 +68,9 @@ def source_peaks(acc: Accelerogram) -> dict[str, float]:
             "source_pgv_mps": float(np.max(np.abs(v))), "source_pgd_m": float(np.max(np.abs(d)))}
 
 
-def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: float = 1.0,
-                      lowpass_hz: float = LOWPASS_HZ, highpass_hz: float = HIGHPASS_HZ,
-                      dt_out: float = DT_OUT, taper_s: float = TAPER_S,
-                      tail_s: float = TAIL_S) -> Trajectory:
-    """The table trajectory for an accelerogram (see the module docstring for the pipeline)."""
+def _check_settings(scale: float, time_scale: float, lowpass_hz: float, highpass_hz: float,
+                    dt_out: float, taper_s: float, tail_s: float) -> None:
+    """ValueError naming the first processing setting that is not finite or out of range."""
     for name, val, lo in (("scale", scale, None), ("time_scale", time_scale, 0.0),
                           ("lowpass_hz", lowpass_hz, 0.0), ("highpass_hz", highpass_hz, 0.0),
                           ("dt_out", dt_out, 0.0), ("taper_s", taper_s, -1.0),
@@ -85,8 +84,26 @@ def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: floa
         raise ValueError(f"time_scale = {time_scale!r}: must be a length scale in (0, {TIME_SCALE_MAX:g}]")
     if highpass_hz < HIGHPASS_MIN_HZ:
         raise ValueError(f"highpass_hz = {highpass_hz!r}: must be >= {HIGHPASS_MIN_HZ:g} Hz")
-    lam = float(time_scale)
-    root = math.sqrt(lam)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The model-time processing grid of one record (steps 1-3 of the module docstring)."""
+
+    up: int         # upsampling factor from the (time-scaled) source interval
+    dt: float       # fine grid interval, s
+    npad: int       # zero samples padded at each end (2 high-pass periods)
+    ntail: int      # rest samples appended
+    ktaper: int     # taper length, samples
+    lowpass_hz: float   # corners in model time, Hz
+    highpass_hz: float
+
+
+def _model_grid(acc: Accelerogram, time_scale: float, lowpass_hz: float, highpass_hz: float,
+                dt_out: float, taper_s: float, tail_s: float) -> _Grid:
+    """The fine grid and the model-time corners for the record at similitude scale time_scale;
+    ValueError when it needs more than MAX_SAMPLES or the corners cross."""
+    root = math.sqrt(float(time_scale))
     dt_s = acc.dt * root
     # the corners and the taper belong to the source record (its own time): in model time they
     # are / sqrt(lambda) and x sqrt(lambda), so processing commutes with the similitude and the
@@ -94,32 +111,39 @@ def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: floa
     hp = float(highpass_hz) / root
     up = max(1, int(math.ceil(dt_s / dt_out - 1e-9)))
     dt = dt_s / up
-    fs = 1.0 / dt
     npad = int(math.ceil(2.0 / hp / dt))
     ntail = int(round(tail_s / dt))
     if acc.npts * up + 2 * npad + ntail > MAX_SAMPLES:
         raise ValueError(f"time_scale = {time_scale!r}: the record would need {acc.npts * up + 2 * npad + ntail} "
                          f"samples on its {dt:.3g} s grid (2 high-pass periods of padding at each end, "
                          f"{tail_s:g} s of rest); it must be at most {MAX_SAMPLES}")
-    a = acc.acc_mps2.astype(np.float64)
-    if up > 1:
-        a = signal.resample_poly(a, up, 1)
-    n = a.size
     nyq_src = 0.5 / dt_s
     lp = min(float(lowpass_hz) / root, 0.9 * nyq_src)
     if hp >= lp:
         raise ValueError(f"highpass_hz = {highpass_hz} must be below the low-pass {lp * root:.3g} Hz")
-    ktaper = int(round(taper_s * root / dt))
-    a = a * _taper(n, ktaper)
-    apad = np.concatenate([np.zeros(npad), a, np.zeros(npad)])
-    sos_lp = signal.butter(ORDER, lp, "lowpass", fs=fs, output="sos")
-    sos_hp = signal.butter(ORDER, hp, "highpass", fs=fs, output="sos")
+    return _Grid(up, dt, npad, ntail, int(round(taper_s * root / dt)), lp, hp)
+
+
+def _filtered_velocity(a: np.ndarray, g: _Grid) -> np.ndarray:
+    """Steps 3-5: taper and pad the acceleration (m/s^2), low-pass it, integrate, high-pass the
+    velocity and taper it over the record window (m/s, v = 0 at both ends)."""
+    n = a.size
+    a = a * _taper(n, g.ktaper)
+    apad = np.concatenate([np.zeros(g.npad), a, np.zeros(g.npad)])
+    fs = 1.0 / g.dt
+    sos_lp = signal.butter(ORDER, g.lowpass_hz, "lowpass", fs=fs, output="sos")
+    sos_hp = signal.butter(ORDER, g.highpass_hz, "highpass", fs=fs, output="sos")
     af = signal.sosfiltfilt(sos_lp, apad)
-    v = _cumtrapz(af, dt)
+    v = _cumtrapz(af, g.dt)
     vf = signal.sosfiltfilt(sos_hp, v)
-    v = vf[npad:npad + n] * _taper(n, ktaper)
-    x = _cumtrapz(v, dt)
-    # remove the end offset with a quintic smooth step (S' = S'' = 0 at both ends)
+    result: np.ndarray = vf[g.npad:g.npad + n] * _taper(n, g.ktaper)
+    return result
+
+
+def _end_at_rest(x: np.ndarray, v: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6: remove the end offset of x (m) with a quintic smooth step S (S' = S'' = 0 at both
+    ends), correcting v (m/s) by its derivative, so both are 0 at both ends."""
+    n = x.size
     T = dt * (n - 1)
     u = np.arange(n) / (n - 1)
     S = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
@@ -130,19 +154,35 @@ def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: floa
     x[0] = 0.0
     x[-1] = 0.0
     v[0] = v[-1] = 0.0
+    return x, v
+
+
+def record_trajectory(acc: Accelerogram, *, scale: float = 1.0, time_scale: float = 1.0,
+                      lowpass_hz: float = LOWPASS_HZ, highpass_hz: float = HIGHPASS_HZ,
+                      dt_out: float = DT_OUT, taper_s: float = TAPER_S,
+                      tail_s: float = TAIL_S) -> Trajectory:
+    """The table trajectory for an accelerogram (see the module docstring for the pipeline)."""
+    _check_settings(scale, time_scale, lowpass_hz, highpass_hz, dt_out, taper_s, tail_s)
+    g = _model_grid(acc, time_scale, lowpass_hz, highpass_hz, dt_out, taper_s, tail_s)
+    dt = g.dt
+    a = acc.acc_mps2.astype(np.float64)
+    if g.up > 1:
+        a = signal.resample_poly(a, g.up, 1)
+    v = _filtered_velocity(a, g)
+    x, v = _end_at_rest(_cumtrapz(v, dt), v, dt)
     k = float(scale)
     x, v = x * k, v * k
     acc_out = np.gradient(v, dt)
-    if ntail > 0:
-        x = np.concatenate([x, np.zeros(ntail)])
-        v = np.concatenate([v, np.zeros(ntail)])
-        acc_out = np.concatenate([acc_out, np.zeros(ntail)])
+    if g.ntail > 0:
+        x = np.concatenate([x, np.zeros(g.ntail)])
+        v = np.concatenate([v, np.zeros(g.ntail)])
+        acc_out = np.concatenate([acc_out, np.zeros(g.ntail)])
     pga = float(np.max(np.abs(acc_out)))
     meta = {
         "name": acc.name, "path": acc.path, "units": acc.units,
         "source_dt_s": acc.dt, "source_npts": acc.npts, "source_duration_s": acc.duration_s,
         **source_peaks(acc),
-        "scale": k, "time_scale": lam, "lowpass_hz": lp, "highpass_hz": hp,
+        "scale": k, "time_scale": float(time_scale), "lowpass_hz": g.lowpass_hz, "highpass_hz": g.highpass_hz,
         "pga_mps2": pga, "pgv_mps": float(np.max(np.abs(v))), "pgd_m": float(np.max(np.abs(x))),
         "pga_g": pga / G,
     }
