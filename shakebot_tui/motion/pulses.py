@@ -92,6 +92,51 @@ def half_cosine(distance_m: float, duration_s: float, *, dt: float = DEFAULT_DT)
     return Trajectory(t, x, v, a, "half_cosine", meta)
 
 
+def _p2p_timing(D: float, vmax: float, amax: float, ta_min: float) -> tuple[float, float, float]:
+    """(peak velocity vp m/s, ramp time ta s, cruise time tc s) of a rest-to-rest move of D > 0 m:
+    cruise at vmax when there is room, else a lower peak with no cruise; ramps last >= ta_min s."""
+    vp = vmax
+    ta = max(math.pi * vp / (2.0 * amax), ta_min)
+    if vp * ta <= D:
+        return vp, ta, (D - vp * ta) / vp
+    # no room to reach v_max: no cruise
+    vp = math.sqrt(2.0 * amax * D / math.pi)
+    ta = math.pi * vp / (2.0 * amax)
+    if ta < ta_min:
+        ta = ta_min
+        vp = D / ta
+    return vp, ta, 0.0
+
+
+def _p2p_profile(t: np.ndarray, D: float, vp: float, ta: float, tc: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x m, v m/s, a m/s^2) at times t (s) of the raised-cosine ramp up to vp over ta, the cruise
+    over tc and the mirrored ramp down, ending at rest at D."""
+    T = 2.0 * ta + tc
+    w = math.pi / ta
+    x = np.empty_like(t)
+    v = np.empty_like(t)
+    a = np.empty_like(t)
+    r1 = t <= ta
+    r3 = t >= ta + tc
+    r2 = ~(r1 | r3)
+    s = t[r1]
+    x[r1] = 0.5 * vp * (s - np.sin(w * s) / w)
+    v[r1] = 0.5 * vp * (1.0 - np.cos(w * s))
+    a[r1] = 0.5 * vp * w * np.sin(w * s)
+    x_ramp = 0.5 * vp * ta
+    s = t[r2] - ta
+    x[r2] = x_ramp + vp * s
+    v[r2] = vp
+    a[r2] = 0.0
+    s = T - t[r3]  # time left; mirror of the ramp up
+    x[r3] = D - 0.5 * vp * (s - np.sin(w * s) / w)
+    v[r3] = 0.5 * vp * (1.0 - np.cos(w * s))
+    a[r3] = -0.5 * vp * w * np.sin(w * s)
+    x[0] = 0.0
+    return x, v, a
+
+
 def point_to_point(distance_m: float, v_max: float, a_max: float, *,
                    dt: float = DEFAULT_DT) -> Trajectory:
     """Smooth rest-to-rest move of `distance_m` whose |v| <= v_max and |a| <= a_max.
@@ -118,41 +163,11 @@ def point_to_point(distance_m: float, v_max: float, a_max: float, *,
         t = np.array([0.0, dt])
         z = np.zeros(2)
         return Trajectory(t, z, z, z, "move", {"distance_m": 0.0, "v_peak_mps": 0.0})
-    ta_min = 32.0 * dt  # ramps span >= 32 samples (keeps the interpolant's overshoot < 1e-4)
-    vp = vmax
-    ta = max(math.pi * vp / (2.0 * amax), ta_min)
-    if vp * ta > D:  # no room to reach v_max: no cruise
-        vp = math.sqrt(2.0 * amax * D / math.pi)
-        ta = math.pi * vp / (2.0 * amax)
-        if ta < ta_min:
-            ta = ta_min
-            vp = D / ta
-        tc = 0.0
-    else:
-        tc = (D - vp * ta) / vp
+    # ramps span >= 32 samples (keeps the interpolant's overshoot < 1e-4)
+    vp, ta, tc = _p2p_timing(D, vmax, amax, 32.0 * dt)
     T = 2.0 * ta + tc
     t = _grid(T, dt)
-    w = math.pi / ta
-    x = np.empty_like(t)
-    v = np.empty_like(t)
-    a = np.empty_like(t)
-    r1 = t <= ta
-    r3 = t >= ta + tc
-    r2 = ~(r1 | r3)
-    s = t[r1]
-    x[r1] = 0.5 * vp * (s - np.sin(w * s) / w)
-    v[r1] = 0.5 * vp * (1.0 - np.cos(w * s))
-    a[r1] = 0.5 * vp * w * np.sin(w * s)
-    x_ramp = 0.5 * vp * ta
-    s = t[r2] - ta
-    x[r2] = x_ramp + vp * s
-    v[r2] = vp
-    a[r2] = 0.0
-    s = T - t[r3]  # time left; mirror of the ramp up
-    x[r3] = D - 0.5 * vp * (s - np.sin(w * s) / w)
-    v[r3] = 0.5 * vp * (1.0 - np.cos(w * s))
-    a[r3] = -0.5 * vp * w * np.sin(w * s)
-    x[0] = 0.0
-    meta = {"distance_m": d, "v_peak_mps": vp, "a_peak_mps2": 0.5 * vp * w, "ramp_s": ta,
+    x, v, a = _p2p_profile(t, D, vp, ta, tc)
+    meta = {"distance_m": d, "v_peak_mps": vp, "a_peak_mps2": 0.5 * vp * (math.pi / ta), "ramp_s": ta,
             "cruise_s": tc, "duration_s": T}
     return Trajectory(t, sgn * x, sgn * v, sgn * a, "move", meta)

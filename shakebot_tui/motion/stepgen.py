@@ -162,26 +162,15 @@ def _cancel_grazing_pairs(times: np.ndarray, dirs: np.ndarray,
     return times, dirs
 
 
-def generate_steps(traj: Trajectory, step_m: float, *, gamma: float = 1.0, t0: float = 0.0,
-                   merge_s: float = MERGE_S, max_steps: int | None = MAX_STEPS) -> StepSchedule:
-    """Every step time of `traj` commanded as gamma * x(t), with step size `step_m` (m).
+Cubics = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # c0..c3 per interval, local u in [0, 1]
 
-    Returns times on the clock where the trajectory starts at `t0` (times_s = t0 + t_traj).
-    Raises StepLimitError (before allocating anything per step) when the motion's total travel
-    exceeds max_steps steps.
-    """
-    step = float(step_m)
-    if not np.isfinite(step) or step <= 0:
-        raise ValueError(f"step_m = {step_m!r}: must be a finite number > 0 m")
-    g = float(gamma)
-    if not np.isfinite(g) or g <= 0:
-        raise ValueError(f"gamma = {gamma!r}: must be a finite number > 0")
-    h = traj.dt
-    k = g / step
-    c0, c1, c2, c3 = (c * k for c in traj.cubic_coefficients())  # in steps, local u in [0, 1]
+
+def _monotonic_pieces(c: Cubics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Breakpoints (interval index, local u, value) in time order: every interval start, its
+    interior extrema (closed form; few) and the end of the last interval. Each piece between two
+    breakpoints is monotonic."""
+    c0, c1, c2, c3 = c
     nint = c0.size
-    # breakpoints, in time order: every interval start, its interior extrema (closed form; few),
-    # and the end of the last interval. Each piece between two breakpoints is monotonic.
     ei, eu = cubic_extrema(c1, c2, c3)
     o = np.lexsort((eu, ei))
     ei, eu = ei[o], eu[o]
@@ -202,16 +191,19 @@ def generate_steps(traj: Trajectory, step_m: float, *, gamma: float = 1.0, t0: f
         slot = first[ei] + 1 + (np.arange(ei.size) - start_of)
         bu[slot] = eu
         val[slot] = _cubic(c0[ei], c1[ei], c2[ei], c3[ei], eu)
-    if max_steps is not None:  # each piece is monotonic: its crossings are ~ its change in steps
-        with np.errstate(over="ignore", invalid="ignore"):
-            travel = float(np.sum(np.abs(np.diff(val))))
-        if not travel <= max_steps:
-            raise StepLimitError(travel, max_steps)
+    return bi, bu, val
+
+
+def _half_step_crossings(c: Cubics, bi: np.ndarray, bu: np.ndarray, val: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """(local times iv + u in intervals, directions +1/-1) of every half-step level the monotonic
+    pieces cross, in time order (a step is taken where the position crosses m + 1/2)."""
+    c0, c1, c2, c3 = c
     m = np.floor(val + 0.5).astype(np.int64)
     dm = np.diff(m)
     seg = np.nonzero(dm)[0]  # pieces with at least one crossing
     if seg.size == 0:
-        return StepSchedule(np.zeros(0), np.zeros(0, np.int8), step)
+        return np.zeros(0), np.zeros(0, np.int8)
     cnt = np.abs(dm[seg])
     total = int(cnt.sum())
     rep = np.repeat(np.arange(seg.size), cnt)
@@ -225,9 +217,36 @@ def generate_steps(traj: Trajectory, step_m: float, *, gamma: float = 1.0, t0: f
     # a piece ends at the next breakpoint: same interval, or the next interval's u = 0 (= u 1 here)
     hi = np.where(bi[s + 1] == iv, bu[s + 1], 1.0)
     u = _solve(c0[iv], c1[iv], c2[iv], c3[iv], level, lo, hi, rising)
-    times = (iv + u) * h
-    dirs = np.where(rising, 1, -1).astype(np.int8)
-    times = np.maximum.accumulate(times)
+    return iv + u, np.where(rising, 1, -1).astype(np.int8)
+
+
+def generate_steps(traj: Trajectory, step_m: float, *, gamma: float = 1.0, t0: float = 0.0,
+                   merge_s: float = MERGE_S, max_steps: int | None = MAX_STEPS) -> StepSchedule:
+    """Every step time of `traj` commanded as gamma * x(t), with step size `step_m` (m).
+
+    Returns times on the clock where the trajectory starts at `t0` (times_s = t0 + t_traj).
+    Raises StepLimitError (before allocating anything per step) when the motion's total travel
+    exceeds max_steps steps.
+    """
+    step = float(step_m)
+    if not np.isfinite(step) or step <= 0:
+        raise ValueError(f"step_m = {step_m!r}: must be a finite number > 0 m")
+    g = float(gamma)
+    if not np.isfinite(g) or g <= 0:
+        raise ValueError(f"gamma = {gamma!r}: must be a finite number > 0")
+    k = g / step
+    c0, c1, c2, c3 = (c * k for c in traj.cubic_coefficients())  # in steps, local u in [0, 1]
+    cubics = (c0, c1, c2, c3)
+    bi, bu, val = _monotonic_pieces(cubics)
+    if max_steps is not None:  # each piece is monotonic: its crossings are ~ its change in steps
+        with np.errstate(over="ignore", invalid="ignore"):
+            travel = float(np.sum(np.abs(np.diff(val))))
+        if not travel <= max_steps:
+            raise StepLimitError(travel, max_steps)
+    local, dirs = _half_step_crossings(cubics, bi, bu, val)
+    if local.size == 0:
+        return StepSchedule(np.zeros(0), np.zeros(0, np.int8), step)
+    times = np.maximum.accumulate(local * traj.dt)
     times, dirs = _cancel_grazing_pairs(times, dirs, merge_s)
     return StepSchedule(times + float(t0), dirs, step)
 
