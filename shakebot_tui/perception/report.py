@@ -83,6 +83,54 @@ class AchievedReport:
         return d
 
 
+def _camera_pgd(t_cam: np.ndarray, x_cam: np.ndarray, t0: float, t_stop: float,
+                notes: list[str]) -> float:
+    """Peak |displacement| (m) the tags saw in [t0, t_stop] (s) from the still position before t0
+    (or the first frame, noted)."""
+    before = t_cam < t0
+    x_ref = float(np.mean(x_cam[before][-5:])) if before.any() else float(x_cam[0])
+    if not before.any():
+        notes.append("no camera frame before the motion: PGD measured from the first frame")
+    win = (t_cam >= t0) & (t_cam <= t_stop)
+    return float(np.max(np.abs(x_cam[win] - x_ref))) if win.any() else float("nan")
+
+
+def _bed_acceleration(t_acc: np.ndarray, acc: np.ndarray, t0: float, rotation: np.ndarray | None,
+                      camera: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Signed, unfiltered acceleration along the bed axis (m/s^2) with the still bias before t0
+    removed: raw (n, 3) samples go through process_acceleration, (n,) ones are already signed."""
+    if acc.ndim == 2:
+        ba = process_acceleration(t_acc, acc, still_until=t0, rotation=rotation, camera=camera, cutoff_hz=0)
+        result: np.ndarray = ba.a
+        return result
+    still = t_acc < t0
+    if still.sum() < 3:
+        raise ValueError("accelerometer: need still samples before the motion to remove the bias")
+    return acc.reshape(-1) - acc.reshape(-1)[still].mean()
+
+
+def _paper_pgv(t_cam: np.ndarray, x_cam: np.ndarray, t_acc: np.ndarray, a_bed: np.ndarray,
+               window: tuple[float, float], order: int, notes: list[str]) -> float:
+    """The paper's polynomial PGV (m/s), NaN (noted) when it cannot be fitted."""
+    try:
+        return paper_velocity(t_cam, x_cam, t_acc, a_bed, order=order, window=window).pgv
+    except ValueError as exc:
+        notes.append(f"paper polynomial not fitted: {exc}")
+        return float("nan")
+
+
+def _spectra(t: np.ndarray, a: np.ndarray, t0: float, t_acc: np.ndarray, a_lp: np.ndarray,
+             periods_s: np.ndarray | None, damping: float) -> SpectraComparison:
+    """Response spectra of the desired (t, a) and the achieved (low-passed, on the rig clock)
+    accelerations at the given periods (s)."""
+    dt = float(t[1] - t[0])
+    T = DEFAULT_PERIODS_S if periods_s is None else np.asarray(periods_s, float)
+    a_ach = np.interp(t0 + t, t_acc, a_lp)
+    _, sd = response_spectrum(a, dt, T, damping)
+    _, sa = response_spectrum(a_ach, dt, T, damping)
+    return SpectraComparison(T, sd, sa, damping)
+
+
 def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, *,
                     camera: tuple[np.ndarray, np.ndarray] | Sequence[Displacement],
                     accel: tuple[np.ndarray, np.ndarray] | Sequence[AccelSample],
@@ -108,24 +156,11 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if t_acc.size < 8:
         raise ValueError(f"accelerometer: only {t_acc.size} samples; the report needs the trial's acceleration")
     t_end = t0 + float(t[-1])
-    before = t_cam < t0
-    x_ref = float(np.mean(x_cam[before][-5:])) if before.any() else float(x_cam[0])
-    if not before.any():
-        notes.append("no camera frame before the motion: PGD measured from the first frame")
-    win = (t_cam >= t0) & (t_cam <= t_end + settle_s)
-    pgd = float(np.max(np.abs(x_cam[win] - x_ref))) if win.any() else float("nan")
+    pgd = _camera_pgd(t_cam, x_cam, t0, t_end + settle_s, notes)
 
     # The fusion gets the unfiltered signed acceleration (the Kalman smoother is the filter); PGA
     # and the spectra use the zero-phase low-passed one.
-    if acc.ndim == 2:
-        ba = process_acceleration(t_acc, acc, still_until=t0, rotation=rotation, camera=(t_cam, x_cam),
-                                  cutoff_hz=0)
-        a_bed = ba.a
-    else:
-        still = t_acc < t0
-        if still.sum() < 3:
-            raise ValueError("accelerometer: need still samples before the motion to remove the bias")
-        a_bed = acc.reshape(-1) - acc.reshape(-1)[still].mean()
+    a_bed = _bed_acceleration(t_acc, acc, t0, rotation, (t_cam, x_cam))
     rate = 1.0 / float(np.median(np.diff(t_acc)))
     a_lp = lowpass(a_bed, rate, min(25.0, 0.3 * rate))
     awin = (t_acc >= t0) & (t_acc <= t_end + settle_s)
@@ -138,21 +173,10 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     i_pk = int(np.argmax(np.abs(np.where(kwin, kf.v, 0.0))))
     assert kf.v_std is not None  # the Kalman smoother always gives its sigma
     pgv, pgv_std = float(abs(kf.v[i_pk])), float(kf.v_std[i_pk])
-    try:
-        pp = paper_velocity(t_cam, x_cam, t_acc, a_bed, order=poly_order, window=(t0, t_end))
-        pgv_paper = pp.pgv
-    except ValueError as exc:
-        pgv_paper = float("nan")
-        notes.append(f"paper polynomial not fitted: {exc}")
-
+    pgv_paper = _paper_pgv(t_cam, x_cam, t_acc, a_bed, (t0, t_end), poly_order, notes)
     sc = None
     if spectra if spectra is not None else kind == "record":
-        dt = float(t[1] - t[0])
-        T = DEFAULT_PERIODS_S if periods_s is None else np.asarray(periods_s, float)
-        a_ach = np.interp(t0 + t, t_acc, a_lp)
-        _, sd = response_spectrum(a, dt, T, damping)
-        _, sa = response_spectrum(a_ach, dt, T, damping)
-        sc = SpectraComparison(T, sd, sa, damping)
+        sc = _spectra(t, a, t0, t_acc, a_lp, periods_s, damping)
     return AchievedReport(
         pga=PeakComparison(float(np.max(np.abs(a))), pga),
         pgv=PeakComparison(float(np.max(np.abs(v))), pgv),
