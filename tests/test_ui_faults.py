@@ -73,3 +73,30 @@ def test_console_rejects_bad_input_with_one_line(tmp_path):
     pi.write_text('kind = "pi"\nname = "Pi"\n')
     r = _console("--rig", str(pi), "--fast", tmp_path=tmp_path)
     assert r.returncode == 1 and "--fast only applies to a simulated rig" in r.stderr
+
+
+def test_a_stale_refusal_does_not_keep_the_fault_dialog_up_after_the_engine_cleared(tmp_path):
+    """Two acknowledges in flight (a double Enter while the e-stop is still held): the first is
+    refused, the second succeeds. Whatever order their events reach the console in, the dialog
+    closes once the engine has left FAULTED."""
+    from shakebot_tui.engine.api import Acknowledge, Refused
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                app.rig.sim.faults.press_estop()
+                scr = await on_screen(pilot, FaultScreen, 10)
+                assert scr is not None
+                scr.action_acknowledge()                       # refused: still pressed
+                assert await wait_for(pilot, lambda: "Not cleared" in screen_text(app), 10)
+                app.rig.sim.faults.release_estop()
+                # no await from here: the console does not poll until both events are queued
+                scr.action_acknowledge()                       # this one clears the fault ...
+                assert app.engine.wait_idle(10) and app.engine.state != State.FAULTED
+                app.engine._worker.emit(Refused(Acknowledge(), "cannot acknowledge: estop still active"))
+                assert await wait_for(pilot, lambda: not isinstance(app.screen, FaultScreen), 10)
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())

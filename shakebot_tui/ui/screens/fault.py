@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 
 class FaultScreen(ModalScreen):
-    """Stays up until the engine leaves FAULTED after an Acknowledge (refusals are shown)."""
+    """Stays up until the engine leaves FAULTED, which only an Acknowledge does (refusals are shown)."""
 
     if TYPE_CHECKING:  # self.app is the console (as in ConsoleScreen)
         app = getters.app(ShakebotApp)
@@ -29,7 +29,8 @@ class FaultScreen(ModalScreen):
     def __init__(self, fault: Fault) -> None:
         super().__init__()
         self.fault = fault
-        self.acked = False
+        self.acked = False           # an Acknowledge was sent and not (yet) refused: status text
+        self._seen_faulted = False
 
     def compose(self) -> ComposeResult:
         with Vertical(id="fault-box", classes="modal-box"):
@@ -66,5 +67,9 @@ class FaultScreen(ModalScreen):
         self.app.engine.submit(Acknowledge())
 
     def update_telemetry(self, snap: TelemetrySnapshot) -> None:
-        if self.acked and snap.state != State.FAULTED:
+        """Close once the engine has left FAULTED: only an Acknowledge does that. (A refusal of an
+        earlier, stale Acknowledge must not keep the dialog up after a later one succeeded.)"""
+        if snap.state == State.FAULTED:
+            self._seen_faulted = True
+        elif self._seen_faulted:
             self.dismiss(True)
