@@ -116,6 +116,8 @@ def test_estop_stops_a_running_calibration_step(tmp_path):
                 await pilot.press("enter")                   # refused: the e-stop is still pressed
                 assert await wait_for(pilot, lambda: "still active" in screen_text(app), 10)
                 app.rig.sim.faults.release_estop()
+                # Textual's Button ignores a press during its 0.2 s "-active" effect: wait it out
+                assert await wait_for(pilot, lambda: not fault.query_one("#ack").has_class("-active"), 5)
                 await pilot.press("enter")
                 assert await on_screen(pilot, CalibrationScreen, 10) is scr
                 assert "✗" in screen_text(app) and not scr.query_one("#run-steps").disabled

@@ -32,6 +32,8 @@ def test_hardware_estop_fault_must_be_cleared_and_acknowledged(tmp_path):
                 assert isinstance(app.screen, FaultScreen) and app.engine.state == State.FAULTED
                 app.rig.sim.faults.release_estop()
                 assert await wait_for(pilot, lambda: "estop" not in app.snapshot.inputs, 10)
+                # Textual's Button ignores a press during its 0.2 s "-active" effect: wait it out
+                assert await wait_for(pilot, lambda: not scr.query_one("#ack").has_class("-active"), 5)
                 await pilot.press("enter")
                 assert await wait_for(pilot, lambda: not isinstance(app.screen, FaultScreen), 10)
                 assert app.engine.state in (State.IDLE, State.READY)
