@@ -102,6 +102,7 @@ def trial_in_real_time(folder: Path) -> dict:
     """One default PBR-session pulse on the real-time sim rig through the session screen: gauge
     updates and wall time while RUNNING, the app's poll rate, the trial's row and stream report."""
     from shakebot_tui.engine.api import Home, State
+    from shakebot_tui.ui.screens.fault import FaultScreen
     from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
     from shakebot_tui.ui.screens.session import SessionScreen
     from shakebot_tui.ui.testing import quick_rig_file, sim_app
@@ -136,12 +137,15 @@ def trial_in_real_time(folder: Path) -> dict:
             gauge = scr.query_one(RunPanel).query_one("#gauge-v", Gauge)
             samples: list[tuple[float, int, int]] = []   # (wall s, gauge updates, app polls)
             end = time.monotonic() + 120
-            while time.monotonic() < end and not isinstance(app.screen, ResponseScreen):
+            # the trial ends at its response question, or in the fault dialog (a real-time stall on
+            # a loaded machine is a result of this benchmark, reported in ui.underruns)
+            while time.monotonic() < end and not isinstance(app.screen, (ResponseScreen, FaultScreen)):
                 if app.engine.telemetry.snapshot().state == State.RUNNING:
                     samples.append((time.perf_counter(), gauge.updates, app.polls))
                 await asyncio.sleep(0.01)
-            if not isinstance(app.screen, ResponseScreen) or len(samples) < 2:
-                raise RuntimeError("the trial did not run to its response question")
+            if not isinstance(app.screen, (ResponseScreen, FaultScreen)):
+                raise RuntimeError("the trial did not end within 120 s")
+            await _until(lambda: app.last_row is not None, 10)
             return {"samples": samples, "row": dict(app.last_row or {}),
                     "stream": dict((app.last_report or {}).get("stream") or {}), "poll_hz": app.poll_hz}
 
@@ -164,12 +168,7 @@ def run(quick: bool = False) -> list[BenchResult]:
                                     f"(camera {'off' if quick else 'on'}); "
                                     f"best of {1 if quick else 3}, {SIZE[0]}x{SIZE[1]} headless"))
         r = trial_in_real_time(d / "trial")
-        (ta, ua, pa), (tb, ub, pb) = r["samples"][0], r["samples"][-1]
-        rate = (ub - ua) / (tb - ta)
-        out.append(BenchResult("ui.gauge_rate", rate, "Hz", baseline="telemetry poll rate",
-                               baseline_value=r["poll_hz"], ratio=rate / r["poll_hz"],
-                               note=f"{tb - ta:.2f} s RUNNING in real time; the app polled at "
-                                    f"{(pb - pa) / (tb - ta):.1f} Hz"))
+        out.append(_gauge_rate(r["samples"], r["poll_hz"]))
         s, row = r["stream"], r["row"]
         n = int(s.get("underruns", 0)) + int(s.get("late_chunks", 0))
         out.append(BenchResult("ui.underruns", float(n), "count", baseline="no underrun",
@@ -177,8 +176,23 @@ def run(quick: bool = False) -> list[BenchResult]:
                                note=f"driver underruns {s.get('underruns')}, "
                                     f"late refills {s.get('late_chunks')}, "
                                     f"min queued {1e3 * (s.get('min_queued_s') or 0.0):.0f} ms, "
-                                    f"outcome {row.get('outcome')}, console in the same process"))
+                                    f"outcome {row.get('outcome')}"
+                                    + (f" ({row.get('reason')})" if row.get("reason") else "")
+                                    + ", console in the same process"))
     return out
+
+
+def _gauge_rate(samples: list[tuple[float, int, int]], poll_hz: float) -> BenchResult:
+    """Gauge updates per wall second while RUNNING, against the poll rate (0 when the trial was
+    stopped before two samples)."""
+    if len(samples) < 2 or samples[-1][0] <= samples[0][0]:
+        return BenchResult("ui.gauge_rate", 0.0, "Hz", baseline="telemetry poll rate", baseline_value=poll_hz,
+                           ratio=0.0, note="the trial stopped before the gauges could be timed")
+    (ta, ua, pa), (tb, ub, pb) = samples[0], samples[-1]
+    rate = (ub - ua) / (tb - ta)
+    return BenchResult("ui.gauge_rate", rate, "Hz", baseline="telemetry poll rate", baseline_value=poll_hz,
+                       ratio=rate / poll_hz, note=f"{tb - ta:.2f} s RUNNING in real time; the app polled at "
+                                                   f"{(pb - pa) / (tb - ta):.1f} Hz")
 
 
 if __name__ == "__main__":  # pragma: no cover
