@@ -103,3 +103,20 @@ def test_import_linter_contracts_hold():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert "Contracts: " in out.stdout, out.stdout + out.stderr
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_modules_and_functions_stay_small():
+    """Issue 11's size rule: no product module over 400 lines, no function over 60."""
+    import ast
+
+    big = []
+    for p in sorted([*(ROOT / "shakebot_tui").rglob("*.py"), *(ROOT / "drivers").rglob("*.py")]):
+        src = p.read_text()
+        if src.count("\n") > 400:
+            big.append(f"{p.relative_to(ROOT)}: {src.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > 60:
+                    big.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name}(): {n} lines")
+    assert big == [], "split these:\n" + "\n".join(big)
