@@ -64,17 +64,6 @@ class StreamTick:
         return self.now - self.t0
 
 
-def strictly_increasing(times: np.ndarray) -> np.ndarray:
-    """The output wants strictly increasing times: equal neighbours (a reversal exactly on a half
-    step) are pushed 0.1 us apart, which no step driver resolves."""
-    t = np.maximum.accumulate(np.asarray(times, dtype=float))
-    if t.size > 1:
-        bump = np.concatenate([[False], np.diff(t) <= 0])
-        if bump.any():
-            t = t + np.cumsum(bump) * 1e-7
-    return t
-
-
 @dataclass
 class _Run:
     """One stream in progress: its absolute schedule and how far it has been handed over."""

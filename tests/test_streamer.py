@@ -10,7 +10,7 @@ import pytest
 
 from drivers.base import StepOutput
 from drivers.clock import ManualClock
-from drivers.streamer import STALL_TOLERANCE_S, StepStreamer, StreamStall, strictly_increasing
+from drivers.streamer import STALL_TOLERANCE_S, StepStreamer, StreamStall
 
 
 class _Recorder(StepOutput):
@@ -134,7 +134,3 @@ def test_a_chunk_queued_under_a_fault_is_discarded_before_it_plays():
     assert not set(second.tolist()) & set(out.played)               # none of that chunk played
     assert out.pending.size == 0
 
-
-def test_strictly_increasing_separates_equal_times():
-    t = strictly_increasing(np.array([0.1, 0.2, 0.2, 0.2, 0.3]))
-    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.3)

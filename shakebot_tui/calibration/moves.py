@@ -10,9 +10,10 @@ from __future__ import annotations
 import threading
 
 from drivers.rigtypes import Rig
-from drivers.streamer import StepStreamer, strictly_increasing
+from drivers.streamer import StepStreamer
 from shakebot_tui.calibration.errors import CalibrationStopped, RigStopped
 from shakebot_tui.motion.pulses import point_to_point
+from shakebot_tui.motion.plan import merge_window_s
 from shakebot_tui.motion.stepgen import StepSchedule, generate_steps
 from shakebot_tui.motion.trajectory import Trajectory
 
@@ -46,14 +47,14 @@ def run_schedule(rig: Rig, schedule: StepSchedule, *, poll_s: float = 0.025,
         if stop_event is not None and stop_event.is_set():
             raise CalibrationStopped(f"{what}: stopped by the operator; nothing saved")
 
-    streamer.stream(strictly_increasing(schedule.times_s), schedule.dirs, check=check)
+    streamer.stream(schedule.times_s, schedule.dirs, check=check)
     return schedule.net_steps
 
 
 def run_trajectory(rig: Rig, traj: Trajectory, step_m: float, *, gamma: float = 1.0,
                    stop_event: threading.Event | None = None, what: str = "move") -> int:
     """Play a trajectory (relative to the current position); returns the net steps commanded."""
-    return run_schedule(rig, generate_steps(traj, step_m, gamma=gamma), stop_event=stop_event, what=what)
+    return run_schedule(rig, generate_steps(traj, step_m, gamma=gamma, merge_s=merge_window_s(rig.config)), stop_event=stop_event, what=what)
 
 
 def move_to(rig: Rig, x_m: float, step_m: float, *, v_max: float = POSITION_SPEED_MPS,
@@ -64,7 +65,7 @@ def move_to(rig: Rig, x_m: float, step_m: float, *, v_max: float = POSITION_SPEE
     target = int(round(x_m / step_m))
     if target != here:
         traj = point_to_point((target - here) * step_m, v_max, a_max)
-        run_schedule(rig, generate_steps(traj, step_m), stop_event=stop_event, what=what)
+        run_schedule(rig, generate_steps(traj, step_m, merge_s=merge_window_s(rig.config)), stop_event=stop_event, what=what)
     return rig.steps.position_steps()
 
 

@@ -34,7 +34,6 @@ class Interlocks:
         self._fault: Fault | None = None
         self._on_trip = on_trip
         self.expect_limits = False              # homing: the switches are the goal, not a fault
-        self.tripped_at_steps: int | None = None
 
     # ---- raising --------------------------------------------------------------------------------
     def trip(self, reason: str, detail: str = "", *, requires_ack: bool = True) -> Fault:
@@ -58,14 +57,7 @@ class Interlocks:
             else:
                 f, first = self._fault, False
         self.event.set()
-        try:
-            self.rig.steps.stop()
-        finally:
-            if first:
-                try:
-                    self.tripped_at_steps = int(self.rig.steps.steps_emitted())
-                except Exception:  # noqa: BLE001
-                    self.tripped_at_steps = None
+        self.rig.steps.stop()
         if first and self._on_trip is not None:
             self._on_trip(f)
         return f
@@ -108,5 +100,4 @@ class Interlocks:
     def clear(self) -> None:
         with self._lock:
             self._fault = None
-            self.tripped_at_steps = None
         self.event.clear()

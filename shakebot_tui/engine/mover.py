@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Callable
 
 from drivers.streamer import StepStreamer, StreamStall, StreamStats, StreamTick
 from shakebot_tui.engine.interlocks import Interlocks
-from shakebot_tui.engine.sensors import Command, Recorder, Sensors
+from shakebot_tui.engine.sensors import MotionCommand, Recorder, Sensors
 from shakebot_tui.motion.plan import merge_window_s
 from shakebot_tui.motion.stepgen import StepSchedule
 from shakebot_tui.motion.trajectory import Trajectory
@@ -58,12 +58,12 @@ class Mover:
         if motion:
             self._u0 = self.rig.steps.underruns()
         dur = max(traj.duration_s, 1e-9)
-        command: Command | None = None   # bed x = x0 + gamma * traj(t - t0), once the stream knows t0
+        command: MotionCommand | None = None   # bed x = x0 + gamma * traj(t - t0), once the stream knows t0
 
         def on_chunk(tick: StreamTick) -> bool:
             nonlocal command
             if command is None and x0 is not None:
-                command = Command(traj, tick.t0, x0, gamma)
+                command = MotionCommand(traj, tick.t0, x0, gamma)
                 if motion:
                     self.sensors.expect = command.position
             self.sensors.sample(phase=phase, rec=rec, command=command, progress=tick.elapsed_s / dur,

@@ -112,7 +112,7 @@ class Owner(Protocol):
 
 
 @dataclass(frozen=True)
-class Command:
+class MotionCommand:
     """The motion being streamed, to compare sensors with: bed x = x0 + gamma * traj(t - t0)."""
 
     traj: Trajectory
@@ -267,7 +267,7 @@ class Sensors:
             rec.acc_z.extend(s.az for s in acc)
         return ts, ax
 
-    def sample(self, *, phase: str, rec: Recorder | None, command: Command | None = None,
+    def sample(self, *, phase: str, rec: Recorder | None, command: MotionCommand | None = None,
                progress: float = 0.0, queued_s: float = 0.0, min_queued: float | None = None) -> None:
         """Read both sensors (into rec during a trial), check them, publish traces and telemetry,
         then call the chunk hooks."""

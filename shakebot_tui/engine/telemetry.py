@@ -67,11 +67,9 @@ class Telemetry:
         self._lock = threading.Lock()
         self._snap = TelemetrySnapshot()
         self._ring = RingBuffer(capacity, TRACE_NAMES)
-        self.reads = 0  # how many snapshots were taken (benchmarks)
 
     def snapshot(self) -> TelemetrySnapshot:
         with self._lock:
-            self.reads += 1
             return self._snap
 
     def traces(self) -> dict[str, np.ndarray]:
