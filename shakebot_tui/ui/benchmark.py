@@ -145,7 +145,8 @@ def trial_in_real_time(folder: Path) -> dict:
                 await asyncio.sleep(0.01)
             if not isinstance(app.screen, (ResponseScreen, FaultScreen)):
                 raise RuntimeError("the trial did not end within 120 s")
-            await _until(lambda: app.last_row is not None, 10)
+            await _until(lambda: app.last_row is not None and app.screen.is_mounted, 10)
+            await pilot.pause(0)
             return {"samples": samples, "row": dict(app.last_row or {}),
                     "stream": dict((app.last_report or {}).get("stream") or {}), "poll_hz": app.poll_hz}
 

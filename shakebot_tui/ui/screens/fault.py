@@ -25,6 +25,7 @@ class FaultScreen(ModalScreen):
         app = getters.app(ShakebotApp)
 
     BINDINGS = [Binding("enter,k", "acknowledge", "Acknowledge", priority=False)]
+    AUTO_FOCUS = "#ack"   # focused by Textual once composed (a query in on_mount races an app exit)
 
     def __init__(self, fault: Fault) -> None:
         super().__init__()
@@ -43,7 +44,6 @@ class FaultScreen(ModalScreen):
                 yield Button("Acknowledge (Enter)", id="ack", variant="error")
 
     def on_mount(self) -> None:
-        self.query_one("#ack", Button).focus()
         self.app.add_listener(self._on_event)
 
     def on_unmount(self) -> None:
