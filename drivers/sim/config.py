@@ -103,7 +103,7 @@ def _plant(s: Section) -> PlantTruth:
         belt_factor=s.number("belt_factor", 0.8, 1.2, d.belt_factor),
         backlash_m=s.number("backlash_m", 0.0, 0.005, d.backlash_m, unit="m"),
         natural_freq_hz=s.number("natural_freq_hz", 2.0, 500.0, d.natural_freq_hz, unit="Hz"),
-        damping_ratio=s.number("damping_ratio", 0.05, 5.0, d.damping_ratio),
+        damping_ratio=s.number("damping_ratio", 0.01, 5.0, d.damping_ratio),
         driver_lag_s=s.number("driver_lag_s", 1e-4, 0.05, d.driver_lag_s, unit="s"),
         right_switch_offset_m=s.number("right_switch_offset_m", -0.02, 0.02, d.right_switch_offset_m, unit="m"),
         switch_hysteresis_m=s.number("switch_hysteresis_m", 0.0, 0.01, d.switch_hysteresis_m, unit="m"),

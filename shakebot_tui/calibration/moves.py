@@ -8,9 +8,10 @@ and the stop flag are watched on ``rig.clock``.
 from __future__ import annotations
 
 import threading
+from typing import Callable
 
 from drivers.rigtypes import Rig
-from drivers.streamer import StepStreamer
+from drivers.streamer import StepStreamer, StreamTick
 from shakebot_tui.calibration.errors import CalibrationStopped, RigStopped
 from shakebot_tui.motion.pulses import point_to_point
 from shakebot_tui.motion.plan import merge_window_s
@@ -21,10 +22,12 @@ POSITION_SPEED_MPS = 0.15     # positioning moves between calibration samples
 POSITION_ACCEL_MPS2 = 1.5
 
 def run_schedule(rig: Rig, schedule: StepSchedule, *, poll_s: float = 0.025,
-                 stop_event: threading.Event | None = None, what: str = "move") -> int:
+                 stop_event: threading.Event | None = None, what: str = "move",
+                 on_chunk: Callable[[StreamTick], None] | None = None) -> int:
     """Stream ``schedule`` (times relative to its start) through the rig's StepStreamer after
     anything still queued, and wait until it has been emitted.
 
+    on_chunk(tick) runs after every refill (tick.t0: the schedule's start on the rig clock).
     Returns the net steps commanded. Raises RigStopped on an e-stop, alarm or limit switch
     and CalibrationStopped on ``stop_event`` (the output is stopped first in every case)."""
     streamer = StepStreamer.for_rig(rig, chunk_s=poll_s)
@@ -47,7 +50,12 @@ def run_schedule(rig: Rig, schedule: StepSchedule, *, poll_s: float = 0.025,
         if stop_event is not None and stop_event.is_set():
             raise CalibrationStopped(f"{what}: stopped by the operator; nothing saved")
 
-    streamer.stream(schedule.times_s, schedule.dirs, check=check)
+    def tick(t: StreamTick) -> bool:
+        if on_chunk is not None:
+            on_chunk(t)
+        return False
+
+    streamer.stream(schedule.times_s, schedule.dirs, check=check, on_chunk=tick)
     return schedule.net_steps
 
 

@@ -1,7 +1,8 @@
-"""The calibration sequence: intrinsics -> homing + steps -> sigma -> gamma, into one record.
+"""The calibration sequence: intrinsics -> homing + steps -> sigma -> gamma -> identify (the
+plant's dynamics), into one record.
 
-``run_calibration(rig, "all" | "intrinsics" | "steps" | "sigma" | "gamma", ...)`` runs the asked
-procedures; values it does not measure are carried over from the rig's latest record (or the
+``run_calibration(rig, "all" | "intrinsics" | "steps" | "sigma" | "gamma" | "identify", ...)`` runs
+the asked procedures ("all" skips identify, with a message, on a rig without an accelerometer); values it does not measure are carried over from the rig's latest record (or the
 nominal values). The record is saved only when every procedure succeeded and it passes its
 tolerance checks (else CalibrationError and nothing is written).
 """
@@ -18,16 +19,17 @@ from drivers.validate import ConfigError
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.gamma import GammaResult, calibrate_gamma
 from shakebot_tui.calibration.homing import TravelResult, measure_travel
+from shakebot_tui.calibration.identify import IdentifyResult, identify_plant
 from shakebot_tui.calibration.intrinsics import BoardSpec, IntrinsicsResult, calibrate_intrinsics
 from shakebot_tui.calibration.record import CalibrationRecord, load_or_nominal, save
 from shakebot_tui.calibration.sigma import SigmaResult, calibrate_sigma
 
 Progress = Callable[[float, str], None]
 
-WHAT = ("intrinsics", "steps", "sigma", "gamma", "all")
-_ORDER = ("intrinsics", "steps", "sigma", "gamma")
+WHAT = ("intrinsics", "steps", "sigma", "gamma", "identify", "all")
+_ORDER = ("intrinsics", "steps", "sigma", "gamma", "identify")
 # share of the progress bar of each procedure when all run
-_WEIGHT = {"intrinsics": 0.15, "steps": 0.3, "sigma": 0.3, "gamma": 0.25}
+_WEIGHT = {"intrinsics": 0.15, "steps": 0.25, "sigma": 0.25, "gamma": 0.2, "identify": 0.15}
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class CalibrationRun:
     travel: TravelResult | None = None
     sigma: SigmaResult | None = None
     gamma: GammaResult | None = None
+    identify: IdentifyResult | None = None
 
 
 def steps_for(what: str) -> tuple[str, ...]:
@@ -164,12 +167,22 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
                               amplitudes_m=s.amplitudes_m, durations_s=s.durations_s,
                               seed=None if seed is None else seed + 2, home_first=not homed, frames=s.frames,
                               progress=_share(bar, todo, "gamma"), stop_event=stop_event)
+        homed = True
+    ident = None
+    if "identify" in todo:
+        if rig.accel is None and what == "all":
+            bar(1.0, "identify skipped: this rig has no accelerometer (trials run uncompensated)")
+        else:
+            ident = identify_plant(rig, step_m=step_m, gamma=gam.gamma if gam else base.gamma,
+                                   home_first=not homed, progress=_share(bar, todo, "identify"),
+                                   stop_event=stop_event)
     record = base.updated(step=travel.fit() if travel else None, sigma=sig.fit() if sig else None,
-                          gamma=gam.fit() if gam else None, intrinsics=intr_res.fit if intr_res else None)
+                          gamma=gam.fit() if gam else None, intrinsics=intr_res.fit if intr_res else None,
+                          dynamics=ident.model if ident else None)
     record.check()
     if save_record:
         if data_dir is None:
             raise ValueError("data_dir is required to save the record")
         record = save(record, data_dir)
     bar(1.0, f"calibration saved: {record.path}" if record.path else "calibration done")
-    return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam)
+    return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam, identify=ident)

@@ -23,8 +23,10 @@ import tomli_w
 from drivers.rigconfig import RigConfig
 from drivers.validate import ConfigError, Section, load_toml
 from shakebot_tui import __version__
+from shakebot_tui.calibration.dynamics_record import check_dynamics, dynamics_to_toml, load_dynamics
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.storage.atomic import atomic_write_bytes
+from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.storage.paths import slug
 
 FORMAT_VERSION = 1
@@ -166,6 +168,7 @@ class CalibrationRecord:
     sigma_fit: Fit | None = None
     gamma_fit: Fit | None = None
     intrinsics: IntrinsicsFit | None = None
+    dynamics: PlantModel | None = None   # identified plant (None: not identified, no compensation)
     nominal: bool = False
     based_on: str | None = None      # id of the record the unmeasured values were carried over from
     path: Path | None = field(default=None, compare=False)  # where it was loaded from / saved to
@@ -180,7 +183,7 @@ class CalibrationRecord:
                    nominal=True)
 
     def updated(self, *, step: Fit | None = None, sigma: Fit | None = None, gamma: Fit | None = None,
-                intrinsics: IntrinsicsFit | None = None) -> "CalibrationRecord":
+                intrinsics: IntrinsicsFit | None = None, dynamics: PlantModel | None = None) -> "CalibrationRecord":
         """A new (unsaved) record with the given fits replacing this one's; the rest carried over."""
         now = datetime.now().astimezone().replace(microsecond=0)
         kw: dict[str, Any] = {}
@@ -192,6 +195,8 @@ class CalibrationRecord:
             kw.update(gamma=gamma.value, gamma_fit=gamma)
         if intrinsics is not None:
             kw.update(intrinsics=intrinsics)
+        if dynamics is not None:
+            kw.update(dynamics=dynamics)
         return replace(self, id=now.strftime(_STAMP), created_at=now, software_version=__version__,
                        nominal=False, based_on=None if self.nominal else self.id, path=None, **kw)
 
@@ -199,7 +204,8 @@ class CalibrationRecord:
     def measured(self) -> tuple[str, ...]:
         """Which values were measured (the rest are nominal)."""
         out = [n for n, f in (("step_m", self.step_fit), ("sigma", self.sigma_fit),
-                              ("gamma", self.gamma_fit), ("intrinsics", self.intrinsics)) if f is not None]
+                              ("gamma", self.gamma_fit), ("intrinsics", self.intrinsics),
+                              ("dynamics", self.dynamics)) if f is not None]
         return tuple(out)
 
     # ---- checks -----------------------------------------------------------------------------
@@ -220,6 +226,8 @@ class CalibrationRecord:
                 raise CalibrationError(f"{name} = {val!r} is implausible (allowed {rng[0]:g}..{rng[1]:g})")
         if self.intrinsics is not None:
             self.intrinsics.check()
+        if self.dynamics is not None:
+            check_dynamics(self.dynamics)
 
     # ---- TOML -------------------------------------------------------------------------------
     def to_toml_dict(self) -> dict[str, Any]:
@@ -250,6 +258,8 @@ class CalibrationRecord:
             d["intrinsics"] = {"K": [list(r) for r in i.K], "dist": list(i.dist), "rms_px": i.rms_px,
                                "tolerance_px": i.tolerance_px, "width": i.width, "height": i.height,
                                "views": i.views}
+        if self.dynamics is not None:
+            d["dynamics"] = dynamics_to_toml(self.dynamics)
         return d
 
 
@@ -341,13 +351,14 @@ def load(path: str | Path) -> CalibrationRecord:
     sigma_fit = _fit(root.sub("sigma_fit"), SCALE_RANGE) if "sigma_fit" in data else None
     gamma_fit = _fit(root.sub("gamma_fit"), SCALE_RANGE) if "gamma_fit" in data else None
     intr = _intrinsics(root.sub("intrinsics")) if "intrinsics" in data else None
+    dyn = load_dynamics(root.sub("dynamics")) if "dynamics" in data else None
     based = root.raw("based_on", None)
     if based is not None and not isinstance(based, str):
         raise ConfigError(p, "based_on", based, "must be a record id string")
     rec = CalibrationRecord(
         id=root.string("id"), created_at=created, rig_name=root.string("rig_name"),
         software_version=root.string("software_version"), step_m=step_m, sigma=sigma, gamma=gamma,
-        step_fit=step_fit, sigma_fit=sigma_fit, gamma_fit=gamma_fit, intrinsics=intr, nominal=False,
+        step_fit=step_fit, sigma_fit=sigma_fit, gamma_fit=gamma_fit, intrinsics=intr, dynamics=dyn, nominal=False,
         based_on=based, path=p)
     root.finish()
     try:

@@ -1,5 +1,5 @@
-"""`shakebot calibrate [intrinsics|steps|sigma|gamma|all]`: run calibration procedures headless and
-save the rig's calibration record.
+"""`shakebot calibrate [intrinsics|steps|sigma|gamma|identify|all]`: run calibration procedures
+headless and save the rig's calibration record.
 
 Exit status: 0 saved, 1 bad input or a refused result (nothing saved), 2 the rig faulted (a stuck
 or missing limit switch, a homing timeout: nothing saved).
@@ -16,14 +16,15 @@ from shakebot_tui.commands._args import check_data_dir, one_line_errors
 
 NAME = "calibrate"
 HELP = ("Calibrate the rig: camera intrinsics, step size (homing, switch to switch), perception scale "
-        "sigma, velocity factor gamma; saves a calibration record (TOML).")
+        "sigma, velocity factor gamma, the table's dynamics (identify: a sine sweep measured with the "
+        "accelerometer, used to compensate every motion); saves a calibration record (TOML).")
 MAX_SAMPLES = 500  # sigma positions / gamma moves (each takes about a second of table time)
 MAX_VIEWS = 200   # rendered board views for the intrinsics
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
-    p.add_argument("what", nargs="?", default="all", choices=("intrinsics", "steps", "sigma", "gamma", "all"),
+    p.add_argument("what", nargs="?", default="all", choices=("intrinsics", "steps", "sigma", "gamma", "identify", "all"),
                    help="which calibration to run (default: all, in order)")
     p.add_argument("--rig", metavar="FILE", help="rig TOML (default: the simulated rig profiles/rig-sim.toml)")
     p.add_argument("--data", metavar="DIR", help="data folder (default: $SHAKEBOT_DATA or ~/.local/share/shakebot)")
@@ -75,6 +76,8 @@ def _summary(run) -> dict:
                 out[name]["gain"] = res.gain
         else:
             out[name] = {"value": val, "measured": fit is not None}
+    dyn = rec.dynamics
+    out["dynamics"] = None if dyn is None else {**dyn.to_toml_dict(), "measured": run.identify is not None}
     if run.intrinsics is not None:
         i = run.intrinsics
         out["intrinsics"] = {"K": [list(r) for r in i.fit.K], "dist": list(i.fit.dist), "rms_px": i.fit.rms_px,
@@ -138,6 +141,10 @@ def run(args: argparse.Namespace) -> int:
                                              f"positions)" if result.sigma else "   (carried over)"))
         print(f"gamma   {rec.gamma:.5f}" + (f"   (RMS {result.gamma.rms_m * 1e6:.1f} um, {result.gamma.samples} "
                                              f"moves)" if result.gamma else "   (carried over)"))
+        dyn = rec.dynamics
+        print("plant   " + ("not identified (trials run uncompensated)" if dyn is None else
+                            dyn.describe() + (f"; coherence {dyn.coherence:.3f} to {dyn.band_hz[1]:.0f} Hz, residual "
+                                              f"{dyn.residual:.1%}" if result.identify else "   (carried over)")))
         if rec.intrinsics is not None:
             i = rec.intrinsics
             print(f"camera  fx {i.fx:.1f} px, fy {i.fy:.1f} px, RMS {i.rms_px:.3f} px over {i.views} views")

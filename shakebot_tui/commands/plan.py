@@ -33,8 +33,12 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="bed position where the motion starts, m from the left switch "
                         "(default: the position that centres the motion)")
     p.add_argument("--rig", default=None, metavar="FILE", help="rig TOML (default: profiles/rig-sim.toml)")
-    p.add_argument("--gamma", type=float, default=1.0,
-                   help="velocity factor from calibration: commanded = gamma x desired (default 1)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="velocity factor from calibration: commanded = gamma x desired (default: the "
+                        "--calibration record's, else 1)")
+    p.add_argument("--calibration", default=None, metavar="FILE.toml",
+                   help="a calibration record: its gamma and identified plant (the drive is then the "
+                        "compensated command, which the envelope judges); default: uncompensated")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--steps-out", default=None, metavar="FILE.csv",
                    help="write the step schedule as CSV: t_s,dir (one row per step)")
@@ -135,7 +139,29 @@ def _steps(p: Plan) -> dict:
     gaps = np.diff(sched.times_s)
     rate = float(1.0 / np.min(gaps[same])) if same.size and np.min(gaps[same]) > 0 else 0.0
     return {"n_steps": len(sched), "net_steps": sched.net_steps, "max_step_rate_hz": rate,
-            "max_step_error_m": max_step_error_m(sched, p.desired, gamma=p.gamma)}
+            "max_step_error_m": max_step_error_m(sched, p.stepped, gamma=p.gamma)}
+
+
+def _compensation(p) -> dict:
+    """What is stepped and what the identified plant predicts the bed will do (peaks through the
+    same zero-phase low-pass as the target's, so they compare like for like)."""
+    import numpy as np
+
+    from shakebot_tui.motion.dynamics import COMPARE_LOWPASS_HZ, predict, target_acceleration_on, zero_phase_lowpass
+
+    c = p.commanded
+    out: dict = {"identified": p.dynamics is not None, "lead_s": p.lead_s,
+                 "model": p.dynamics.to_toml_dict() if p.dynamics is not None else None,
+                 "commanded_pga_mps2": c.peak_acceleration_mps2, "commanded_pgv_mps": c.peak_velocity_mps,
+                 "commanded_pgd_m": c.peak_displacement_m, "predicted": None}
+    if p.dynamics is not None:
+        pm = predict(p.stepped, p.dynamics)
+        pr = pm.peaks()
+        fs = 1.0 / float(pm.t[1] - pm.t[0])
+        tgt = zero_phase_lowpass(target_acceleration_on(pm.t, p.desired), fs, COMPARE_LOWPASS_HZ)
+        out["predicted"] = {"pga_mps2": pr["pga_mps2"], "pgv_mps": pr["pgv_mps"], "pgd_m": pr["pgd_m"],
+                            "target_pga_mps2": float(np.max(np.abs(tgt))), "lowpass_hz": COMPARE_LOWPASS_HZ}
+    return out
 
 
 def _record_fields(traj) -> dict:
@@ -148,6 +174,19 @@ def _record_fields(traj) -> dict:
             "time_scale": m["time_scale"], "lowpass_hz": m["lowpass_hz"], "highpass_hz": m["highpass_hz"]}
 
 
+def _calibration(args) -> Any:
+    """The --calibration record's identified plant (None without one); sets args.gamma from it
+    when --gamma was not given."""
+    cal = None
+    if getattr(args, "calibration", None):
+        from shakebot_tui.calibration.record import load as load_calibration
+
+        cal = load_calibration(args.calibration)
+    if args.gamma is None:
+        args.gamma = cal.gamma if cal is not None else 1.0
+    return cal.dynamics if cal is not None else None
+
+
 def plan(args) -> tuple[dict, object, object]:
     """The plan (motion.plan.plan_motion, as the engine plans it) as a JSON-ready dict, plus
     (desired trajectory, step schedule or None)."""
@@ -155,6 +194,7 @@ def plan(args) -> tuple[dict, object, object]:
 
     _finite("--specimen-mass", args.specimen_mass, lo=0.0)
     _finite("--start", args.start)
+    dynamics = _calibration(args)
     if not (math.isfinite(args.gamma) and GAMMA_RANGE[0] <= args.gamma <= GAMMA_RANGE[1]):
         raise ValueError(f"--gamma = {args.gamma!r}: must be a velocity factor in "
                          f"[{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}]")
@@ -162,7 +202,8 @@ def plan(args) -> tuple[dict, object, object]:
     req, input_error = _request(args)
     p = plan_motion(req, rig, gamma=args.gamma, mass_kg=args.specimen_mass, start_m=args.start,
                     step_m=rig.mechanics.step_m, merge_s=merge_window_s(rig),
-                    lowpass_hz=getattr(args, "lowpass", None), highpass_hz=getattr(args, "highpass", None))
+                    lowpass_hz=getattr(args, "lowpass", None), highpass_hz=getattr(args, "highpass", None),
+                    dynamics=dynamics)
     traj = p.desired
     m = traj.meta
     if traj.kind == "pulse":
@@ -195,6 +236,7 @@ def plan(args) -> tuple[dict, object, object]:
         **_steps(p),
         "steps_generated": p.schedule is not None,
         "envelope": {**p.envelope.as_dict(), "max_scale": p.max_scale if math.isfinite(p.max_scale) else None},
+        "compensation": _compensation(p),
         "max_pga_g": p.max_pga_g,          # the largest desired PGA whose gamma x motion fits
         "ok": refusal is None,             # the engine would play it
         "refusal": refusal,                # else the engine's reason

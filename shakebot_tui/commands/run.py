@@ -105,7 +105,7 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             try:
                 result = run_profile(engine, cfg, profile, responder=responder,
                                      accept_nominal=args.accept_nominal, log=say, pause=pause,
-                                     gamma=cal.gamma if cal is not None else 1.0)
+                                     gamma=getattr(cal, "gamma", 1.0), dynamics=getattr(cal, "dynamics", None))
             except RunError as exc:  # homing failed, the engine stopped: a fault, not bad input
                 _err(str(exc))
                 return 2

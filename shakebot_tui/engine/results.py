@@ -70,8 +70,9 @@ def timeseries(rec: Recorder, plan: TrialPlan, sched: StepSchedule | None, t0: f
                stats: StreamStats | None, *,
                gamma: float, t_end: float) -> dict[str, np.ndarray]:
     """The trial's columns on a TIMESERIES_DT grid from the recording's start to t_end (clock s):
-    t relative to the motion's t = 0, desired, commanded (gamma x desired), stepped (the schedule
-    up to where the output stopped), camera-measured x and accelerometer x."""
+    t relative to the desired motion's t = 0, desired, commanded (gamma x the drive, which starts
+    plan.lead_s earlier when compensated), stepped (the schedule, on the same time base, up to where
+    the output stopped), camera-measured x and accelerometer x."""
     from shakebot_tui.motion.stepgen import stepped_position
 
     ref = t0 if t0 is not None else rec.t_begin
@@ -79,7 +80,9 @@ def timeseries(rec: Recorder, plan: TrialPlan, sched: StepSchedule | None, t0: f
     rel = grid - ref
     x = plan.desired.position(np.maximum(rel, 0.0))
     desired = np.where(rel >= 0, plan.start_m + x, plan.start_m)
-    commanded = np.where(rel >= 0, plan.start_m + gamma * x, plan.start_m)
+    lead = plan.lead_s
+    xd = plan.drive.position(np.clip(rel + lead, 0.0, plan.drive.duration_s))
+    commanded = np.where(rel + lead >= 0, plan.start_m + gamma * xd, plan.start_m)
     if sched is not None and t0 is not None:
         t_stop = stats.t_stop if stats is not None and stats.t_stop is not None else np.inf
         stepped = plan.start_m + stepped_position(sched, np.minimum(rel, t_stop - ref))

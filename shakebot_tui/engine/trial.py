@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drivers.rigconfig import G, RigConfig
+from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.motion.plan import Plan, PlanError, plan_motion
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
 from shakebot_tui.motion.trajectory import Trajectory
@@ -35,14 +36,30 @@ class TrialPlan:
     start_m: float               # bed x the motion starts from
     scale: float                 # amplitude scale actually used (fit resolved)
     info: dict[str, Any] = field(default_factory=dict)  # amplitude_m, frequency_hz, record, ... for the row
-    plan: Plan | None = None     # the planner's full answer (verdict, max scale)
+    plan: Plan | None = None     # the planner's full answer (verdict, max scale, drive)
+
+    @property
+    def drive(self) -> Trajectory:
+        """What is stepped (before gamma): the compensated drive, else the desired motion."""
+        return self.plan.stepped if self.plan is not None else self.desired
+
+    @property
+    def lead_s(self) -> float:
+        """The drive starts this long before the desired motion's t = 0, s."""
+        return self.plan.lead_s if self.plan is not None else 0.0
+
+    @property
+    def compensated(self) -> bool:
+        return self.plan is not None and self.plan.compensated
 
 
-def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float) -> TrialPlan:
-    """The planner's verdict for `req` from the start it will be played from (motion.plan).
+def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float,
+               dynamics: PlantModel | None = None) -> TrialPlan:
+    """The planner's verdict for `req` from the start it will be played from (motion.plan), with
+    the calibration's identified plant compensated (dynamics None: uncompensated).
     Raises PreflightError naming every violated limit (and the largest scale that fits)."""
     try:
-        p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg)
+        p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg, dynamics=dynamics)
     except PlanError as exc:
         raise PreflightError(str(exc)) from None
     if not p.ok:
@@ -79,12 +96,23 @@ def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: Speci
         "response": "unknown",
         "calibration_id": getattr(calibration, "id", None),
         "nominal_calibration": bool(getattr(calibration, "nominal", True)),
+        "compensation": _compensation(plan, calibration),
     }
     if plan is not None:
         d = plan.desired
         row.update(desired_pga_g=d.peak_acceleration_mps2 / G, desired_pgv_mps=d.peak_velocity_mps,
                    desired_pgd_m=d.peak_displacement_m)
     return row
+
+
+def _compensation(plan: TrialPlan | None, calibration: CalibrationRecord | None) -> str:
+    """The row's `compensation`: 'identified' (the drive inverts the calibration's plant model) or
+    'none (plant not identified)'."""
+    if plan is not None and plan.compensated:
+        return "identified"
+    if calibration is not None and getattr(calibration, "dynamics", None) is not None:
+        return "none"
+    return "none (plant not identified)"
 
 
 def achieved_peaks(t_acc: np.ndarray, a_acc: np.ndarray, t_pos: np.ndarray, x_pos: np.ndarray,

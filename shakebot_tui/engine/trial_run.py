@@ -85,7 +85,7 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
     cfg = w.rig.config
     if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
         cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
-    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma)
+    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics)
 
 
 def run_trial(w: Host, cmd: RunTrial) -> None:
@@ -133,8 +133,8 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         w.sensors.start_perception(plan.start_m, w.calibration_record)
         mover.still(w.policy.baseline_s, phase="baseline", rec=rec)
         rec.take_bias()
-        out.sched = generate_steps(plan.desired, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
-        mover.stream(out.sched, plan.desired, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma)
+        out.sched = generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
+        mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma)
         mover.still(w.policy.settle_s, phase="settle", rec=rec)
         w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
         if w.rig.specimen is not None:
@@ -162,7 +162,8 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
     """The row (written whatever fails after the table shook: a full disk, a bad sample) and the
     report. Returns (stored row, report); both hold values of several types."""
     stats = w.mover.motion_stats
-    t0 = stats.t_start if stats is not None else None   # the motion's t = 0 on the rig clock
+    # the desired motion's t = 0 on the rig clock (a compensated drive starts lead_s before it)
+    t0 = stats.t_start + plan.lead_s if stats is not None and stats.t_start is not None else None
     it = shake.interrupted
     row.update(outcome="completed" if it is None else "aborted", reason=None if it is None else it.reason,
                steps_emitted=w.rig.steps.steps_emitted() - steps0,
@@ -180,7 +181,8 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
             w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
         report = trial_report(row, perception, stats, shake.specimen_response)
         try:
-            ts = timeseries(rec, plan, shake.sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())
+            sched = shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None
+            ts = timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())
             row["timeseries"] = w.session.write_timeseries(n, ts).name
         except Exception as exc:  # noqa: BLE001 - reported; the row is still written
             w.emit(Message(f"trial {n}: time series not saved: {exc_text(exc)}", "error"))

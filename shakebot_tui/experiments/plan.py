@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from drivers.rigconfig import Mechanics
 from shakebot_tui.analysis.adaptive import AdaptiveSearch, SearchLine
 from shakebot_tui.experiments.profile import Profile
+from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.motion.plan import plan_motion
 from shakebot_tui.motion.request import MotionRequest
 
@@ -20,11 +21,11 @@ PGA_CAP_MARGIN = 0.999  # adaptive lines stop this far below the planner's large
 
 
 def largest_pulse_pga_g(mechanics: Mechanics, pgv_pga_s: float, *, gamma: float,
-                        mass_kg: float = 0.0) -> float:
+                        mass_kg: float = 0.0, dynamics: PlantModel | None = None) -> float:
     """The largest cosine-pulse PGA (g) at this PGV/PGA that the engine plays (motion.plan: gamma x
     the pulse within every limit, start re-centred); 0 when no pulse fits (a too heavy specimen)."""
     plan = plan_motion(MotionRequest("pulse", pga_g=1.0, pgv_pga_s=pgv_pga_s), mechanics,
-                       gamma=gamma, mass_kg=mass_kg)
+                       gamma=gamma, mass_kg=mass_kg, dynamics=dynamics)
     return plan.max_pga_g or 0.0
 
 
@@ -45,7 +46,8 @@ class ProfilePlan:
     so the search never proposes a motion the engine would refuse.
     """
 
-    def __init__(self, profile: Profile, mechanics: Mechanics, *, gamma: float = 1.0) -> None:
+    def __init__(self, profile: Profile, mechanics: Mechanics, *, gamma: float = 1.0,
+                 dynamics: PlantModel | None = None) -> None:
         self.profile = profile
         self.mechanics = profile.classroom.apply(mechanics) if profile.classroom else mechanics
         self._fixed: deque[MotionRequest] = deque(profile.planned_trials())
@@ -55,7 +57,7 @@ class ProfilePlan:
             lines = []
             for a in profile.adaptive:
                 best = largest_pulse_pga_g(self.mechanics, a.pgv_pga_s, gamma=gamma,
-                                           mass_kg=profile.specimen.mass_kg)
+                                           mass_kg=profile.specimen.mass_kg, dynamics=dynamics)
                 hi = min(a.pga_max_g, best * PGA_CAP_MARGIN) if best > 0 else a.pga_max_g
                 lo = min(a.pga_min_g, hi * 0.5)
                 lines.append(SearchLine(a.pgv_pga_s, lo, hi, a.tolerance_g, a.max_trials))

@@ -107,13 +107,14 @@ def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Cal
 def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, responder: Responder,
                 accept_nominal: bool = False, log: Callable[[str], None] = lambda s: None,
                 trial_timeout_s: float = 600.0, pause: Callable[[float], None] | None = None,
-                gamma: float = 1.0) -> RunResult:
-    """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma: the
-    velocity factor of the engine's calibration (adaptive lines are planned for gamma x the motion).
+                gamma: float = 1.0, dynamics: Any = None) -> RunResult:
+    """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma and
+    dynamics: the velocity factor and identified plant of the engine's calibration (adaptive lines
+    are planned for the compensated, gamma x drive, as the engine plays them).
 
     A motion the rig (or the classroom envelope) refuses is skipped and noted; the run stops at the
     first fault or aborted trial, leaving every earlier row on disk."""
-    plan = ProfilePlan(profile, rig_cfg.mechanics, gamma=gamma)
+    plan = ProfilePlan(profile, rig_cfg.mechanics, gamma=gamma, dynamics=dynamics)
     result = RunResult(session_dir=Path(engine.session.path))
     log("homing ...")
     engine.submit(Home())

@@ -6,9 +6,13 @@ is therefore the engine's verdict computed early.
 
 - desired: the ground motion the trial is about (a cosine pulse, or a record processed to a
   rest-to-rest trajectory at the request's scale; `fit` resolved as below);
-- commanded: gamma x desired, what the steps realise (the velocity factor from calibration); the
-  envelope is checked on it, from the start it is played from;
-- fit: scale = FIT_MARGIN x the largest scale at which gamma x the record passes;
+- drive: what is stepped before gamma: the desired motion through the inverse of the identified
+  plant (motion.dynamics.compensate; it starts drive.meta["lead_s"] before the desired motion), or
+  the desired motion itself when no plant model is given;
+- commanded: gamma x drive, what the steps realise (gamma: the velocity factor from calibration);
+  the envelope is checked on it, from the start it is played from;
+- fit: scale = FIT_MARGIN x the largest scale at which the commanded record passes (the drive is
+  linear in the scale, so the fit is resolved on the compensated command);
 - max_scale: the largest factor on the desired amplitude at which the commanded still passes
   (start re-centred when the planner chooses it), so max_pga_g is the largest desired PGA that fits.
 
@@ -23,6 +27,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from drivers.rigconfig import G, Mechanics, RigConfig
+from shakebot_tui.motion.dynamics import Compensation, PlantModel, compensate, lead_s, uncompensated
 from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
 )
@@ -66,6 +71,22 @@ class Plan:
     info: dict[str, Any] = field(default_factory=dict)
     schedule: StepSchedule | None = None
     steps_estimate: float | None = None
+    drive: Trajectory | None = None
+    dynamics: PlantModel | None = None
+
+    @property
+    def stepped(self) -> Trajectory:
+        """The relative motion the steps follow before gamma (the drive, else the desired)."""
+        return self.drive if self.drive is not None else self.desired
+
+    @property
+    def lead_s(self) -> float:
+        """How long the drive starts before the desired motion's t = 0, s."""
+        return lead_s(self.drive) if self.drive is not None else 0.0
+
+    @property
+    def compensated(self) -> bool:
+        return self.dynamics is not None
 
     @property
     def ok(self) -> bool:
@@ -133,10 +154,19 @@ def _read(req: MotionRequest) -> Any:
         raise PlanError(f"cannot read record {path.name}: {exc}") from None
 
 
-def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None, mass_kg: float) -> float:
-    """FIT_MARGIN x the largest scale at which gamma x base passes; 1.0 when a limit allows no
-    scale at all (the verdict then names it). PlanError for a record that does not move."""
-    commanded = base.scaled(gamma)
+def drive_for(desired: Trajectory, dynamics: PlantModel | None, step_m: float | None = None,
+              compensation: Compensation | None = None) -> Trajectory:
+    """The drive of `desired`: compensated through `dynamics`, or the desired motion itself."""
+    if dynamics is None:
+        return uncompensated(desired)
+    return compensate(desired, dynamics, compensation, step_m=step_m)
+
+
+def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None, mass_kg: float,
+         dynamics: PlantModel | None = None) -> float:
+    """FIT_MARGIN x the largest scale at which gamma x drive(base) passes; 1.0 when a limit allows
+    no scale at all (the verdict then names it). PlanError for a record that does not move."""
+    commanded = drive_for(base, dynamics, mech.step_m).scaled(gamma)
     k = min(scale_limits(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg).values())
     if not math.isfinite(k):
         raise PlanError("the record cannot be fitted to this rig: the trajectory does not move")
@@ -147,7 +177,8 @@ def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None,
 
 def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg: float = 0.0,
                    start_m: float | None = None, lowpass_hz: float | None = None,
-                   highpass_hz: float | None = None) -> tuple[Trajectory, float, dict[str, Any]]:
+                   highpass_hz: float | None = None,
+                   dynamics: PlantModel | None = None) -> tuple[Trajectory, float, dict[str, Any]]:
     """(desired trajectory, amplitude scale used, info) for `req`; a fit is resolved for
     gamma x the record on `mech` from start_m (re-centred when None). Raises PlanError / ValueError."""
     if req.kind == "pulse":
@@ -163,16 +194,16 @@ def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg
     base = record_trajectory(acc, scale=1.0, time_scale=req.time_scale, **kw)
     info = {"record": Path(str(req.record_path)).name}
     if req.fit:
-        scale = _fit(base, mech, gamma, start_m, mass_kg)
+        scale = _fit(base, mech, gamma, start_m, mass_kg, dynamics)
         return base.scaled(scale, fitted=True), scale, info
     scale = float(req.scale)
     return (base if scale == 1.0 else base.scaled(scale)), scale, info
 
 
-def _schedule(desired: Trajectory, step_m: float, gamma: float, merge_s: float | None,
+def _schedule(drive: Trajectory, step_m: float, gamma: float, merge_s: float | None,
               ok: bool) -> tuple[StepSchedule | None, float | None]:
     try:
-        return generate_steps(desired, step_m, gamma=gamma, merge_s=MERGE_S if merge_s is None else merge_s), None
+        return generate_steps(drive, step_m, gamma=gamma, merge_s=MERGE_S if merge_s is None else merge_s), None
     except StepLimitError as exc:
         if ok:
             raise PlanError(f"the motion needs too many steps: {exc}") from None
@@ -182,7 +213,8 @@ def _schedule(desired: Trajectory, step_m: float, gamma: float, merge_s: float |
 def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0,
                 start_m: float | None = None, step_m: float | None = None, merge_s: float | None = None,
                 caps: Any = None, lowpass_hz: float | None = None,
-                highpass_hz: float | None = None) -> Plan:
+                highpass_hz: float | None = None, dynamics: PlantModel | None = None,
+                compensation: Compensation | None = None) -> Plan:
     """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
     with velocity factor `gamma` and a specimen of `mass_kg` kg.
 
@@ -190,7 +222,9 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     step_m (m): also compute the step schedule the engine streams (merge_s: its reversal window,
     default stepgen.MERGE_S; the engine uses merge_window_s(rig config)). caps: stricter limits
     (an object with .apply(mechanics), e.g. engine.api.EnvelopeCaps). lowpass_hz / highpass_hz:
-    record processing corners (None: the processing defaults, which the engine uses).
+    record processing corners (None: the processing defaults, which the engine uses). dynamics:
+    the calibration's identified plant (None: the drive is the desired motion, uncompensated);
+    compensation: how far its inverse reaches (default motion.dynamics.Compensation()).
 
     Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
     when nothing can be planned."""
@@ -200,18 +234,24 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         raise PlanError(f"gamma = {gamma!r}: must be a finite velocity factor > 0")
     try:
         desired, scale, info = desired_motion(request, mech, gamma=g, mass_kg=mass_kg, start_m=start_m,
-                                              lowpass_hz=lowpass_hz, highpass_hz=highpass_hz)
+                                              lowpass_hz=lowpass_hz, highpass_hz=highpass_hz,
+                                              dynamics=dynamics)
     except PlanError:
         raise
     except ValueError as exc:  # the motion maths refused the request (absurd scale, too many samples...)
         raise PlanError(f"cannot plan {request.describe()}: {exc}") from None
-    commanded = desired.scaled(g) if g != 1.0 else desired
+    try:
+        drive = drive_for(desired, dynamics, mech.step_m, compensation)
+    except ValueError as exc:
+        raise PlanError(f"cannot compensate {request.describe()}: {exc}") from None
+    commanded = drive.scaled(g) if g != 1.0 else drive
     start = start_position_for(commanded, mech) if start_m is None else float(start_m)
     env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=mass_kg)
     max_scale = env.max_scale
     if start_m is None:  # the start is the planner's to choose: the largest scale is the re-centred one
         max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg).values())
     info["duration_s"] = desired.duration_s
-    sched, estimate = (None, None) if step_m is None else _schedule(desired, step_m, g, merge_s, env.ok)
+    info["lead_s"] = lead_s(drive)
+    sched, estimate = (None, None) if step_m is None else _schedule(drive, step_m, g, merge_s, env.ok)
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
-                info, sched, estimate)
+                info, sched, estimate, drive, dynamics)

@@ -52,6 +52,7 @@ class TrialRow:
     achieved_pgd_m: float | None = None
     calibration_id: str | None = None
     nominal_calibration: bool | None = None
+    compensation: str | None = None       # identified (drive inverts the plant model) | none (...)
     outcome: str | None = None            # Outcome, once the motion ended
     reason: str | None = None             # why it was aborted ("reason: detail")
     steps_emitted: int | None = None

@@ -82,6 +82,12 @@ class ShakebotApp(App):
         return float(getattr(self.calibration, "gamma", 1.0)) if self.calibration is not None else 1.0
 
     @property
+    def dynamics(self) -> Any:
+        """The identified plant of the calibration in use (motion.dynamics.PlantModel; None: not
+        identified): previews compensate with it, as the engine does."""
+        return getattr(self.calibration, "dynamics", None)
+
+    @property
     def rig_label(self) -> str:
         cfg = self.config
         return f"{'SIM' if cfg.simulated else 'REAL'} {cfg.name}"

@@ -71,11 +71,13 @@ def parse_number(text: str, name: str, unit: str, *, lo: float = 0.0, lo_open: b
     return v, None
 
 
-def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0) -> Preview:
+def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0,
+                   dynamics: Any = None) -> Preview:
     """The planner's verdict on `request` (motion.plan.plan_motion, as the engine will plan it):
-    rig is the RigConfig or its Mechanics, gamma the calibration's velocity factor."""
+    rig is the RigConfig or its Mechanics, gamma the calibration's velocity factor, dynamics its
+    identified plant (None: uncompensated)."""
     try:
-        plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg)
+        plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics)
     except ValueError as exc:  # PlanError: nothing could be planned
         return Preview(ok=False, errors=(str(exc),))
     d = plan.desired
@@ -89,7 +91,8 @@ def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: f
                    max_scale=plan.max_scale, trajectory=d, plan=plan)
 
 
-def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0) -> Preview:
+def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0,
+                  dynamics: Any = None) -> Preview:
     """Validate the typed PGA (g) and PGV/PGA (s), then the planner's verdict on the cosine pulse
     for a calibration with velocity factor gamma (commanded = gamma x desired)."""
     errors = []
@@ -102,4 +105,4 @@ def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mas
         req = MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa)
     except ValueError as exc:
         return Preview(ok=False, errors=(str(exc),))
-    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg)
+    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics)

@@ -117,7 +117,7 @@ class ProfileScreen(ConsoleScreen):
             self.query_one("#profile-info", Static).update(Text(f"✗ {exc}", "bold red"))
             return
         self.profile = prof
-        plan = ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma)
+        plan = ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
         sp = prof.specimen
         t = Text()
         t.append(prof.name, "bold")
@@ -144,7 +144,7 @@ class ProfileScreen(ConsoleScreen):
         except Exception as exc:  # noqa: BLE001
             self.notify(f"cannot start: {exc}", severity="error")
             return
-        self.plan = ProfilePlan(self.profile, self.app.mechanics, gamma=self.app.gamma)
+        self.plan = ProfilePlan(self.profile, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
         self.rows = []
         self.query_one("#profile-start", Button).disabled = True
         self.next_trial()

@@ -1,0 +1,161 @@
+"""Plant identification maths (pure): stepped command + accelerometer record -> frequency
+response, coherence and a fitted motion.dynamics.PlantModel.
+
+The input is the staircase the steps really made, not the smooth trajectory they approximate:
+its Fourier transform is exact from the step times, A_u(w) = i w step sum_k d_k exp(-i w t_k)
+(the transform of its acceleration), so step quantisation is part of the known input and not noise.
+The output is the bed-axis acceleration (the accelerometer's principal axis of motion, mean
+removed), transformed at its own sample times. Their ratio on the record's frequency grid is the
+response the model is fitted to (least squares weighted by |A_u|, i.e. an output-error fit);
+Welch-averaged coherence between the band-limited staircase acceleration and the measurement says
+how much of the output the command explains.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, signal
+
+from shakebot_tui.calibration.errors import CalibrationError
+from shakebot_tui.motion.dynamics import PlantModel
+
+BAND_HZ = (2.0, 80.0)
+MIN_COHERENCE = 0.9        # mean coherence in the band below this: refused
+MAX_RESIDUAL = 0.35        # relative RMS misfit of the response above this: refused
+MIN_SAMPLES = 400
+BAND_FLOOR = 0.5          # coherence below which the response is noise
+MIN_BAND_HZ = 25.0        # the supported band must reach at least this far
+_CHUNK = 4096
+
+
+def staircase_acceleration_ft(times_s: np.ndarray, dirs: np.ndarray, step_m: float,
+                              f_hz: np.ndarray) -> np.ndarray:
+    """Fourier transform of the staircase's acceleration at f (Hz): i w step sum d_k e^(-i w t_k)."""
+    w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
+    t = np.asarray(times_s, dtype=float)
+    d = np.asarray(dirs, dtype=float)
+    acc = np.zeros(w.size, dtype=complex)
+    for i in range(0, t.size, _CHUNK):
+        acc += np.exp(-1j * np.outer(w, t[i:i + _CHUNK])) @ d[i:i + _CHUNK]
+    out: np.ndarray = 1j * w * float(step_m) * acc
+    return out
+
+
+def sampled_ft(t_s: np.ndarray, y: np.ndarray, f_hz: np.ndarray) -> np.ndarray:
+    """Fourier transform of samples y at (not quite uniform) times t, at f (Hz)."""
+    t = np.asarray(t_s, dtype=float)
+    wts = np.asarray(y, dtype=float) * np.gradient(t)
+    f = np.asarray(f_hz, dtype=float)
+    out = np.zeros(f.size, dtype=complex)
+    for i in range(0, t.size, _CHUNK):
+        out += np.exp(-2j * np.pi * np.outer(f, t[i:i + _CHUNK])) @ wts[i:i + _CHUNK]
+    return out
+
+
+def bed_axis(acc_xyz: np.ndarray) -> np.ndarray:
+    """Unit vector of the sensor-frame direction the bed moved along (principal axis of the
+    mean-removed acceleration); its sign is fixed later by the fitted gain."""
+    a = np.asarray(acc_xyz, dtype=float)
+    a = a - a.mean(axis=0)
+    _, _, vt = np.linalg.svd(a, full_matrices=False)
+    v: np.ndarray = vt[0] / np.linalg.norm(vt[0])
+    return v if v[int(np.argmax(np.abs(v)))] > 0 else -v
+
+
+@dataclass(frozen=True, eq=False)
+class Response:
+    """Measured response on the record's frequency grid (Hz) and its input weight |A_u|."""
+
+    f_hz: np.ndarray
+    H: np.ndarray
+    weight: np.ndarray
+    coherence_f_hz: np.ndarray
+    coherence: np.ndarray
+
+
+def measure_response(times_s: np.ndarray, dirs: np.ndarray, step_m: float, t_acc: np.ndarray,
+                     y: np.ndarray, band_hz: tuple[float, float] = BAND_HZ) -> Response:
+    """The response achieved / stepped over band_hz from one record (see the module doc)."""
+    t = np.asarray(t_acc, dtype=float)
+    if t.size < MIN_SAMPLES:
+        raise CalibrationError(f"identify: {t.size} accelerometer samples, at least {MIN_SAMPLES} are needed "
+                               f"(is the accelerometer plugged in and sending?)")
+    span = float(t[-1] - t[0])
+    rate = (t.size - 1) / span
+    hi = min(band_hz[1], 0.45 * rate)
+    f = np.arange(math.ceil(band_hz[0] * span), math.floor(hi * span) + 1) / span
+    yy = np.asarray(y, dtype=float) - float(np.mean(y))
+    Y = sampled_ft(t - t[0], yy, f)
+    U = staircase_acceleration_ft(np.asarray(times_s) - t[0], dirs, step_m, f)
+    # coherence: the staircase acceleration band-limited to the sampled band, on the samples' grid
+    n = t.size
+    fg = np.fft.rfftfreq(n, 1.0 / rate)
+    keep = (fg > 0) & (fg < 0.45 * rate)
+    Ug = np.zeros(fg.size, dtype=complex)
+    Ug[keep] = staircase_acceleration_ft(np.asarray(times_s) - t[0], dirs, step_m, fg[keep])
+    u_bl = np.fft.irfft(Ug * rate, n)
+    nper = int(min(256, max(32, n // 8)))
+    fc, coh = signal.coherence(u_bl, yy, fs=rate, nperseg=nper)
+    return Response(f, Y / np.where(np.abs(U) > 0, U, np.inf), np.abs(U), fc, coh)
+
+
+def _model(p: np.ndarray, band: tuple[float, float]) -> PlantModel:
+    return PlantModel(natural_freq_hz=float(p[0]), damping_ratio=float(p[1]), lag_s=float(p[2]),
+                      delay_s=float(p[3]), gain=float(p[4]), band_hz=band)
+
+
+def usable_band(r: Response, lo_hz: float, floor: float = BAND_FLOOR) -> float:
+    """Upper edge (Hz) of the band the measurement supports: where the coherence first stays below
+    `floor` for three Welch bins in a row (the response has sunk into the noise)."""
+    fc, c = r.coherence_f_hz, r.coherence
+    idx = np.nonzero(fc >= lo_hz)[0]
+    low = c[idx] < floor
+    for j in range(idx.size - 2):
+        if low[j] and low[j + 1] and low[j + 2]:
+            return float(fc[idx[j]])
+    return float(r.f_hz[-1])
+
+
+def fit_plant(r: Response, *, min_coherence: float = MIN_COHERENCE, max_residual: float = MAX_RESIDUAL,
+              min_band_hz: float = MIN_BAND_HZ, samples: int = 0) -> PlantModel:
+    """Fit the PlantModel to a measured response (multi-start least squares) over the band the
+    coherence supports; CalibrationError when that band is too narrow, its mean coherence too low
+    or the residual out of tolerance (the caller saves nothing)."""
+    top = usable_band(r, float(r.f_hz[0]))
+    band = (float(r.f_hz[0]), top)
+    sel = (r.coherence_f_hz >= band[0]) & (r.coherence_f_hz <= band[1])
+    coh_mean = float(np.mean(r.coherence[sel])) if sel.any() else 0.0
+    coh_min = float(np.min(r.coherence[sel])) if sel.any() else 0.0
+    if not (coh_mean >= min_coherence and top >= min_band_hz):
+        raise CalibrationError(f"identify: the accelerometer does not follow the command (mean coherence "
+                               f"{coh_mean:.2f} up to {top:.0f} Hz; at least {min_coherence:.2f} up to "
+                               f"{min_band_hz:.0f} Hz is needed): check its mounting and cable; nothing saved")
+    keep = r.f_hz <= top
+    r = Response(r.f_hz[keep], r.H[keep], r.weight[keep], r.coherence_f_hz, r.coherence)
+    w = r.weight / np.max(r.weight)
+    f = r.f_hz
+
+    def res(p: np.ndarray) -> np.ndarray:
+        e = (_model(p, band).response(f) - r.H) * w
+        return np.concatenate([e.real, e.imag])
+
+    lo = [5.0, 0.005, 0.0, -0.02, 0.2]
+    hi = [150.0, 2.0, 0.05, 0.05, 5.0]
+    best = None
+    for fn0 in (15.0, 25.0, 40.0, 60.0, 90.0):
+        for z0 in (0.03, 0.2, 0.8):
+            sol = optimize.least_squares(res, [fn0, z0, 0.004, 0.0, 1.0], bounds=(lo, hi), x_scale=[10, 0.1, 0.003, 0.002, 0.1])
+            if best is None or sol.cost < best.cost:
+                best = sol
+    assert best is not None
+    m = _model(best.x, band)
+    resid = float(np.sqrt(np.sum(np.abs(m.response(f) - r.H) ** 2 * w * w) / np.sum(np.abs(r.H) ** 2 * w * w)))
+    if not resid <= max_residual:
+        raise CalibrationError(f"identify: the fitted model misses the measured response by {resid:.0%} RMS "
+                               f"(at most {max_residual:.0%} allowed): the table does not behave like one "
+                               f"resonance behind a lag (loose belt, backlash, a second mode?); nothing saved")
+    return PlantModel(m.natural_freq_hz, m.damping_ratio, m.lag_s, m.delay_s, m.gain, band, coh_mean, coh_min,
+                      resid, int(samples), "exponential sweep; staircase input; weighted output-error fit")
