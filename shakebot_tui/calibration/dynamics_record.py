@@ -15,6 +15,7 @@ DAMPING_RANGE = (0.005, 2.0)
 LAG_RANGE_S = (0.0, 0.05)
 DELAY_RANGE_S = (-0.02, 0.05)
 GAIN_RANGE = (0.2, 5.0)
+BACKLASH_RANGE_M = (0.0, 0.005)
 
 
 def check_dynamics(m: PlantModel) -> None:
@@ -22,7 +23,7 @@ def check_dynamics(m: PlantModel) -> None:
     for name, v, (lo, hi) in (("natural_freq_hz", m.natural_freq_hz, RESONANCE_RANGE_HZ),
                               ("damping_ratio", m.damping_ratio, DAMPING_RANGE),
                               ("lag_s", m.lag_s, LAG_RANGE_S), ("delay_s", m.delay_s, DELAY_RANGE_S),
-                              ("gain", m.gain, GAIN_RANGE)):
+                              ("gain", m.gain, GAIN_RANGE), ("backlash_m", m.backlash_m, BACKLASH_RANGE_M)):
         if not (math.isfinite(v) and lo <= v <= hi):
             raise CalibrationError(f"dynamics.{name} = {v!r} is implausible (allowed {lo:g}..{hi:g})")
 
@@ -51,6 +52,7 @@ def load_dynamics(s: Section) -> PlantModel:
         lag_s=s.number("lag_s", *LAG_RANGE_S, unit="s"),
         delay_s=s.number("delay_s", *DELAY_RANGE_S, 0.0, unit="s"),
         gain=s.number("gain", *GAIN_RANGE, 1.0),
+        backlash_m=s.number("backlash_m", *BACKLASH_RANGE_M, 0.0, unit="m"),
         band_hz=(float(band[0]), float(band[1])),
         coherence=_optional(s, "coherence", 0.0, 1.0),
         coherence_min=_optional(s, "coherence_min", 0.0, 1.0),

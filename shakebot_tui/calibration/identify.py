@@ -19,7 +19,9 @@ from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.homing import home
 from shakebot_tui.calibration.moves import move_to, run_schedule, settle
-from shakebot_tui.calibration.plant_fit import BAND_HZ, Response, bed_axis, fit_plant, measure_response
+from shakebot_tui.calibration.plant_fit import (
+    BAND_HZ, Response, bed_axis, fit_plant, measure_response, refine_in_time,
+)
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.motion.excitation import sine_sweep
 from shakebot_tui.motion.plan import merge_window_s
@@ -73,6 +75,7 @@ def identify_from_samples(schedule: StepSchedule, t0: float, samples: list,
     y = acc @ axis
     r = measure_response(schedule.times_s + t0, schedule.dirs, schedule.step_m, t, y, band_hz)
     model = fit_plant(r, samples=t.size)
+    model = refine_in_time(model, schedule.times_s + t0, schedule.dirs, schedule.step_m, t, y)
     if model.gain < 0:
         raise CalibrationError("identify: the bed axis came out reversed; nothing saved")
     return IdentifyResult(model, r, axis, schedule)

@@ -157,5 +157,50 @@ def fit_plant(r: Response, *, min_coherence: float = MIN_COHERENCE, max_residual
         raise CalibrationError(f"identify: the fitted model misses the measured response by {resid:.0%} RMS "
                                f"(at most {max_residual:.0%} allowed): the table does not behave like one "
                                f"resonance behind a lag (loose belt, backlash, a second mode?); nothing saved")
-    return PlantModel(m.natural_freq_hz, m.damping_ratio, m.lag_s, m.delay_s, m.gain, band, coh_mean, coh_min,
-                      resid, int(samples), "exponential sweep; staircase input; weighted output-error fit")
+    return PlantModel(m.natural_freq_hz, m.damping_ratio, m.lag_s, m.delay_s, m.gain, band_hz=band,
+                      coherence=coh_mean, coherence_min=coh_min, residual=resid, samples=int(samples),
+                      method="exponential sweep; staircase input; weighted output-error fit")
+
+
+def refine_in_time(model: PlantModel, times_s: np.ndarray, dirs: np.ndarray, step_m: float,
+                   t_acc: np.ndarray, y: np.ndarray, *, max_residual: float = MAX_RESIDUAL) -> PlantModel:
+    """Refine the frequency-domain fit, and identify the belt's backlash, by fitting the measured
+    acceleration in time: the model (through its dead band) driven by the exact staircase,
+    sampled at the accelerometer's own times. The sweep's small high-frequency strokes make the
+    dead band plain. CalibrationError when the relative RMS misfit exceeds max_residual."""
+    from shakebot_tui.motion.achievable import staircase_response
+    from shakebot_tui.motion.stepgen import StepSchedule
+
+    t = np.asarray(t_acc, dtype=float)
+    yy = np.asarray(y, dtype=float) - float(np.mean(y))
+    sched = StepSchedule(np.asarray(times_s, dtype=float) - t[0], np.asarray(dirs, dtype=np.int8), step_m)
+    span = float(t[-1] - t[0])
+    rel = t - t[0]
+
+    def predicted(p: np.ndarray) -> np.ndarray:
+        m = PlantModel(float(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4]), float(p[5]))
+        tg, _, _, a = staircase_response(sched, m, gamma=1.0, duration_s=span + 0.05, tail_s=0.0)
+        out: np.ndarray = m.gain * np.interp(rel - m.delay_s, tg, a)
+        return out - float(np.mean(out))
+
+    p0 = np.array([model.natural_freq_hz, model.damping_ratio, model.lag_s, model.delay_s, model.gain, 1e-5])
+    lo = [5.0, 0.005, 0.0, -0.02, 0.2, 0.0]
+    hi = [150.0, 2.0, 0.05, 0.05, 5.0, 0.002]
+    p0 = np.clip(p0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
+    def misfit(p: np.ndarray) -> np.ndarray:
+        out: np.ndarray = predicted(p) - yy
+        return out
+
+    sol = optimize.least_squares(misfit, p0, bounds=(lo, hi), x_scale=[1.0, 0.01, 0.001, 0.001, 0.01, 1e-5],
+                                 diff_step=[1e-3] * 6, max_nfev=200)
+    resid = float(np.sqrt(np.mean(sol.fun ** 2)) / max(float(np.sqrt(np.mean(yy ** 2))), 1e-12))
+    if not resid <= max_residual:
+        raise CalibrationError(f"identify: the fitted model misses the measured acceleration by {resid:.0%} RMS "
+                               f"(at most {max_residual:.0%} allowed): the table does not behave like one "
+                               f"resonance behind a lag and a dead band; nothing saved")
+    p = sol.x
+    return PlantModel(float(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4]), backlash_m=float(p[5]),
+                      band_hz=model.band_hz, coherence=model.coherence, coherence_min=model.coherence_min,
+                      residual=resid, samples=model.samples,
+                      method="exponential sweep; frequency-response fit refined in time with the belt's dead band",
+                      extra={"frequency_residual": model.residual})

@@ -52,14 +52,23 @@ class TrialPlan:
     def compensated(self) -> bool:
         return self.plan is not None and self.plan.compensated
 
+    @property
+    def take_up_m(self) -> float:
+        """Signed last stretch of the approach to the start, m (0: approach from anywhere)."""
+        return self.plan.take_up_m if self.plan is not None else 0.0
+
 
 def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float,
-               dynamics: PlantModel | None = None) -> TrialPlan:
+               dynamics: PlantModel | None = None, step_m: float | None = None,
+               merge_s: float | None = None) -> TrialPlan:
     """The planner's verdict for `req` from the start it will be played from (motion.plan), with
     the calibration's identified plant compensated (dynamics None: uncompensated).
-    Raises PreflightError naming every violated limit (and the largest scale that fits)."""
+    step_m (m, the calibrated step): also the schedule the engine streams (and, compensated, the
+    check that the rig resolves it). Raises PreflightError naming every violated limit (and the
+    largest scale that fits) or what the rig cannot resolve."""
     try:
-        p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg, dynamics=dynamics)
+        p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg, dynamics=dynamics,
+                        step_m=step_m, merge_s=merge_s)
     except PlanError as exc:
         raise PreflightError(str(exc)) from None
     if not p.ok:

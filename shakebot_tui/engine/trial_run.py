@@ -85,7 +85,8 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
     cfg = w.rig.config
     if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
         cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
-    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics)
+    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
+                      step_m=w.step_m, merge_s=w.mover.merge_s)
 
 
 def run_trial(w: Host, cmd: RunTrial) -> None:
@@ -126,14 +127,16 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
     out = _Shake()
     mover = w.mover
     try:
-        mover.move(plan.start_m - _here(w), phase="moving to start", x0=w.position_m())
+        _approach(w, plan)
         _reset_specimen(w.rig.specimen, cmd)
         out.rec = rec = Recorder(t_begin=w.clock.now())
         w.sensors.expect = _constant(plan.start_m)
         w.sensors.start_perception(plan.start_m, w.calibration_record)
         mover.still(w.policy.baseline_s, phase="baseline", rec=rec)
         rec.take_bias()
-        out.sched = generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
+        # the plan's own schedule (the one `plan --steps-out` writes and the preflight judged)
+        out.sched = plan.plan.schedule if plan.plan is not None and plan.plan.schedule is not None else \
+            generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
         mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma)
         mover.still(w.policy.settle_s, phase="settle", rec=rec)
         w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
@@ -147,6 +150,17 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         f = w.interlocks.trip("worker_exception", exc_text(exc))
         out.interrupted = Interrupted("fault", f.describe())
     return out
+
+
+def _approach(w: Host, plan: TrialPlan) -> None:
+    """Move to the start; a compensated plan's last take_up_m is travelled in the motion's first
+    direction, so the belt's dead band is taken up the way the backlash correction assumes."""
+    up = plan.take_up_m
+    d = plan.start_m - _here(w)
+    if up and (d == 0.0 or np.sign(d) != np.sign(up) or abs(d) < abs(up)):
+        w.mover.move(plan.start_m - up - _here(w), phase="moving to start", x0=w.position_m())
+        d = plan.start_m - _here(w)
+    w.mover.move(d, phase="moving to start", x0=w.position_m())
 
 
 def _here(w: Host) -> float:

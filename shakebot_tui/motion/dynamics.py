@@ -31,6 +31,7 @@ from shakebot_tui.motion.trajectory import Trajectory
 DRIVE_DT = 2.5e-4          # grid of a compensated drive, s (the inverse acts up to stop_hz)
 KERNEL_S = 0.25            # half-length of the compensation kernel, s
 REST_STEP_FRACTION = 1e-3  # the drive is trimmed where it differs from rest by less than this x step
+NOTCH_DAMPING = 0.7        # beyond the compensation band the resonance is damped to this
 COMPARE_LOWPASS_HZ = 25.0  # achieved and target accelerations are compared through this low-pass
 
 
@@ -45,6 +46,7 @@ class PlantModel:
     lag_s: float
     delay_s: float = 0.0
     gain: float = 1.0
+    backlash_m: float = 0.0          # total dead band of belt and pulley, m
     band_hz: tuple[float, float] = (2.0, 80.0)
     coherence: float = math.nan
     coherence_min: float = math.nan
@@ -69,12 +71,13 @@ class PlantModel:
 
     def describe(self) -> str:
         return (f"resonance {self.natural_freq_hz:.2f} Hz, damping {self.damping_ratio:.3f}, "
-                f"lag {self.lag_s * 1e3:.2f} ms, delay {self.delay_s * 1e3:.2f} ms, gain {self.gain:.4f}")
+                f"lag {self.lag_s * 1e3:.2f} ms, delay {self.delay_s * 1e3:.2f} ms, gain {self.gain:.4f}, "
+                f"backlash {self.backlash_m * 1e6:.1f} um")
 
     def to_toml_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
             "natural_freq_hz": self.natural_freq_hz, "damping_ratio": self.damping_ratio,
-            "lag_s": self.lag_s, "delay_s": self.delay_s, "gain": self.gain,
+            "lag_s": self.lag_s, "delay_s": self.delay_s, "gain": self.gain, "backlash_m": self.backlash_m,
             "band_hz": [float(self.band_hz[0]), float(self.band_hz[1])],
             "coherence": self.coherence, "coherence_min": self.coherence_min,
             "residual": self.residual, "samples": int(self.samples), "method": self.method,
@@ -89,6 +92,7 @@ class PlantModel:
         band = m.get("band_hz", (2.0, 80.0))
         return cls(natural_freq_hz=float(m["natural_freq_hz"]), damping_ratio=float(m["damping_ratio"]),
                    lag_s=float(m["lag_s"]), delay_s=float(m.get("delay_s", 0.0)), gain=float(m.get("gain", 1.0)),
+                   backlash_m=float(m.get("backlash_m", 0.0)),
                    band_hz=(float(band[0]), float(band[1])), coherence=float(m.get("coherence", math.nan)),
                    coherence_min=float(m.get("coherence_min", math.nan)),
                    residual=float(m.get("residual", math.nan)), samples=int(m.get("samples", 0)),
@@ -111,50 +115,83 @@ class Compensation:
         return w
 
 
-def _kernels(model: PlantModel, comp: Compensation, dt: float, half: int) -> np.ndarray:
-    """(3, 2 half + 1) zero-phase FIR kernels giving the drive's x, v and a from the target's x."""
+def _kernels(comp: Compensation, dt: float, half: int) -> np.ndarray:
+    """(4, 2 half + 1) zero-phase FIR kernels: the window W and its first three time derivatives."""
     n = 1 << int(math.ceil(math.log2(8 * half + 8)))
     f = np.fft.rfftfreq(n, dt)
-    g = comp.window(f) / model.shape(f)
-    out = np.empty((3, 2 * half + 1))
-    taper = np.hanning(2 * half + 3)[1:-1]          # tails of the band-limited inverse, tapered
-    for k in range(3):
-        h = np.fft.irfft(g * (2j * np.pi * f) ** k, n)
-        h = np.roll(h, half)[:2 * half + 1] * taper
-        out[k] = h
-    out[0] /= out[0].sum()                           # exact DC gain 1 (a rest stays where it is)
+    w = comp.window(f)
+    out = np.empty((4, 2 * half + 1))
+    taper = np.hanning(2 * half + 3)[1:-1]          # tails of the band-limited kernels, tapered
+    for k in range(4):
+        h = np.fft.irfft(w * (2j * np.pi * f) ** k, n) / dt
+        out[k] = np.roll(h, half)[:2 * half + 1] * taper * dt
+    out[0] /= out[0].sum()                           # exact unit gain at DC
     return out
+
+
+def _notch(model: PlantModel, dt: float, y: np.ndarray) -> np.ndarray:
+    """y through N(s) = (s^2 + 2 zeta wn s + wn^2) / (s^2 + 2 zeta' wn s + wn^2), zeta' =
+    max(zeta, NOTCH_DAMPING), from rest (bilinear, causal; N(0) = 1)."""
+    wn = 2.0 * np.pi * model.natural_freq_hz
+    z = model.damping_ratio
+    zd = max(z, NOTCH_DAMPING)
+    b, a = signal.bilinear(np.array([1.0, 2.0 * z * wn, wn * wn]), np.array([1.0, 2.0 * zd * wn, wn * wn]),
+                           fs=1.0 / dt)
+    out: np.ndarray = signal.lfilter(b, a, y, zi=signal.lfilter_zi(b, a) * y[0])[0]
+    return out
+
+
+def inverse_coefficients(model: PlantModel) -> tuple[float, float, float]:
+    """(c1, c2, c3) of 1/S(s) = 1 + c1 s + c2 s^2 + c3 s^3 (s, s^2, s^3)."""
+    wn = 2.0 * np.pi * model.natural_freq_hz
+    z, tau = model.damping_ratio, model.lag_s
+    return tau + 2.0 * z / wn, (1.0 + 2.0 * z * wn * tau) / (wn * wn), tau / (wn * wn)
 
 
 def compensate(target: Trajectory, model: PlantModel, comp: Compensation | None = None, *,
                step_m: float | None = None, dt: float = DRIVE_DT) -> Trajectory:
     """The drive whose bed motion through `model` is the (band-limited) target.
 
-    Returns a trajectory of the same kind that starts at rest meta['lead_s'] seconds before the
-    target does (the inverse is non-causal: the drive moves a little ahead) and ends at the target's
-    final position. step_m (m) sets how closely the lead-in and tail are trimmed."""
+    drive = N x + W (x - N x + c1 v + c2 a + c3 a'), with 1/S = 1 + c1 s + c2 s^2 + c3 s^3 (the
+    model's exact polynomial inverse), W the band window (module doc) and N a notch that damps the
+    resonance: the bed then moves as W x + (1 - W) S N x (the target in the band, a well-damped
+    table beyond it).
+    Only the target's velocity and acceleration (zero before and after the motion) are filtered, so
+    a long stroke is never multiplied by a kernel's truncation error. Returns a trajectory of the
+    same kind that starts at rest meta['lead_s'] seconds before the target does (W is non-causal)
+    and ends at the target's final position; step_m (m) sets how closely lead-in and tail are trimmed."""
     comp = comp or Compensation()
     if not (0.0 < comp.pass_hz < comp.stop_hz):
         raise ValueError(f"compensation band {comp.pass_hz}..{comp.stop_hz} Hz: need 0 < pass < stop")
     half = int(round(KERNEL_S / dt))
     t = np.arange(0.0, target.duration_s + 0.5 * dt, dt)
-    x = target.position(t)
-    xp = np.concatenate([np.zeros(2 * half), x, np.full(2 * half, x[-1])])
-    ker = _kernels(model, comp, dt, half)
-    out = [signal.fftconvolve(xp, k, mode="valid") for k in ker]   # 2 half samples of lead-in remain
-    xs, vs, as_ = (np.asarray(o) for o in out)
+    x, v = target.position(t), target.velocity(t)
+    a = np.interp(t, target.t, target.a)
+    pad = np.zeros(half)
+    xp = np.concatenate([pad, x, np.full(half, x[-1])])
+    vp, ap = np.concatenate([pad, v, pad]), np.concatenate([pad, a, pad])
+    g = _kernels(comp, dt, half)
+    c1, c2, c3 = inverse_coefficients(model)
+
+    def conv(k: int, y: np.ndarray) -> np.ndarray:
+        out: np.ndarray = signal.fftconvolve(y, g[k], mode="same")
+        return out
+
+    # beyond the band: the target through a notch N = (resonance) / (the same, damped to
+    # NOTCH_DAMPING), so the bed there moves as S N x, never rung up by the resonance
+    nx, nv, na = (_notch(model, dt, y) for y in (xp, vp, ap))
+    xs = nx + conv(0, xp - nx) + c1 * conv(0, vp) + c2 * conv(0, ap) + c3 * conv(1, ap)
+    vs = nv + conv(0, vp - nv) + c1 * conv(0, ap) + c2 * conv(1, ap) + c3 * conv(2, ap)
+    as_ = na + conv(0, ap - na) + c1 * conv(1, ap) + c2 * conv(2, ap) + c3 * conv(3, ap)
     tol = REST_STEP_FRACTION * (step_m if step_m is not None else 1e-4)
-    moving = np.nonzero((np.abs(xs - xs[0]) > tol) | (np.abs(xs - x[-1]) > tol))[0]
-    lo = max(0, int(moving[0]) - 1) if moving.size else half
-    lo = min(lo, half)                               # the drive never starts after the target
-    hi = min(xs.size, max(int(moving[-1]) + 2 if moving.size else 0, half + x.size))
-    xs, vs, as_ = xs[lo:hi], vs[lo:hi], as_[lo:hi]
-    # the lead-in begins at rest at 0 (within `tol`; exactly, after this shift)
-    xs = xs - xs[0]
-    tt = np.arange(xs.size) * dt
+    head = np.nonzero(np.abs(xs) > tol)[0]
+    lo = max(0, min(int(head[0]) - 1 if head.size else half, half))   # never after the target starts
+    tail = np.nonzero(np.abs(xs - x[-1]) > tol)[0]
+    hi = min(xs.size, max(int(tail[-1]) + 2 if tail.size else 0, half + x.size))
+    xs, vs, as_ = xs[lo:hi] - xs[lo], vs[lo:hi], as_[lo:hi]
     meta = dict(target.meta)
     meta.update(lead_s=(half - lo) * dt, compensated=True, compensation_band_hz=[comp.pass_hz, comp.stop_hz])
-    return Trajectory(tt, xs, vs, as_, target.kind, meta)
+    return Trajectory(np.arange(xs.size) * dt, xs, vs, as_, target.kind, meta)
 
 
 def uncompensated(target: Trajectory) -> Trajectory:

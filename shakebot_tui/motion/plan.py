@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any, cast
 
 from drivers.rigconfig import G, Mechanics, RigConfig
+from shakebot_tui.motion.achievable import Achievability, FidelityLimits, check_achievable
+from shakebot_tui.motion.backlash import backlash_corrected, first_direction
 from shakebot_tui.motion.dynamics import Compensation, PlantModel, compensate, lead_s, uncompensated
 from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
@@ -73,6 +75,7 @@ class Plan:
     steps_estimate: float | None = None
     drive: Trajectory | None = None
     dynamics: PlantModel | None = None
+    achievability: Achievability | None = None   # compensated plans with a schedule: predicted fidelity
 
     @property
     def stepped(self) -> Trajectory:
@@ -89,8 +92,16 @@ class Plan:
         return self.dynamics is not None
 
     @property
+    def take_up_m(self) -> float:
+        """Signed approach the engine makes into the start (m): the belt's dead band taken up in
+        the motion's first direction, which the backlash correction assumes (0: none needed)."""
+        if self.dynamics is None or not self.dynamics.backlash_m > 0:
+            return 0.0
+        return first_direction(self.stepped, self.dynamics.backlash_m) * max(5e-4, 5.0 * self.dynamics.backlash_m)
+
+    @property
     def ok(self) -> bool:
-        return bool(self.envelope.ok)
+        return bool(self.envelope.ok) and (self.achievability is None or self.achievability.ok)
 
     @property
     def violations(self) -> tuple[Violation, ...]:
@@ -124,6 +135,8 @@ class Plan:
         if self.mass_kg > m.max_specimen_mass_kg:
             return (f"specimen mass {self.mass_kg:g} kg exceeds this rig's maximum "
                     f"{m.max_specimen_mass_kg:g} kg")
+        if self.envelope.ok and self.achievability is not None:
+            return "the rig cannot resolve this motion: " + "; ".join(self.achievability.reasons)
         why = "; ".join(v.message for v in self.violations)
         k = self.max_request_scale
         hint = f" (largest scale that fits: {k:.3g})" if k is not None else ""
@@ -214,7 +227,7 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
                 start_m: float | None = None, step_m: float | None = None, merge_s: float | None = None,
                 caps: Any = None, lowpass_hz: float | None = None,
                 highpass_hz: float | None = None, dynamics: PlantModel | None = None,
-                compensation: Compensation | None = None) -> Plan:
+                compensation: Compensation | None = None, fidelity: FidelityLimits | None = None) -> Plan:
     """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
     with velocity factor `gamma` and a specimen of `mass_kg` kg.
 
@@ -224,7 +237,9 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     (an object with .apply(mechanics), e.g. engine.api.EnvelopeCaps). lowpass_hz / highpass_hz:
     record processing corners (None: the processing defaults, which the engine uses). dynamics:
     the calibration's identified plant (None: the drive is the desired motion, uncompensated);
-    compensation: how far its inverse reaches (default motion.dynamics.Compensation()).
+    compensation: how far its inverse reaches (default motion.dynamics.Compensation()). With
+    dynamics and step_m the schedule's predicted fidelity is checked too (motion.achievable;
+    fidelity: its tolerances) and a motion the rig cannot resolve is refused.
 
     Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
     when nothing can be planned."""
@@ -252,6 +267,11 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg).values())
     info["duration_s"] = desired.duration_s
     info["lead_s"] = lead_s(drive)
-    sched, estimate = (None, None) if step_m is None else _schedule(drive, step_m, g, merge_s, env.ok)
+    stepped = backlash_corrected(drive, dynamics.backlash_m) if dynamics is not None else drive
+    sched, estimate = (None, None) if step_m is None else _schedule(stepped, step_m, g, merge_s, env.ok)
+    ach = None
+    if dynamics is not None and sched is not None and env.ok:
+        ach = check_achievable(desired, sched, dynamics, gamma=g, lead_s=lead_s(drive),
+                               duration_s=drive.duration_s, limits=fidelity)
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
-                info, sched, estimate, drive, dynamics)
+                info, sched, estimate, drive, dynamics, ach)

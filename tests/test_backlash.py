@@ -1,0 +1,69 @@
+"""Backlash compensation and achievability (pure): the corrected schedule through a dead band
+steps the drive's own staircase; tiny wiggles are no reversal; too few steps are refused."""
+
+import numpy as np
+import pytest
+
+from shakebot_tui.motion.achievable import (
+    FidelityLimits, check_achievable, min_peak_steps, through_backlash,
+)
+from shakebot_tui.motion.backlash import backlash_corrected, first_direction, reversals
+from shakebot_tui.motion.dynamics import PlantModel, compensate
+from shakebot_tui.motion.pulses import cosine_pulse
+from shakebot_tui.motion.stepgen import generate_steps
+from shakebot_tui.motion.trajectory import Trajectory
+
+STEP = 8.14e-5
+
+
+def test_reversals_ignore_wiggles_inside_the_dead_band():
+    t = np.linspace(0.0, 1.0, 1001)
+    x = 0.01 * np.sin(2 * np.pi * t) + 2e-6 * np.sin(2 * np.pi * 50 * t)
+    first, turns = reversals(x, 3e-5)
+    assert first == 1
+    assert [round(t[i], 2) for i in turns] == [0.25, 0.75]
+
+
+@pytest.mark.parametrize("b", [2e-5, 3e-5, 1.2e-4])
+def test_the_corrected_steps_through_the_dead_band_are_the_drives_steps(b):
+    drive = compensate(cosine_pulse(0.3, 0.1), PlantModel(25.0, 0.06, 0.005), step_m=STEP)
+    plain = generate_steps(drive, STEP)
+    fixed = generate_steps(backlash_corrected(drive, b), STEP)
+    bed = np.cumsum(through_backlash(fixed.dirs, STEP, b))
+    want = np.cumsum(plain.dirs.astype(float)) * STEP
+    grid = np.linspace(0.0, drive.duration_s, 4000)
+    bed_at = np.concatenate([[0.0], bed])[np.searchsorted(fixed.times_s, grid, side="right")]
+    want_at = np.concatenate([[0.0], want])[np.searchsorted(plain.times_s, grid, side="right")]
+    assert np.max(np.abs(bed_at - want_at)) <= STEP + 1e-12      # within one step at every instant
+    uncorrected = np.cumsum(through_backlash(plain.dirs, STEP, b))
+    assert abs(uncorrected[-1]) >= b - 1e-9                       # without it the gap is lost
+
+
+def test_first_direction_of_a_negative_motion():
+    tr = cosine_pulse(0.3, 0.1).scaled(-1.0)
+    assert first_direction(tr) == -1
+
+
+def test_too_few_steps_are_refused_with_the_limit_named():
+    m = PlantModel(30.0, 0.08, 0.004)
+    tr = cosine_pulse(1.2, 0.001)            # 2.4 um: 0 steps
+    drive = compensate(tr, m, step_m=STEP)
+    sched = generate_steps(drive, STEP)
+    ach = check_achievable(tr, sched, m, gamma=1.0, lead_s=drive.meta["lead_s"], duration_s=drive.duration_s)
+    assert not ach.ok and "resolution" in ach.reasons[0] and "25 are needed" in ach.reasons[0]
+    assert min_peak_steps(FidelityLimits(pgd=0.05)) == pytest.approx(10.0)
+
+
+def test_a_resolvable_motion_is_predicted_within_tolerance():
+    m = PlantModel(30.0, 0.08, 0.004)
+    tr = cosine_pulse(0.6, 0.03)
+    drive = compensate(tr, m, step_m=STEP)
+    ach = check_achievable(tr, generate_steps(drive, STEP), m, gamma=1.0, lead_s=drive.meta["lead_s"],
+                           duration_s=drive.duration_s)
+    assert ach.ok, ach.reasons
+    assert abs(ach.pga_error) < 0.03 and abs(ach.pgv_error) < 0.02
+
+
+def test_no_backlash_no_correction():
+    tr = Trajectory(np.linspace(0, 1, 11), np.zeros(11), np.zeros(11), np.zeros(11), "move")
+    assert backlash_corrected(tr, 0.0) is tr

@@ -1,0 +1,95 @@
+"""Trials with an identified plant on a lightly damped simulated table (hidden 24 Hz / 0.06 / 5 ms
+with 30 um of backlash): the engine plays the compensated drive, the true bed (rig.sim) follows
+the target, the row says so, and what the rig cannot resolve is refused before anything moves."""
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from drivers.rig import build_rig
+from drivers.rigconfig import DEFAULT_RIG, parse_rig
+from shakebot_tui.calibration.procedures import run_calibration
+from shakebot_tui.engine.api import (
+    Engine, Home, HomingDone, MotionRequest, Refused, RunTrial, SpecimenInfo, TrialCompleted,
+)
+from shakebot_tui.motion.dynamics import COMPARE_LOWPASS_HZ, target_acceleration_on, zero_phase_lowpass
+from shakebot_tui.motion.pulses import cosine_pulse
+from shakebot_tui.storage.session import read_trials
+
+TRUTH = dict(natural_freq_hz=24.0, damping_ratio=0.06, driver_lag_s=0.005, belt_factor=1.0, backlash_m=3e-5)
+
+
+def _rig():
+    with open(DEFAULT_RIG, "rb") as fh:
+        data = tomllib.load(fh)
+    data["sim"]["start_position_m"] = 0.03
+    data["sim"]["truth"].update(TRUTH)
+    data["camera"]["enabled"] = False
+    return build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cal")
+    rig = _rig()
+    try:
+        return run_calibration(rig, "identify", data_dir=d).record
+    finally:
+        rig.close()
+
+
+def _run(eng, cmd, timeout=120.0):
+    eng.submit(cmd)
+    assert eng.wait_idle(timeout)
+    return eng.poll_events()
+
+
+def _trial(tmp_path, calibration, pga, kappa):
+    rig = _rig()
+    eng = Engine(rig, data_dir=tmp_path, session_name="c", calibration=calibration, use_camera=False)
+    eng.start()
+    try:
+        assert [e for e in _run(eng, Home()) if isinstance(e, HomingDone)][-1].ok
+        steps0 = rig.steps.steps_emitted()
+        t_before = rig.clock.now()
+        evs = _run(eng, RunTrial(MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa),
+                                 SpecimenInfo("glued", 0.0, 0.0), accept_nominal=True))
+        t_after = rig.clock.now()
+        ts, a = rig.sim.true_acceleration(t_before, t_after)
+        return evs, ts, a, rig.steps.steps_emitted() - steps0, read_trials(eng.session.path)
+    finally:
+        eng.shutdown()
+        rig.close()
+
+
+def _true_pga_ratio(ts, a, pga, kappa):
+    """True LP PGA over the target's, the target aligned at the true motion's onset is not needed:
+    peaks of zero-phase low-passed signals compare whatever the alignment."""
+    target = cosine_pulse(pga, kappa)
+    fs = 1.0 / (ts[1] - ts[0])
+    t = np.arange(-0.3, target.duration_s + 0.3, 1.0 / fs)
+    want = np.max(np.abs(zero_phase_lowpass(target_acceleration_on(t, target), fs, COMPARE_LOWPASS_HZ)))
+    return float(np.max(np.abs(zero_phase_lowpass(a, fs, COMPARE_LOWPASS_HZ))) / want)
+
+
+def test_identified_trial_delivers_the_target_on_the_true_bed(tmp_path, identified):
+    assert identified.dynamics.natural_freq_hz == pytest.approx(24.0, rel=0.03)
+    assert identified.dynamics.backlash_m == pytest.approx(3e-5, rel=0.2)
+    evs, ts, a, _, rows = _trial(tmp_path / "a", identified, 0.6, 0.02)
+    assert [e for e in evs if isinstance(e, TrialCompleted)], evs
+    assert rows[-1]["compensation"] == "identified"
+    assert _true_pga_ratio(ts, a, 0.6, 0.02) == pytest.approx(1.0, abs=0.03)
+
+
+def test_uncompensated_trial_overshoots_and_says_why(tmp_path):
+    evs, ts, a, _, rows = _trial(tmp_path / "b", None, 0.6, 0.02)
+    assert rows[-1]["compensation"] == "none (plant not identified)"
+    assert _true_pga_ratio(ts, a, 0.6, 0.02) > 1.15     # what the compensation removes
+
+
+def test_a_motion_the_rig_cannot_resolve_is_refused_before_it_moves(tmp_path, identified):
+    evs, ts, a, steps, rows = _trial(tmp_path / "c", identified, 0.05, 0.01)
+    refused = [e for e in evs if isinstance(e, Refused)]
+    assert refused and "resolution" in refused[0].reason and "steps of" in refused[0].reason
+    assert steps == 0 and rows == []
