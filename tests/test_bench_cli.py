@@ -77,3 +77,20 @@ def test_ui_bench_reports_ratios_against_its_baselines(capsys):
     # a loaded machine may stall the real-time trial: the bench reports it, it does not crash
     assert un["unit"] == "count" and un["value"] >= 0
     assert "outcome completed" in un["note"] or "outcome aborted (step_stall" in un["note"], un["note"]
+
+
+def test_fidelity_bench_holds_the_readme_claims(capsys):
+    """`bench --quick --only fidelity`: on a hidden 30 Hz / 0.08 / 4 ms plant with backlash, the
+    identified, compensated drive puts the TRUE bed within 3 % PGA (like for like) and 2 % PGV/PGD
+    of the target for every motion the planner accepts, and the uncompensated command does not
+    (virtual clock: the figures are the simulator's truth, not timings)."""
+    assert cli.main(["bench", "--quick", "--json", "--only", "fidelity"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
+    assert rows["fidelity.identified"]["value"] == 1.0
+    assert "30 Hz/0.08/4 ms -> 30." in rows["fidelity.identified"]["note"]
+    pga, pgv, pgd = (rows[f"fidelity.{k}_error_worst"] for k in ("pga", "pgv", "pgd"))
+    assert pga["value"] <= 3.0 and pgv["value"] <= 2.0 and pgd["value"] <= 2.0
+    assert pga["baseline_value"] > 10.0                   # uncompensated, the same motions miss
+    assert pga["ratio"] == pytest.approx(pga["baseline_value"] / pga["value"])
+    played = int(pga["note"].split("/")[1].split()[0])
+    assert played >= 3 and pga["note"].startswith(f"target 3 %; {played}/{played} played")

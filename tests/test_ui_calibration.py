@@ -52,7 +52,8 @@ def test_calibration_wizard_end_to_end(tmp_path):
             close_sim_app(app)
         rec = load_latest(tmp_path, app.rig.config.name)
         assert rec is not None and rec.path == rec_path
-        assert set(rec.measured) == {"step_m", "sigma", "gamma", "intrinsics"}
+        assert set(rec.measured) == {"step_m", "sigma", "gamma", "intrinsics", "dynamics"}
+        assert rec.dynamics.natural_freq_hz == pytest.approx(30.0, rel=0.03)   # the sim's hidden 30 Hz
         assert rec.step_m == pytest.approx(true_step, rel=0.002)   # the simulator's hidden truth
         assert 0.9 < rec.sigma < 1.1 and 0.9 < rec.gamma < 1.1
 

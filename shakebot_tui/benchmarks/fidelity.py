@@ -174,3 +174,28 @@ def run(quick: bool = False) -> list[BenchResult]:
                                     + (f", {s['refused']} refused" if s["refused"] else "")))
     out.append(BenchResult("fidelity.identified", float(len(runs)), "plants", note=models))
     return out
+
+
+def report(runs: list[PlantRun]) -> str:
+    """The per-plant, per-motion table (`python -m shakebot_tui.benchmarks.fidelity`)."""
+    lines = []
+    for r in runs:
+        fn, z, lag = r.truth
+        ident = r.model.describe() if r.model is not None else "not identified"
+        lines.append(f"hidden {fn:g} Hz / damping {z:g} / lag {lag * 1e3:g} ms -> identified {ident}")
+        for c, b in zip(r.compensated, r.baseline):
+            if c.refused is not None:
+                lines.append(f"  {c.label:<44} refused: {c.refused.split(':')[0] + ': ' + c.refused.split(':')[1].strip()}")
+            else:
+                mark = "ok" if c.within() else "MISS"
+                lines.append(f"  {c.label:<44} PGA {c.pga:+6.1%} PGV {c.pgv:+6.1%} PGD {c.pgd:+6.1%} {mark:<4}"
+                             f" | uncompensated PGA {b.pga:+6.1%} PGV {b.pgv:+6.1%} PGD {b.pgd:+6.1%}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover - a documented command
+    import sys
+
+    quick = "--quick" in sys.argv
+    reqs = requests(quick)
+    print(report([run_plant(t, reqs) for t in (PLANTS[1:2] if quick else PLANTS)]))

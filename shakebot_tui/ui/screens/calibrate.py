@@ -1,5 +1,6 @@
-"""Calibration wizard: step resolution, perception scale sigma and velocity factor gamma as guided
-steps (progress, live message, value and residuals, accept / redo), then save the record.
+"""Calibration wizard: intrinsics, step resolution, perception scale sigma, velocity factor gamma
+and the table's dynamics as guided steps (progress, live message, value and residuals, accept /
+redo), then save the record.
 
 Each procedure runs in the engine (the rig's only owner) as an `api.Calibrate` command: the header
 shows CALIBRATING, the e-stop and every interlock fault it as in a trial, and the screen follows
@@ -38,6 +39,9 @@ STEPS = (
             "Random positions: step count vs the camera's tag displacement."),
     CalStep("gamma", "4. Velocity factor γ",
             "Random half-cosine moves: desired vs tag-measured displacement."),
+    CalStep("identify", "5. Table dynamics",
+            "A 12 s sine sweep (2-85 Hz) read by the accelerometer: resonance, damping, lag, backlash. "
+            "Every motion is then compensated. Use a glued or dummy specimen."),
 )
 
 
@@ -57,6 +61,11 @@ def run_text(key: str, run: Any, nominal_step_m: float) -> str:
         v = fit.value
         return (f"step {v * 1e6:.4f} µm ({(v / nominal_step_m - 1) * 100:+.3f} % vs nominal); "
                 f"passes {', '.join(str(c) for c in run.travel.counts)} steps")
+    if key == "identify":
+        m = run.identify.model
+        return (f"{m.natural_freq_hz:.1f} Hz, damping {m.damping_ratio:.3f}, lag {m.lag_s * 1e3:.1f} ms, "
+                f"backlash {m.backlash_m * 1e6:.0f} µm; coherence {m.coherence:.2f} to {m.band_hz[1]:.0f} Hz, "
+                f"misfit {m.residual:.1%}")
     fit = (run.sigma if key == "sigma" else run.gamma).fit()
     name = "σ" if key == "sigma" else "γ"
     s = f"{name} = {fit.value:.5f}; residual rms {_rms_mm(fit):.3f} mm over {fit.samples} samples"
@@ -239,5 +248,7 @@ class CalibrationScreen(ConsoleScreen):
             self.app.replace_engine(session_name=self.app.default_session, calibration=rec)
         except Exception as exc:  # noqa: BLE001
             self.notify(f"engine restart failed: {exc}", severity="error")
-        self.query_one("#cal-saved", Static).update(f"[green]✓ saved[/] {rec.path}")
+        saved = self.query_one("#cal-saved", Static)
+        saved.update(f"[green]✓ saved[/] {rec.path}")
+        self.call_after_refresh(saved.scroll_visible)
         self.notify(f"Calibration {rec.id} saved and in use.", timeout=6)
