@@ -117,8 +117,9 @@ def test_a_stalled_worker_faults_and_never_plays_overdue_steps(tmp_path):
     # steps queued before the freeze played (at most one lookahead of them), nothing after it
     assert frozen["after"] > frozen["emitted"]
     assert rig.steps.steps_emitted() == frozen["after"]
-    x_dry = rig.sim.true_position(frozen["t"] + la + 0.05)
-    assert rig.sim.true_position(rig.clock.now()) == pytest.approx(x_dry, abs=2e-4)   # belt settles only
+    # the bed rings out once the queue ran dry (the belt carriage is lightly damped), then stays put
+    ts = np.linspace(frozen["t"] + la + 0.6, rig.clock.now(), 50)
+    assert np.ptp(rig.sim.true_position(ts)) < 2e-4
     assert rig.steps.late_steps == 0
 
 

@@ -41,7 +41,7 @@ def run_until(rig, t_end, dt=0.02):
 
 
 def test_position_follows_steps_times_the_hidden_belt_factor():
-    rig = make_rig(truth={"backlash_m": 0.0})
+    rig = make_rig(truth={"backlash_m": 0.0, "damping_ratio": 0.7})   # settled to 1e-9 m in time
     w = rig.sim
     bf = w.config.truth.belt_factor
     step = rig.config.mechanics.step_m
@@ -58,7 +58,7 @@ def test_position_follows_steps_times_the_hidden_belt_factor():
 
 def test_backlash_is_lost_at_every_reversal():
     b = 5e-5
-    rig = make_rig(truth={"backlash_m": b})
+    rig = make_rig(truth={"backlash_m": b, "damping_ratio": 0.7})   # settled to 1e-9 m between moves
     w = rig.sim
     s = rig.config.mechanics.step_m
     s_true = s * w.config.truth.belt_factor
@@ -85,7 +85,7 @@ def cycloid_steps(distance_m, duration_s, step_m, t0):
 
 
 def test_true_acceleration_is_continuous_and_matches_the_motion():
-    rig = make_rig(truth={"backlash_m": 0.0})
+    rig = make_rig(truth={"backlash_m": 0.0, "damping_ratio": 0.7})   # no resonant overshoot
     w = rig.sim
     s = rig.config.mechanics.step_m
     D, T, t0 = 0.1, 0.5, 0.1

@@ -25,7 +25,7 @@ class PlantTruth:
     belt_factor: float = 1.0037          # true metres per step = step_m * belt_factor
     backlash_m: float = 0.0              # total dead band of the belt/pulley, m
     natural_freq_hz: float = 30.0        # carriage-on-belt resonance, Hz
-    damping_ratio: float = 0.7
+    damping_ratio: float = 0.06
     driver_lag_s: float = 0.004          # first-order command smoothing of the driver, s
     right_switch_offset_m: float = 0.0   # true right trip point minus the nominal travel, m
     switch_hysteresis_m: float = 0.0005  # a tripped switch releases this far back inside, m
