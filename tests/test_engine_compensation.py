@@ -80,12 +80,18 @@ def test_identified_trial_delivers_the_target_on_the_true_bed(tmp_path, identifi
     assert [e for e in evs if isinstance(e, TrialCompleted)], evs
     assert rows[-1]["compensation"] == "identified"
     assert _true_pga_ratio(ts, a, 0.6, 0.02) == pytest.approx(1.0, abs=0.03)
+    # the console's own run quality (accelerometer) agrees
+    assert rows[-1]["run_quality"] == "ok", rows[-1]
+    assert rows[-1]["run_pga_ratio"] == pytest.approx(1.0, abs=0.06) and rows[-1]["run_trac"] > 0.95
 
 
 def test_uncompensated_trial_overshoots_and_says_why(tmp_path):
     evs, ts, a, _, rows = _trial(tmp_path / "b", None, 0.6, 0.02)
     assert rows[-1]["compensation"] == "none (plant not identified)"
-    assert _true_pga_ratio(ts, a, 0.6, 0.02) > 1.15     # what the compensation removes
+    true_ratio = _true_pga_ratio(ts, a, 0.6, 0.02)
+    assert true_ratio > 1.15     # what the compensation removes
+    assert rows[-1]["run_quality"].startswith("flagged: PGA ratio"), rows[-1]
+    assert rows[-1]["run_pga_ratio"] == pytest.approx(true_ratio, abs=0.08)   # measured as it is
 
 
 def test_a_motion_the_rig_cannot_resolve_is_refused_before_it_moves(tmp_path, identified):

@@ -45,6 +45,13 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
         return None, None
     ta, ax, tc, xc = rec.arrays()
     row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], plan.start_m))
+    if complete and ta.size >= 16:
+        from shakebot_tui.perception.quality import run_quality
+
+        try:
+            row.update(run_quality(plan.desired.t, plan.desired.a, t0, ta, ax, settle_s=settle_s).as_row())
+        except ValueError as exc:
+            row["run_quality"] = f"not computed: {exc}"
     if not (complete and tc.size >= 5 and ta.size >= 8):
         return None, None
     try:

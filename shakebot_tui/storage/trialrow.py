@@ -50,6 +50,12 @@ class TrialRow:
     achieved_pga_g: float | None = None
     achieved_pgv_mps: float | None = None
     achieved_pgd_m: float | None = None
+    run_pga_ratio: float | None = None    # run quality from the accelerometer (perception.quality)
+    run_rms_error: float | None = None
+    run_trac: float | None = None
+    run_sa_outside: float | None = None
+    run_lag_s: float | None = None
+    run_quality: str | None = None        # ok | flagged: <figures that missed>
     calibration_id: str | None = None
     nominal_calibration: bool | None = None
     compensation: str | None = None       # identified (drive inverts the plant model) | none (...)

@@ -276,9 +276,11 @@ class PlaybackScreen(ConsoleScreen):
             row = ev.row
             self.query_one(ContentSwitcher).current = "pick"
             ach = row.get("achieved_pga_g")
+            q = row.get("run_quality")
             self.notify(f"Trial {row.get('trial')} {row.get('outcome')}"
                         + (f": achieved PGA {ach:.3f} g" if isinstance(ach, float) else "")
-                        + "  (m: report)", timeout=8)
+                        + (f", run quality {q}" if q else "") + "  (m: report)", timeout=8,
+                        severity="warning" if str(q).startswith("flagged") else "information")
         elif isinstance(ev, api.Refused) and isinstance(ev.command, api.RunTrial):
             self.query_one(ContentSwitcher).current = "pick"
 

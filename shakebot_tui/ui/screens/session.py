@@ -251,6 +251,12 @@ class SessionScreen(ConsoleScreen):
                 if row.get("motion_kind") == "pulse" else str(row.get("record", "")))
         ach = row.get("achieved_pga_g")
         hint = f"achieved PGA {ach:.3f} g" if isinstance(ach, float) else ""
+        quality = row.get("run_quality")
+        if quality:
+            hint += ("; " if hint else "") + f"run quality {quality}"
+            if str(quality).startswith("flagged"):
+                self.notify(f"Trial {trial}: the bed did not reproduce the target ({quality})",
+                            severity="warning", timeout=10)
         sim = report.get("specimen_response") if isinstance(report, dict) else None
         if sim and getattr(self.app.rig, "simulated", False):
             hint += (("\n" if hint else "") + f"The simulated rock {sim} (press {sim[0]} to record it; "
