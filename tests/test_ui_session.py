@@ -60,10 +60,16 @@ def test_full_pbr_session_writes_the_session_files(tmp_path):
                     await pilot.press(key)
                     assert await wait_for(pilot, lambda: app.screen is scr)
                     assert await wait_for(pilot, lambda: len(scr.query_one(ResponseDiagram).points) == n)
-                # the diagram holds every answered trial with its response
+                # the diagram holds every answered trial with its response, in achieved terms
+                # (the bed's measured PGA and PGV/PGA, as `analyze` fits by default)
                 pts = scr.query_one(ResponseDiagram).points
-                assert [(p.pga_g, p.pgv_pga_s, p.response) for p in pts] == \
-                    [(a, k, r) for a, k, _, r in trials]
+                assert [p.response for p in pts] == [r for _, _, _, r in trials]
+                rows = {r["trial"]: r for r in scr.rows}
+                assert [(p.pga_g, p.pgv_pga_s) for p in pts] == \
+                    [(rows[i + 1]["achieved_pga_g"], rows[i + 1]["achieved_pgv_pga_s"]) for i in range(len(trials))]
+                for p, (a, k, _, _) in zip(pts, trials):    # near the requested ones
+                    assert p.pga_g == pytest.approx(a, rel=0.6) and p.pgv_pga_s == pytest.approx(k, rel=0.6)
+                assert "achieved PGA" in screen_text(app)
                 folder = Path(scr._session_dir())
                 await pilot.press("ctrl+f")
                 assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))

@@ -228,3 +228,49 @@ def achieved_vs_desired(rows: Iterable[dict]) -> list[AchievedSummary]:
             out.append(AchievedSummary(name, arr.size, float(np.median(arr)), float(arr.min()),
                                        float(arr.max())))
     return out
+
+
+ACHIEVED_PGA_COLUMN = "achieved_pga_g"
+ACHIEVED_PGV_PGA_COLUMN = "achieved_pgv_pga_s"
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Which columns a fit uses and why: 'achieved' (the bed's measured PGA and PGV/PGA),
+    'requested' (what was asked for) or 'columns given' (--pga-column / --pgv-pga-column)."""
+
+    name: str
+    pga_column: str
+    pgv_pga_column: str
+    note: str = ""
+
+
+def choose_terms(path: str | Path, want: str = "achieved", pga_column: str | None = None,
+                 pgv_pga_column: str | None = None, response_column: str = DEFAULT_RESPONSE_COLUMN) -> Terms:
+    """Achieved terms when the file has them for every answered, completed trial; else the
+    requested ones, saying why. Explicit columns always win."""
+    if pga_column or pgv_pga_column:
+        return Terms("columns given", pga_column or DEFAULT_PGA_COLUMN, pgv_pga_column or DEFAULT_PGV_PGA_COLUMN)
+    requested = Terms("requested", DEFAULT_PGA_COLUMN, DEFAULT_PGV_PGA_COLUMN)
+    if want == "requested":
+        return requested
+    _, header, rows = read_rows(path)
+    if ACHIEVED_PGA_COLUMN not in header or ACHIEVED_PGV_PGA_COLUMN not in header:
+        return Terms("requested", DEFAULT_PGA_COLUMN, DEFAULT_PGV_PGA_COLUMN,
+                     "the file has no achieved columns: analysed in requested terms")
+    used = [r for r in rows if (r.get("outcome") or "").strip().lower() != "aborted"
+            and parse_response(r.get(response_column) or "") is not None]
+
+    def has(r: dict) -> bool:
+        try:
+            return all(math.isfinite(float(r.get(c) or "nan")) and float(r[c]) > 0
+                       for c in (ACHIEVED_PGA_COLUMN, ACHIEVED_PGV_PGA_COLUMN))
+        except (TypeError, ValueError):
+            return False
+
+    missing = sum(1 for r in used if not has(r))
+    if missing:
+        return Terms("requested", DEFAULT_PGA_COLUMN, DEFAULT_PGV_PGA_COLUMN,
+                     f"achieved values are missing for {missing} of {len(used)} answered trials "
+                     f"(no accelerometer data): analysed in requested terms")
+    return Terms("achieved", ACHIEVED_PGA_COLUMN, ACHIEVED_PGV_PGA_COLUMN)

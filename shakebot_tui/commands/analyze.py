@@ -24,6 +24,7 @@ from shakebot_tui.analysis.outcomes import (
     DEFAULT_RESPONSE_COLUMN,
     OutcomeError,
     achieved_vs_desired,
+    choose_terms,
     load_outcomes,
     read_rows,
 )
@@ -39,10 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
     p.add_argument("path", metavar="SESSION_DIR|CSV",
                    help="a session folder (its trials.csv is read) or an outcome CSV")
-    p.add_argument("--pga-column", default=DEFAULT_PGA_COLUMN, metavar="NAME",
-                   help=f"PGA column, g (default {DEFAULT_PGA_COLUMN})")
-    p.add_argument("--pgv-pga-column", default=DEFAULT_PGV_PGA_COLUMN, metavar="NAME",
-                   help=f"PGV/PGA column, s (default {DEFAULT_PGV_PGA_COLUMN})")
+    p.add_argument("--terms", choices=("achieved", "requested"), default="achieved",
+                   help="fit the bed's measured PGA and PGV/PGA (achieved_pga_g, achieved_pgv_pga_s; "
+                        "default, when every answered trial has them) or the requested ones")
+    p.add_argument("--pga-column", default=None, metavar="NAME",
+                   help=f"PGA column, g (default: by --terms; {DEFAULT_PGA_COLUMN} for other CSVs)")
+    p.add_argument("--pgv-pga-column", default=None, metavar="NAME",
+                   help=f"PGV/PGA column, s (default: by --terms; {DEFAULT_PGV_PGA_COLUMN} for other CSVs)")
     p.add_argument("--response-column", action="append", metavar="NAME",
                    help="response column (toppled/balanced, 1/0, yes/no, true/false); repeat or "
                         "comma-separate for several specimens, one fit each "
@@ -214,14 +218,18 @@ def _compare_with_prediction(entry: dict, pred) -> None:
 def analyze(args: argparse.Namespace) -> dict:
     """Everything `analyze` reports, as a JSON-ready dict (raises OutcomeError / ValueError)."""
     responses = _check_args(args)
-    sets = load_outcomes(args.path, pga_column=args.pga_column, pgv_pga_column=args.pgv_pga_column,
+    terms = choose_terms(args.path, getattr(args, "terms", "achieved"), args.pga_column, args.pgv_pga_column,
+                         responses[0] if responses else DEFAULT_RESPONSE_COLUMN)
+    sets = load_outcomes(args.path, pga_column=terms.pga_column, pgv_pga_column=terms.pgv_pga_column,
                          response_columns=responses, specimen_column=args.specimen_column)
     if all(s.n == 0 for s in sets):
         raise OutcomeError(f"{sets[0].source}: no rows with a known response "
                            f"(column {', '.join(responses)})")
     path = Path(args.path)
     b, h, e = _geometry(args, path)
-    result: dict = {"source": sets[0].source, "specimens": [_fit_specimen(s, args) for s in sets]}
+    result: dict = {"source": sets[0].source, "terms": terms.name, "terms_note": terms.note,
+                    "columns": [terms.pga_column, terms.pgv_pga_column],
+                    "specimens": [_fit_specimen(s, args) for s in sets]}
     if b is not None:
         assert h is not None  # _geometry gives both or neither
         result["prediction"], result["_pred"] = _prediction(sets, b, h, e)
@@ -244,8 +252,13 @@ def _public(result: dict) -> dict:
     return out
 
 
+def _terms_line(result: dict) -> str:
+    return (f"Terms: {result['terms']} (PGA {result['columns'][0]}, PGV/PGA {result['columns'][1]})"
+            + (f"; {result['terms_note']}" if result["terms_note"] else ""))
+
+
 def _text(result: dict, width: int, height: int) -> list[str]:
-    lines = [f"Outcomes: {result['source']}"]
+    lines = [f"Outcomes: {result['source']}", _terms_line(result)]
     pred = result.get("_pred")
     for s in result["specimens"]:
         data = s["_data"]

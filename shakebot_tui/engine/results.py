@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drivers.streamer import StreamStats
+from drivers.units import G
 from shakebot_tui.engine.sensors import Recorder
 from shakebot_tui.engine.trial import TrialPlan, achieved_peaks
 
@@ -49,9 +50,12 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
         from shakebot_tui.perception.quality import run_quality
 
         try:
-            row.update(run_quality(plan.desired.t, plan.desired.a, t0, ta, ax, settle_s=settle_s).as_row())
+            q = run_quality(plan.desired.t, plan.desired.a, t0, ta, ax, settle_s=settle_s)
+            row.update(q.as_row())
+            row["achieved_pga_g"] = q.achieved_pga_mps2 / G   # through the 25 Hz low-pass, like the target
         except ValueError as exc:
             row["run_quality"] = f"not computed: {exc}"
+    _pgv_pga(row)
     if not (complete and tc.size >= 5 and ta.size >= 8):
         return None, None
     try:
@@ -60,7 +64,17 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
         return None, f"achieved-motion report not computed: {exc}"
     d = rep.as_dict()
     row.update({f"achieved_{k}": d[f"achieved_{k}"] for k in PEAK_KEYS})
+    _pgv_pga(row)
     return rep, None
+
+
+def _pgv_pga(row: dict[str, Any]) -> None:
+    """achieved_pgv_pga_s from the row's achieved PGV and PGA (None unless both are positive)."""
+    a, v = row.get("achieved_pga_g"), row.get("achieved_pgv_mps")
+    if isinstance(a, float) and isinstance(v, float) and a > 0 and v > 0:
+        row["achieved_pgv_pga_s"] = v / (a * G)
+    else:
+        row["achieved_pgv_pga_s"] = None
 
 
 def trial_report(row: dict[str, Any], perception: AchievedReport | None, stats: StreamStats | None,

@@ -48,6 +48,7 @@ class RunQuality:
     trac: float
     sa_outside: float
     lag_s: float
+    achieved_pga_mps2: float = math.nan   # the measured peak through the same low-pass
     flags: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -123,4 +124,4 @@ def run_quality(target_t: np.ndarray, target_a: np.ndarray, t0: float, t_acc: np
         flags.append(f"TRAC {trac:.3f} (at least {tol.trac:.2f})")
     if not sa_out <= tol.sa:
         flags.append(f"Sa outside +/-{SA_BAND:.0%} at {sa_out:.0%} of periods (allowed {tol.sa:.0%})")
-    return RunQuality(pga_ratio, rms_error, trac, sa_out, k / rate, tuple(flags))
+    return RunQuality(pga_ratio, rms_error, trac, sa_out, k / rate, float(np.max(np.abs(m))), tuple(flags))

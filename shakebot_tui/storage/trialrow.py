@@ -50,6 +50,7 @@ class TrialRow:
     achieved_pga_g: float | None = None
     achieved_pgv_mps: float | None = None
     achieved_pgd_m: float | None = None
+    achieved_pgv_pga_s: float | None = None   # achieved PGV / achieved PGA (what `analyze` fits)
     run_pga_ratio: float | None = None    # run quality from the accelerometer (perception.quality)
     run_rms_error: float | None = None
     run_trac: float | None = None

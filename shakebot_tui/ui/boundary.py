@@ -11,13 +11,31 @@ from shakebot_tui.ui.widgets.diagram import DiagramPoint
 MIN_POINTS_FOR_FIT = 4
 
 
-def diagram_points(rows: Iterable[dict]) -> list[DiagramPoint]:
-    """Completed pulse trials as points (records have no single PGV/PGA and are left out)."""
+def _finite_pos(v: object) -> bool:
+    return isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+
+
+def diagram_terms(rows: Iterable[dict]) -> str:
+    """'achieved' when every completed pulse trial has the bed's measured PGA and PGV/PGA (as
+    `analyze` fits by default), else 'requested'."""
+    done = [r for r in rows if r.get("outcome", "completed") == "completed" and r.get("motion_kind", "pulse") == "pulse"]
+    ok = done and all(_finite_pos(r.get("achieved_pga_g")) and _finite_pos(r.get("achieved_pgv_pga_s")) for r in done)
+    return "achieved" if ok else "requested"
+
+
+def diagram_points(rows: Iterable[dict], terms: str | None = None) -> list[DiagramPoint]:
+    """Completed pulse trials as points (records have no single PGV/PGA and are left out), in
+    `terms` (default diagram_terms(rows))."""
+    rows = list(rows)
+    terms = terms or diagram_terms(rows)
+    cols = ("achieved_pga_g", "achieved_pgv_pga_s") if terms == "achieved" else ("pga_g", "pgv_pga_s")
     out = []
     for r in rows:
         if r.get("outcome", "completed") != "completed":
             continue
-        pga, kappa = r.get("pga_g"), r.get("pgv_pga_s")
+        if terms == "achieved" and r.get("motion_kind", "pulse") != "pulse":
+            continue
+        pga, kappa = r.get(cols[0]), r.get(cols[1])
         if not isinstance(pga, (int, float)) or not isinstance(kappa, (int, float)):
             continue
         if not (math.isfinite(pga) and math.isfinite(kappa)):

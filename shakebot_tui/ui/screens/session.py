@@ -14,7 +14,7 @@ from textual.widgets import Button, ContentSwitcher, DataTable, Input, Static
 
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
-from shakebot_tui.ui.boundary import diagram_points, fit_boundary
+from shakebot_tui.ui.boundary import diagram_points, diagram_terms, fit_boundary
 from shakebot_tui.ui.preview import Preview, pulse_preview
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
@@ -305,12 +305,14 @@ class SessionScreen(ConsoleScreen):
 
     def _refresh_diagram(self) -> None:
         self._refresh_table()
-        pts = diagram_points(self.rows)
+        terms = diagram_terms(self.rows)
+        pts = diagram_points(self.rows, terms)
         boundary = fit_boundary(pts)
         self.query_one(ResponseDiagram).set_data(pts, boundary=boundary, prediction=self.prediction)
         n_t = sum(p.response == "toppled" for p in pts)
         n_b = sum(p.response == "balanced" for p in pts)
         self._status(f"{len(self.rows)} trial(s): {n_t} toppled, {n_b} balanced"
+                     + (f", {terms} PGA" if pts else "")
                      + ("" if boundary else "  (fit once both outcomes are seen)"))
 
     def _status(self, text: str) -> None:
