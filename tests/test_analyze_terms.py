@@ -47,7 +47,7 @@ def test_missing_achieved_values_fall_back_with_the_reason(tmp_path, capsys):
     out = _run(capsys, str(_csv(tmp_path / "t.csv", missing=3)))
     assert out["terms"] == "requested" and "missing for 3 of 40" in out["terms_note"]
     out = _run(capsys, str(_csv(tmp_path / "u.csv", achieved=False)))
-    assert out["terms"] == "requested"
+    assert out["terms"] == "requested" and "missing for 40 of 40" in out["terms_note"]
 
 
 def test_explicit_columns_win_and_text_says_which_terms(tmp_path, capsys):

@@ -237,7 +237,8 @@ ACHIEVED_PGV_PGA_COLUMN = "achieved_pgv_pga_s"
 @dataclass(frozen=True)
 class Terms:
     """Which columns a fit uses and why: 'achieved' (the bed's measured PGA and PGV/PGA),
-    'requested' (what was asked for) or 'columns given' (--pga-column / --pgv-pga-column)."""
+    'requested' (what was asked for), 'columns given' (--pga-column / --pgv-pga-column) or 'file
+    columns' (a CSV without achieved columns: pga_g, pgv_pga_s as the file defines them)."""
 
     name: str
     pga_column: str
@@ -256,8 +257,8 @@ def choose_terms(path: str | Path, want: str = "achieved", pga_column: str | Non
         return requested
     _, header, rows = read_rows(path)
     if ACHIEVED_PGA_COLUMN not in header or ACHIEVED_PGV_PGA_COLUMN not in header:
-        return Terms("requested", DEFAULT_PGA_COLUMN, DEFAULT_PGV_PGA_COLUMN,
-                     "the file has no achieved columns: analysed in requested terms")
+        # not one of our sessions (e.g. a published outcome table): its columns are what it measured
+        return Terms("file columns", DEFAULT_PGA_COLUMN, DEFAULT_PGV_PGA_COLUMN)
     used = [r for r in rows if (r.get("outcome") or "").strip().lower() != "aborted"
             and parse_response(r.get(response_column) or "") is not None]
 
