@@ -40,6 +40,12 @@ def setup_us(dir_setup_s: float) -> int:
     return max(1, int(math.ceil(dir_setup_s * US_PER_S - 1e-9)))
 
 
+def min_step_interval_s(pulse_width_s: float) -> float:
+    """The shortest same-direction step interval the step outputs accept (s): pulse width
+    (rounded to whole us) + 2 us, as check_steps demands."""
+    return pulse_width_us(pulse_width_s) * 1e-6 + 2e-6
+
+
 def check_steps(times_s: np.ndarray, dirs: np.ndarray, *, after_s: float | None, after_dir: int,
                 pulse_width_s: float, dir_setup_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Validate a block of steps for queueing; return (times float64, dirs int8).

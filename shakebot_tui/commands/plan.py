@@ -174,9 +174,9 @@ def _record_fields(traj) -> dict:
             "time_scale": m["time_scale"], "lowpass_hz": m["lowpass_hz"], "highpass_hz": m["highpass_hz"]}
 
 
-def _calibration(args) -> Any:
-    """The --calibration record's identified plant (None without one); sets args.gamma from it
-    when --gamma was not given."""
+def _calibration(args) -> tuple[Any, float | None]:
+    """(identified plant, calibrated step m) of the --calibration record (None, None without one);
+    sets args.gamma from it when --gamma was not given."""
     cal = None
     if getattr(args, "calibration", None):
         from shakebot_tui.calibration.record import load as load_calibration
@@ -184,7 +184,7 @@ def _calibration(args) -> Any:
         cal = load_calibration(args.calibration)
     if args.gamma is None:
         args.gamma = cal.gamma if cal is not None else 1.0
-    return cal.dynamics if cal is not None else None
+    return (cal.dynamics, float(cal.step_m)) if cal is not None else (None, None)
 
 
 def plan(args) -> tuple[dict, object, object]:
@@ -194,14 +194,14 @@ def plan(args) -> tuple[dict, object, object]:
 
     _finite("--specimen-mass", args.specimen_mass, lo=0.0)
     _finite("--start", args.start)
-    dynamics = _calibration(args)
+    dynamics, cal_step = _calibration(args)
     if not (math.isfinite(args.gamma) and GAMMA_RANGE[0] <= args.gamma <= GAMMA_RANGE[1]):
         raise ValueError(f"--gamma = {args.gamma!r}: must be a velocity factor in "
                          f"[{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}]")
     rig = load_rig(args.rig)
     req, input_error = _request(args)
     p = plan_motion(req, rig, gamma=args.gamma, mass_kg=args.specimen_mass, start_m=args.start,
-                    step_m=rig.mechanics.step_m, merge_s=merge_window_s(rig),
+                    step_m=cal_step or rig.mechanics.step_m, merge_s=merge_window_s(rig),
                     lowpass_hz=getattr(args, "lowpass", None), highpass_hz=getattr(args, "highpass", None),
                     dynamics=dynamics)
     traj = p.desired
@@ -232,7 +232,7 @@ def plan(args) -> tuple[dict, object, object]:
         "x_range_m": list(p.span_m),
         "specimen_mass_kg": args.specimen_mass,
         "gamma": args.gamma,
-        "step_m": rig.mechanics.step_m,
+        "step_m": cal_step or rig.mechanics.step_m,
         **_steps(p),
         "steps_generated": p.schedule is not None,
         "envelope": {**p.envelope.as_dict(), "max_scale": p.max_scale if math.isfinite(p.max_scale) else None},

@@ -21,11 +21,13 @@ Pure: no threads; the only I/O is reading the record file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
+from drivers.pulses import min_step_interval_s
 from drivers.rigconfig import G, Mechanics, RigConfig
 from shakebot_tui.motion.achievable import Achievability, FidelityLimits, check_achievable
 from shakebot_tui.motion.backlash import backlash_corrected, first_direction
@@ -151,7 +153,15 @@ def merge_window_s(cfg: RigConfig) -> float:
 
 
 def _mechanics(rig: RigConfig | Mechanics, caps: Any) -> Mechanics:
-    mech: Mechanics = rig.mechanics if isinstance(rig, RigConfig) else rig
+    """The limits to plan against: a rig config's step-rate limit is the step output's real
+    minimum interval (pulse width + 2 us) when that is longer than mechanics.min_step_interval_s."""
+    if isinstance(rig, RigConfig):
+        real = min_step_interval_s(rig.stepper.pulse_width_s)
+        mech = rig.mechanics
+        if real > mech.min_step_interval_s:
+            mech = dataclasses.replace(mech, min_step_interval_s=real)
+    else:
+        mech = rig
     return mech if caps is None else cast(Mechanics, caps.apply(mech))
 
 
