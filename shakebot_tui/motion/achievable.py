@@ -19,7 +19,7 @@ import numpy as np
 from scipy import signal
 
 from shakebot_tui.motion.dynamics import (
-    COMPARE_LOWPASS_HZ, PlantModel, target_acceleration_on, zero_phase_lowpass,
+    COMPARE_LOWPASS_HZ, PlantModel, discrete_filter, target_acceleration_on, zero_phase_lowpass,
 )
 from shakebot_tui.motion.stepgen import StepSchedule
 from shakebot_tui.motion.trajectory import Trajectory
@@ -96,9 +96,7 @@ def staircase_response(schedule: StepSchedule, model: PlantModel, *, gamma: floa
     inc = np.bincount(j, weights=du * frac, minlength=n)
     full = np.bincount(j, weights=du, minlength=n)
     u = np.concatenate([[0.0], np.cumsum(full)[:-1]]) + inc
-    wn = 2.0 * np.pi * model.natural_freq_hz
-    den = np.polymul([model.lag_s, 1.0], [1.0, 2.0 * model.damping_ratio * wn, wn * wn])
-    b, a = signal.bilinear(np.array([wn * wn]), np.asarray(den, dtype=float), fs=1.0 / dt)
+    b, a = discrete_filter(model, dt)
     x = signal.lfilter(b, a, u)
     v = np.gradient(x, dt)
     return t, x, v, np.gradient(v, dt)

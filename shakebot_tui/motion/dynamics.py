@@ -239,14 +239,20 @@ def zero_phase_lowpass(y: np.ndarray, fs_hz: float, fc_hz: float, order: int = 4
     return out
 
 
+def discrete_filter(model: PlantModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the model's shape S (no gain, no delay) discretised at dt s (bilinear)."""
+    wn = 2.0 * np.pi * model.natural_freq_hz
+    den = np.polymul([model.lag_s, 1.0], [1.0, 2.0 * model.damping_ratio * wn, wn * wn])
+    b, a = signal.bilinear(np.array([wn * wn]), np.asarray(den, dtype=float), fs=1.0 / dt)
+    return np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+
+
 def predict(drive: Trajectory, model: PlantModel, *, tail_s: float = 0.5, dt: float = DRIVE_DT) -> Predicted:
     """The bed motion `model` (without its delay) predicts for `drive`: exact for the continuous
     drive, step quantisation aside."""
     t = np.arange(0.0, drive.duration_s + tail_s, dt)
     x = drive.position(np.minimum(t, drive.duration_s))
-    wn = 2.0 * np.pi * model.natural_freq_hz
-    den = np.polymul([model.lag_s, 1.0], [1.0, 2.0 * model.damping_ratio * wn, wn * wn])
-    b, a = signal.bilinear(np.array([wn * wn]), np.asarray(den, dtype=float), fs=1.0 / dt)
+    b, a = discrete_filter(model, dt)
     zi = signal.lfilter_zi(b, a) * x[0]
     y, _ = signal.lfilter(b, a, x, zi=zi)
     v = np.gradient(y, dt)
