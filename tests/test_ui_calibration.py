@@ -45,7 +45,8 @@ def test_calibration_wizard_end_to_end(tmp_path):
                 assert await wait_for(pilot, lambda: scr.saved is not None, 5)
                 assert await wait_for(pilot, lambda: not app.engine.telemetry.snapshot().calibration_nominal, 5)
                 assert app.engine.telemetry.snapshot().calibration_id == scr.saved.id
-                assert "saved" in screen_text(app)
+                # the saved line is scrolled into view (80x24 holds five steps only by scrolling)
+                assert await wait_for(pilot, lambda: "saved" in screen_text(app), 5), screen_text(app)
                 true_step = app.rig.sim.true_step_m
                 rec_path = scr.saved.path
         finally:
