@@ -48,3 +48,26 @@ def test_plan_with_a_calibration_uses_its_step_and_plant(tmp_path, capsys):
     assert out["compensation"]["identified"] and out["compensation"]["lead_s"] > 0
     pred = out["compensation"]["predicted"]
     assert pred["pga_mps2"] == pytest.approx(pred["target_pga_mps2"], rel=0.02)
+
+
+def test_the_console_preview_refuses_what_the_engine_refuses():
+    """With an identified plant the form's preview makes the engine's schedule, so a motion the
+    rig cannot resolve is refused in the form, in the engine's words, before Run is enabled."""
+    from shakebot_tui.engine.trial import PreflightError, plan_trial
+    from shakebot_tui.motion.plan import merge_window_s
+    from shakebot_tui.motion.request import SpecimenInfo
+    from shakebot_tui.ui.preview import pulse_preview
+
+    cfg = load_rig(None)
+    m = PlantModel(24.0, 0.06, 0.005, backlash_m=3e-5)
+    for pga, kappa in [("0.05", "0.1"), ("0.05", "0.01"), ("0.6", "0.02")]:
+        p = pulse_preview(pga, kappa, cfg, gamma=1.0, dynamics=m, step_m=cfg.mechanics.step_m)
+        try:
+            plan_trial(MotionRequest("pulse", pga_g=float(pga), pgv_pga_s=float(kappa)), SpecimenInfo("r", 0.0),
+                       cfg, gamma=1.0, dynamics=m, step_m=cfg.mechanics.step_m, merge_s=merge_window_s(cfg))
+            engine_ok, why = True, ""
+        except PreflightError as exc:
+            engine_ok, why = False, str(exc)
+        assert p.ok == engine_ok, (pga, kappa, p.violations, why)
+        if not engine_ok:
+            assert any(v in why for v in p.violations), (p.violations, why)

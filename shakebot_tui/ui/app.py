@@ -82,6 +82,11 @@ class ShakebotApp(App):
         return float(getattr(self.calibration, "gamma", 1.0)) if self.calibration is not None else 1.0
 
     @property
+    def step_m(self) -> float:
+        """The calibration's step size (m; nominal without one): previews step with it, as the engine."""
+        return float(getattr(self.calibration, "step_m", self.mechanics.step_m) or self.mechanics.step_m)
+
+    @property
     def dynamics(self) -> Any:
         """The identified plant of the calibration in use (motion.dynamics.PlantModel; None: not
         identified): previews compensate with it, as the engine does."""

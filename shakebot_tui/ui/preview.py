@@ -72,17 +72,26 @@ def parse_number(text: str, name: str, unit: str, *, lo: float = 0.0, lo_open: b
 
 
 def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0,
-                   dynamics: Any = None) -> Preview:
+                   dynamics: Any = None, step_m: float | None = None) -> Preview:
     """The planner's verdict on `request` (motion.plan.plan_motion, as the engine will plan it):
     rig is the RigConfig or its Mechanics, gamma the calibration's velocity factor, dynamics its
-    identified plant (None: uncompensated)."""
+    identified plant (None: uncompensated), step_m its step size (with a RigConfig the schedule
+    is made as the engine makes it, so what the rig cannot resolve is refused here too)."""
+    from drivers.rigconfig import RigConfig
+    from shakebot_tui.motion.plan import merge_window_s
+
+    sched_kw: dict[str, Any] = {}
+    if dynamics is not None and isinstance(rig, RigConfig):
+        sched_kw = {"step_m": step_m or rig.mechanics.step_m, "merge_s": merge_window_s(rig)}
     try:
-        plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics)
+        plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics, **sched_kw)
     except ValueError as exc:  # PlanError: nothing could be planned
         return Preview(ok=False, errors=(str(exc),))
     d = plan.desired
     pulse = d.meta if d.kind == "pulse" else {}  # a pulse's closed-form numbers, as typed
-    return Preview(ok=plan.ok, violations=tuple(v.message for v in plan.violations),
+    ach = plan.achievability
+    unresolved = tuple(ach.reasons) if ach is not None and plan.envelope.ok else ()
+    return Preview(ok=plan.ok, violations=tuple(v.message for v in plan.violations) + unresolved,
                    amplitude_m=pulse.get("amplitude_m"), frequency_hz=pulse.get("frequency_hz"),
                    pgv_mps=pulse.get("pgv_mps", d.peak_velocity_mps),
                    pga_mps2=pulse.get("pga_mps2", d.peak_acceleration_mps2),
@@ -92,7 +101,7 @@ def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: f
 
 
 def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0,
-                  dynamics: Any = None) -> Preview:
+                  dynamics: Any = None, step_m: float | None = None) -> Preview:
     """Validate the typed PGA (g) and PGV/PGA (s), then the planner's verdict on the cosine pulse
     for a calibration with velocity factor gamma (commanded = gamma x desired)."""
     errors = []
@@ -105,4 +114,4 @@ def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mas
         req = MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa)
     except ValueError as exc:
         return Preview(ok=False, errors=(str(exc),))
-    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics)
+    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics, step_m=step_m)

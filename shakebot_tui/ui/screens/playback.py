@@ -188,7 +188,7 @@ class PlaybackScreen(ConsoleScreen):
     @work(thread=True, exclusive=True, group="plan")
     def _plan(self, req: api.MotionRequest, gamma: float) -> None:
         """The engine's plan of `req` (motion.plan), for the calibration's gamma and no specimen."""
-        p = motion_preview(req, self.app.config, gamma=gamma, dynamics=self.app.dynamics)
+        p = motion_preview(req, self.app.config, gamma=gamma, dynamics=self.app.dynamics, step_m=self.app.step_m)
         self.app.call_from_thread(self._planned, p)
 
     def _planned(self, p: Preview) -> None:

@@ -141,7 +141,8 @@ class SessionScreen(ConsoleScreen):
     def _update_preview(self) -> None:
         mass = self.specimen.mass_kg if self.specimen else 0.0
         p = pulse_preview(self.query_one("#pga", Input).value, self.query_one("#kappa", Input).value,
-                          self.app.mechanics, gamma=self.app.gamma, mass_kg=mass, dynamics=self.app.dynamics)
+                          self.app.config, gamma=self.app.gamma, mass_kg=mass, dynamics=self.app.dynamics,
+                          step_m=self.app.step_m)
         self.preview = p
         self.query_one("#trial-preview", Static).update("\n".join(p.summary_lines()) if not p.errors
                                                         else "")

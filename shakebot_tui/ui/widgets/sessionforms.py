@@ -70,8 +70,12 @@ def verdict_text(p: Preview) -> Text:
         for e in p.errors:
             t.append(f"✗ {e}\n", "bold red")
         return t
+    plan = getattr(p, "plan", None)
+    compensated = plan is not None and getattr(plan, "compensated", False)
     if p.ok:
-        t.append("✓ envelope passes", "bold green")
+        t.append("✓ envelope passes" + (" (compensated drive)" if compensated else ""), "bold green")
+    elif plan is not None and plan.envelope.ok:
+        t.append("✗ the rig cannot resolve this motion\n", "bold red")
     else:
         t.append("✗ envelope fails\n", "bold red")
         for v in p.violations:
