@@ -67,3 +67,19 @@ def test_a_resolvable_motion_is_predicted_within_tolerance():
 def test_no_backlash_no_correction():
     tr = Trajectory(np.linspace(0, 1, 11), np.zeros(11), np.zeros(11), np.zeros(11), "move")
     assert backlash_corrected(tr, 0.0) is tr
+
+
+def test_content_beyond_the_compensated_band_is_warned_not_hidden():
+    from pathlib import Path
+
+    from shakebot_tui.motion.achievable import bandwidth_warnings
+    from shakebot_tui.motion.processing import record_trajectory
+    from shakebot_tui.motion.records import read_record
+
+    m = PlantModel(30.0, 0.06, 0.004, band_hz=(2.0, 67.0))
+    assert bandwidth_warnings(cosine_pulse(0.3, 0.1), m) == ()
+    acc = read_record(Path(__file__).parents[1] / "profiles" / "records" / "RSN6_IMPVALL.I_I-ELC180-hor1.AT2")
+    assert bandwidth_warnings(record_trajectory(acc, time_scale=0.079), m) == ()      # 20 Hz low-pass
+    wide = record_trajectory(acc, time_scale=0.01, lowpass_hz=150.0)                 # content moved up
+    (w,) = bandwidth_warnings(wide, m)
+    assert "above 30 Hz" in w and "--lowpass" in w

@@ -153,7 +153,8 @@ def _compensation(p) -> dict:
     out: dict = {"identified": p.dynamics is not None, "lead_s": p.lead_s,
                  "model": p.dynamics.to_toml_dict() if p.dynamics is not None else None,
                  "commanded_pga_mps2": c.peak_acceleration_mps2, "commanded_pgv_mps": c.peak_velocity_mps,
-                 "commanded_pgd_m": c.peak_displacement_m, "predicted": None}
+                 "commanded_pgd_m": c.peak_displacement_m, "predicted": None,
+                 "achievability": p.achievability.as_dict() if p.achievability is not None else None}
     if p.dynamics is not None:
         pm = predict(p.stepped, p.dynamics)
         pr = pm.peaks()

@@ -97,6 +97,9 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     except PreflightError as exc:
         w.refuse(cmd, str(exc))
         return
+    ach = plan.plan.achievability if plan.plan is not None else None
+    for warning in ach.warnings if ach is not None else ():
+        w.emit(Message(warning, "warning"))
     spec = {k: v for k, v in asdict(cmd.specimen).items() if v is not None}
     if w.session.meta.get("specimen") != spec:
         w.session.update_meta(specimen=spec)   # session.toml (atomic) names the specimen

@@ -49,6 +49,7 @@ class Achievability:
     predicted_pga_mps2: float
     target_pga_mps2: float
     reasons: tuple[str, ...] = field(default_factory=tuple)
+    warnings: tuple[str, ...] = field(default_factory=tuple)   # played, but said (bandwidth)
 
     @property
     def ok(self) -> bool:
@@ -57,7 +58,8 @@ class Achievability:
     def as_dict(self) -> dict[str, object]:
         return {"pga_error": self.pga_error, "pgv_error": self.pgv_error, "pgd_error": self.pgd_error,
                 "predicted_pga_mps2": self.predicted_pga_mps2, "target_pga_mps2": self.target_pga_mps2,
-                "lowpass_hz": COMPARE_LOWPASS_HZ, "ok": self.ok, "reasons": list(self.reasons)}
+                "lowpass_hz": COMPARE_LOWPASS_HZ, "ok": self.ok, "reasons": list(self.reasons),
+                "warnings": list(self.warnings)}
 
 
 def through_backlash(dirs: np.ndarray, step_m: float, backlash_m: float) -> np.ndarray:
@@ -134,4 +136,24 @@ def check_achievable(target: Trajectory, schedule: StepSchedule, model: PlantMod
         reasons.append(f"fidelity: the identified table ({model.natural_freq_hz:.1f} Hz, damping "
                        f"{model.damping_ratio:.3f}) is predicted to miss the target through its "
                        f"{step_bed * 1e6:.1f} um steps: " + ", ".join(bad) + "; a larger or faster motion rings it less")
-    return Achievability(e_a, e_v, e_d, got, want, tuple(reasons))
+    return Achievability(e_a, e_v, e_d, got, want, tuple(reasons), bandwidth_warnings(target, model))
+
+
+def bandwidth_warnings(target: Trajectory, model: PlantModel, *, pass_hz: float = 30.0,
+                       share: float = 0.05) -> tuple[str, ...]:
+    """A warning when more than `share` of the target's acceleration energy lies beyond what is
+    compensated (pass_hz, or the identified band if narrower): e.g. a record time-scaled so far
+    that its content moved up there (processing `--lowpass` raised above the default 20 Hz)."""
+    a = np.asarray(target.a, dtype=float)
+    if a.size < 8 or not np.any(a):
+        return ()
+    spec = np.abs(np.fft.rfft(a)) ** 2
+    f = np.fft.rfftfreq(a.size, target.dt)
+    edge = min(pass_hz, model.band_hz[1])
+    high = float(spec[f > edge].sum() / spec.sum())
+    if high <= share:
+        return ()
+    advice = ("lower the record's --lowpass or use a larger time scale" if target.kind == "record"
+              else "a longer PGV/PGA keeps the motion inside it")
+    return (f"bandwidth: {high:.0%} of the motion's acceleration energy lies above {edge:.0f} Hz, beyond "
+            f"the compensated band; the bed will not follow that part ({advice})",)
