@@ -2,11 +2,13 @@
 
     shakebot run-motion pulse --pga 0.3 --pgv-pga 0.1 [--specimen-mass 0.5] [--json]
     shakebot run-motion record FILE [--scale X | --fit] [--time-scale L] [--units g] [--dt S]
+    ... --iterate N   play, measure, correct the drive through the identified plant, up to N passes
 
 It builds the rig (the simulated table by default, on its fast clock unless --realtime), starts the
 engine, homes, runs the trial (preflight, move, baseline, motion, settle, return), records the
 simulated specimen's response when the rig has one, and prints the row that is in trials.csv.
-Exit status: 0 completed, 1 bad input or refused (nothing moved), 2 the trial was aborted by a fault.
+Exit status: 0 completed, 1 bad input or refused (nothing moved), 2 the trial was aborted by a fault,
+3 (--iterate) every pass completed but none reached the tolerance.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-camera", action="store_true",
                    help="do not run the tag perception (no measured position / deviation interlock)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S wall seconds")
+    p.add_argument("--iterate", type=int, default=0, metavar="N",
+                   help="drive iteration: up to N passes until PGA within 2 %% and RMS acceleration error "
+                        "within 10 %% (each pass is a trial; use a glued or dummy specimen)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -98,12 +103,14 @@ def _home(engine: Any, timeout_s: float) -> None:
         raise _Failed(f"homing failed: {why}")
 
 
-def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace) -> tuple[dict, Any]:
-    """Submit the trial and follow its events (reported on stderr) until it completes; returns its
-    row and report. _Failed when it is refused, or does not finish within args.timeout wall s."""
+def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace,
+               drive: Any = None) -> tuple[dict, Any]:
+    """Submit the trial (with `drive` instead of the planner's, when given) and follow its events
+    (reported on stderr) until it completes; returns its row and report. _Failed when it is
+    refused, or does not finish within args.timeout wall s."""
     from shakebot_tui.engine.api import Faulted, Refused, RunTrial, TrialCompleted, TrialStarted
 
-    engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal))
+    engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal, drive=drive))
     deadline = time.monotonic() + args.timeout
     done: tuple[dict, Any] | None = None
     while done is None:
@@ -169,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
             _say(args, f"session {engine.session.path}")
             _say(args, "homing ...")
             _home(engine, args.timeout)
+            if args.iterate:
+                return _iterate(engine, rig, cal, motion, specimen, args)
             row, report = _run_trial(engine, motion, specimen, args)
             _record_sim_response(engine, row, report)
         except _Failed as exc:
@@ -183,6 +192,33 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_row(row)
     return 0 if row.get("outcome") == "completed" else 2
+
+
+def _iterate(engine: Any, rig: Any, cal: Any, motion: Any, specimen: Any, args: argparse.Namespace) -> int:
+    """--iterate N: the passes, a summary line each, and the last row (JSON: passes + verdict)."""
+    from shakebot_tui.experiments.iterate import IterationError, iterate
+
+    _say(args, "drive iteration: every pass shakes the bed; use a glued or dummy specimen")
+
+    def one(drive: Any) -> dict:
+        row, report = _run_trial(engine, motion, specimen, args, drive)
+        _record_sim_response(engine, row, report)
+        return row
+
+    try:
+        res = iterate(one, motion, rig.config, cal, Path(engine.session.path), passes=args.iterate,
+                      mass_kg=specimen.mass_kg, log=lambda s: _say(args, s))
+    except IterationError as exc:
+        return _err(str(exc))
+    if args.json:
+        print(json.dumps({"converged": res.converged, "reason": res.reason, "passes": res.summary(),
+                          "row": res.rows[-1] if res.rows else None}))
+    else:
+        _say(args, res.reason)
+        if res.rows:
+            _print_row(res.rows[-1])
+    last = res.rows[-1] if res.rows else {}
+    return 0 if res.converged else (2 if last.get("outcome") != "completed" else 3)
 
 
 def _wait(engine, timeout: float) -> list:

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from shakebot_tui.motion.request import finite_number as _finite
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
+from shakebot_tui.motion.trajectory import Trajectory
 from shakebot_tui.storage.trialrow import RESPONSES
 
 if TYPE_CHECKING:  # the console imports the commands at start-up; calibration loads with the first Engine
@@ -93,13 +94,16 @@ class RunTrial:
     accept_nominal=True allows running on the nominal (uncalibrated) calibration; otherwise a
     CalibrationRecord must have been given to the Engine (or loaded) or the trial is Refused.
     caps: stricter envelope limits for this trial (EnvelopeCaps; a classroom lesson), checked by
-    the engine's preflight like the rig's own.
+    the engine's preflight like the rig's own. drive: a corrected drive (motion.iteration; a
+    motion.trajectory.Trajectory whose meta['lead_s'] places the target in it) played instead of
+    the planner's compensated one, judged by the same envelope and achievability checks.
     """
 
     motion: MotionRequest
     specimen: SpecimenInfo = field(default_factory=SpecimenInfo)
     accept_nominal: bool = False
     caps: EnvelopeCaps | None = None
+    drive: Trajectory | None = None
 
     def __post_init__(self) -> None:
         if self.caps is not None and not isinstance(self.caps, EnvelopeCaps):
@@ -110,6 +114,8 @@ class RunTrial:
             raise ValueError(f"RunTrial.specimen must be a SpecimenInfo; got {type(self.specimen).__name__}")
         if not isinstance(self.accept_nominal, bool):
             raise ValueError("RunTrial.accept_nominal must be true or false")
+        if self.drive is not None and not isinstance(self.drive, Trajectory):
+            raise ValueError(f"RunTrial.drive must be a Trajectory; got {type(self.drive).__name__}")
 
 
 @dataclass(frozen=True)

@@ -60,7 +60,7 @@ class TrialPlan:
 
 def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float,
                dynamics: PlantModel | None = None, step_m: float | None = None,
-               merge_s: float | None = None) -> TrialPlan:
+               merge_s: float | None = None, drive: Trajectory | None = None) -> TrialPlan:
     """The planner's verdict for `req` from the start it will be played from (motion.plan), with
     the calibration's identified plant compensated (dynamics None: uncompensated).
     step_m (m, the calibrated step): also the schedule the engine streams (and, compensated, the
@@ -68,7 +68,7 @@ def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *
     largest scale that fits) or what the rig cannot resolve."""
     try:
         p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg, dynamics=dynamics,
-                        step_m=step_m, merge_s=merge_s)
+                        step_m=step_m, merge_s=merge_s, drive=drive)
     except PlanError as exc:
         raise PreflightError(str(exc)) from None
     if not p.ok:
@@ -118,7 +118,8 @@ def _compensation(plan: TrialPlan | None, calibration: CalibrationRecord | None)
     """The row's `compensation`: 'identified' (the drive inverts the calibration's plant model) or
     'none (plant not identified)'."""
     if plan is not None and plan.compensated:
-        return "identified"
+        passes = int(plan.drive.meta.get("iterated", 0)) if plan.plan is not None else 0
+        return f"identified, iterated x{passes}" if passes else "identified"
     if calibration is not None and getattr(calibration, "dynamics", None) is not None:
         return "none"
     return "none (plant not identified)"

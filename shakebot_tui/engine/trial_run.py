@@ -86,7 +86,7 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
     if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
         cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
     return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
-                      step_m=w.step_m, merge_s=w.mover.merge_s)
+                      step_m=w.step_m, merge_s=w.mover.merge_s, drive=cmd.drive)
 
 
 def run_trial(w: Host, cmd: RunTrial) -> None:
@@ -198,12 +198,23 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
             w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
         report = trial_report(row, perception, stats, shake.specimen_response)
         try:
+            _save_drive(w, n, row, plan)
             sched = shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None
             ts = timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())
             row["timeseries"] = w.session.write_timeseries(n, ts).name
         except Exception as exc:  # noqa: BLE001 - reported; the row is still written
             w.emit(Message(f"trial {n}: time series not saved: {exc_text(exc)}", "error"))
     return w.session.append_trial(row), report
+
+
+def _save_drive(w: Host, n: int, row: dict[str, Any], plan: TrialPlan) -> None:
+    """An iterated drive is kept in the session (drive-NNNN.csv, t from the target's start) so the
+    pass can be replayed as it was played."""
+    d = plan.drive
+    if not d.meta.get("iterated"):
+        return
+    cols = {"t_s": d.t - plan.lead_s, "x_m": d.x, "v_mps": d.v, "a_mps2": d.a}
+    row["drive"] = w.session.write_timeseries(n, cols, name=f"drive-{n:04d}.csv").name
 
 
 def _reset_specimen(specimen: Specimen | None, cmd: RunTrial) -> None:

@@ -237,7 +237,8 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
                 start_m: float | None = None, step_m: float | None = None, merge_s: float | None = None,
                 caps: Any = None, lowpass_hz: float | None = None,
                 highpass_hz: float | None = None, dynamics: PlantModel | None = None,
-                compensation: Compensation | None = None, fidelity: FidelityLimits | None = None) -> Plan:
+                compensation: Compensation | None = None, fidelity: FidelityLimits | None = None,
+                drive: Trajectory | None = None) -> Plan:
     """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
     with velocity factor `gamma` and a specimen of `mass_kg` kg.
 
@@ -249,7 +250,8 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     the calibration's identified plant (None: the drive is the desired motion, uncompensated);
     compensation: how far its inverse reaches (default motion.dynamics.Compensation()). With
     dynamics and step_m the schedule's predicted fidelity is checked too (motion.achievable;
-    fidelity: its tolerances) and a motion the rig cannot resolve is refused.
+    fidelity: its tolerances) and a motion the rig cannot resolve is refused. drive: a corrected
+    drive (motion.iteration) to step instead of the compensated one (judged the same way).
 
     Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
     when nothing can be planned."""
@@ -266,7 +268,8 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     except ValueError as exc:  # the motion maths refused the request (absurd scale, too many samples...)
         raise PlanError(f"cannot plan {request.describe()}: {exc}") from None
     try:
-        drive = drive_for(desired, dynamics, mech.step_m, compensation)
+        if drive is None:
+            drive = drive_for(desired, dynamics, mech.step_m, compensation)
     except ValueError as exc:
         raise PlanError(f"cannot compensate {request.describe()}: {exc}") from None
     commanded = drive.scaled(g) if g != 1.0 else drive
@@ -283,5 +286,7 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     if dynamics is not None and sched is not None and env.ok:
         ach = check_achievable(desired, sched, dynamics, gamma=g, lead_s=lead_s(drive),
                                duration_s=drive.duration_s, limits=fidelity)
+        if drive.meta.get("iterated"):   # corrected by measurement: the model's forecast no longer binds
+            ach = dataclasses.replace(ach, reasons=tuple(r for r in ach.reasons if r.startswith("resolution")))
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
                 info, sched, estimate, drive, dynamics, ach)

@@ -275,8 +275,8 @@ class Session:
             self._meta.update({k: v for k, v in sections.items() if v is not None})
             atomic_write_text(self.path / SESSION_FILE, tomli_w.dumps(_toml_clean(self._meta)))
 
-    def write_timeseries(self, trial: int, columns: Mapping[str, np.ndarray]) -> Path:
-        """Write trial-NNNN.csv atomically from equal-length columns (NaN -> empty cell)."""
+    def write_timeseries(self, trial: int, columns: Mapping[str, np.ndarray], *, name: str | None = None) -> Path:
+        """Write trial-NNNN.csv (or `name`) atomically from equal-length columns (NaN -> empty cell)."""
         names = list(columns)
         arrs = [np.asarray(columns[c], dtype=float) for c in names]
         n = len(arrs[0]) if arrs else 0
@@ -289,7 +289,7 @@ class Session:
             for a, c in zip(arrs, cells):
                 c[~np.isfinite(a)] = ""
             buf.writelines(",".join(r) + "\n" for r in zip(*cells))
-        p = self.path / timeseries_name(trial)
+        p = self.path / (name or timeseries_name(trial))
         atomic_write_text(p, buf.getvalue())
         return p
 

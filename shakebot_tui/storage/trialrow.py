@@ -66,6 +66,7 @@ class TrialRow:
     underruns: int | None = None
     min_queued_s: float | None = None
     timeseries: str | None = None         # trial-NNNN.csv, when it was saved
+    drive: str | None = None              # drive-NNNN.csv: an iterated drive played as given
 
     @classmethod
     def from_mapping(cls, row: Mapping[str, Any]) -> TrialRow:
