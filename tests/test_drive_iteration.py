@@ -97,3 +97,40 @@ def test_run_motion_iterate_reports_its_passes(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert rc == 3 and not out["converged"] and len(out["passes"]) == 1
     assert out["row"]["compensation"] == "identified"
+
+
+def test_an_iterated_drive_replays_as_played_from_a_profile(setup, tmp_path):
+    """The last pass's drive-NNNN.csv named in a profile's [[trials]] is stepped as it was played
+    (run quality as that pass's), and the replay's own profile.toml keeps a drive of its own."""
+    from shakebot_tui.experiments.profile import load_profile
+    from shakebot_tui.experiments.runner import run_profile
+
+    rig, eng, cal, one, truth = setup
+    res = iterate(one, MOTION, rig.config, cal, Path(eng.session.path), passes=6)
+    assert res.converged and res.rows[-1]["drive"]
+    drive_file = Path(eng.session.path) / res.rows[-1]["drive"]
+    prof = tmp_path / "replay.toml"
+    prof.write_text(f'name = "replay"\n[specimen]\nname = "dummy"\n\n[[trials]]\npga_g = 0.6\n'
+                    f'pgv_pga_s = 0.03\ndrive = "{drive_file}"\n')
+    profile = load_profile(prof)
+    assert profile.motions[0].drive_path == str(drive_file)
+    out = run_profile(eng, rig.config, profile, responder=lambda row, rep: "unknown", accept_nominal=True,
+                      gamma=cal.gamma, dynamics=cal.dynamics)
+    row = out.rows[-1]
+    assert row["compensation"].startswith("identified, iterated") and row["drive"]
+    assert row["run_pga_ratio"] == pytest.approx(res.rows[-1]["run_pga_ratio"], abs=0.01)
+    saved = load_profile(out.saved_profile)        # the replay's profile replays its own copy
+    assert Path(saved.motions[0].drive_path).parent == out.session_dir
+    assert "drive = \"drive-" in out.saved_profile.read_text()
+
+
+def test_a_bad_drive_in_a_profile_names_the_key(tmp_path):
+    from drivers.validate import ConfigError
+    from shakebot_tui.experiments.profile import load_profile
+
+    bad = tmp_path / "drive-0001.csv"
+    bad.write_text("t_s,x_m\n0,0\n")
+    prof = tmp_path / "p.toml"
+    prof.write_text('name = "p"\n[[trials]]\npga_g = 0.3\npgv_pga_s = 0.1\ndrive = "drive-0001.csv"\n')
+    with pytest.raises(ConfigError, match=r"trials\[0\]\.drive|drive"):
+        load_profile(prof)

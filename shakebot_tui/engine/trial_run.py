@@ -85,8 +85,16 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
     cfg = w.rig.config
     if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
         cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
+    drive = cmd.drive
+    if drive is None and cmd.motion.drive_path:
+        from shakebot_tui.motion.iteration import load_drive
+
+        try:
+            drive = load_drive(cmd.motion.drive_path)
+        except ValueError as exc:
+            raise PreflightError(str(exc)) from None
     return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
-                      step_m=w.step_m, merge_s=w.mover.merge_s, drive=cmd.drive)
+                      step_m=w.step_m, merge_s=w.mover.merge_s, drive=drive)
 
 
 def run_trial(w: Host, cmd: RunTrial) -> None:

@@ -70,14 +70,32 @@ class Profile:
         return [m for m in self.motions for _ in range(self.repeats)]
 
 
-def _pulse(s: Section) -> MotionRequest:
+def _drive(s: Section, base: Path | None) -> str | None:
+    """A [[trials]] entry's `drive` (an iterated drive kept by a session), resolved against the
+    profile's folder and read now (a bad file is an error in the profile, not mid-session)."""
+    if base is None or "drive" not in s.data:
+        return None
+    from shakebot_tui.motion.iteration import load_drive
+
+    raw = s.string("drive")
+    p = Path(raw).expanduser()
+    p = p if p.is_absolute() else (base / p).resolve()
+    try:
+        load_drive(p)
+    except ValueError as exc:
+        raise ConfigError(s.source, s.key("drive"), raw, f"must be a drive file kept by a session: {exc}") from None
+    return str(p)
+
+
+def _pulse(s: Section, base: Path | None = None) -> MotionRequest:
     pga = s.number("pga_g", 0.0, 5.0, lo_open=True, unit="g")
     k = s.number("pgv_pga_s", 0.0, 5.0, lo_open=True, unit="s")
+    drive = _drive(s, base)
     s.finish()
-    return MotionRequest(kind="pulse", pga_g=pga, pgv_pga_s=k)
+    return MotionRequest(kind="pulse", pga_g=pga, pgv_pga_s=k, drive_path=drive)
 
 
-def _record(s: Section, base: Path) -> MotionRequest:
+def _record(s: Section, base: Path, trial: bool = False) -> MotionRequest:
     path = s.string("path")
     p = Path(path).expanduser()
     if not p.is_absolute():
@@ -95,13 +113,14 @@ def _record(s: Section, base: Path) -> MotionRequest:
     if fit and "scale" in s.data:
         raise ConfigError(s.source, s.key("scale"), scale, "give either scale or fit = true, not both")
     lam = s.number("time_scale", 0.0, TIME_SCALE_MAX, 1.0, lo_open=True)
+    drive = _drive(s, base if trial else None)
     s.finish()
     try:  # read it now: a malformed record is an error in the profile, not a refusal mid-session
         read_record(p, units=units, dt=dt)
     except ValueError as exc:  # RecordError names the file and the line
         raise ConfigError(s.source, s.key("path"), path, f"cannot be read: {exc}") from None
     return MotionRequest(kind="record", record_path=str(p), units=units, dt=dt, scale=scale, fit=fit,
-                         time_scale=lam)
+                         time_scale=lam, drive_path=drive)
 
 
 def _values(s: Section, name: str, lo: float, hi: float, unit: str) -> list[float]:
@@ -196,7 +215,7 @@ def parse_profile(data: Mapping[str, Any], source: str | Path = "<profile>") -> 
     notes = root.string("notes", "")
     specimen = _specimen(root.sub("specimen"))
     # [[trials]]: an explicit sequence, each a pulse (pga_g, pgv_pga_s) or a record (path, ...)
-    motions: list[MotionRequest] = [_record(t, base) if "path" in t.data else _pulse(t)
+    motions: list[MotionRequest] = [_record(t, base, trial=True) if "path" in t.data else _pulse(t, base)
                                     for t in _tables(root, "trials")]
     motions += [_pulse(t) for t in _tables(root, "pulses")]
     if "grid" in data:
@@ -253,8 +272,10 @@ def load_profile(path: str | Path) -> Profile:
 
 
 def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequest], *,
-                     notes: str = "", pause_s: float = 0.0) -> dict:
-    """A TOML-ready profile replaying `motions` in order (used to save a finished session)."""
+                     notes: str = "", pause_s: float = 0.0, base: Path | None = None) -> dict:
+    """A TOML-ready profile replaying `motions` in order (used to save a finished session); an
+    iterated drive is referenced relative to `base` (the folder the profile is saved in) when it
+    lies there, so the session folder replays as it was played."""
     spec: dict[str, Any] = {"name": specimen.name or "specimen", "mass_kg": specimen.mass_kg,
                             "yaw_deg": specimen.yaw_deg}
     if specimen.half_width_m is not None and specimen.half_height_m is not None:
@@ -266,6 +287,7 @@ def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequ
     for m in motions:
         if m.kind == "pulse":
             trials.append({"pga_g": m.pga_g, "pgv_pga_s": m.pgv_pga_s})
+            _drive_ref(trials[-1], m, base)
         else:
             r: dict[str, Any] = {"path": m.record_path, "time_scale": m.time_scale}
             if m.fit:
@@ -276,6 +298,14 @@ def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequ
                 r["units"] = m.units
             if m.dt:
                 r["dt"] = m.dt
+            _drive_ref(r, m, base)
             trials.append(r)
     doc["trials"] = trials
     return doc
+
+
+def _drive_ref(entry: dict[str, Any], m: MotionRequest, base: Path | None) -> None:
+    if not m.drive_path:
+        return
+    d = Path(m.drive_path)
+    entry["drive"] = d.name if base is not None and d.parent.resolve() == Path(base).resolve() else str(d)

@@ -144,7 +144,9 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
             engine.submit(SetResponse(int(row["trial"]), response))
             row["response"] = response
         result.rows.append(row)
-        played.append(motion)
+        # a pass played from a drive is replayed from the drive this session kept of it
+        played.append(dataclasses.replace(motion, drive_path=str(result.session_dir / row["drive"]))
+                      if row.get("drive") else motion)
         plan.observe(motion, response, completed=completed)
         log(f"  -> {row.get('outcome')} {response}" + (f" ({row.get('reason')})" if row.get("reason") else ""))
         if not completed:
@@ -156,7 +158,7 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     result.lines = plan.lines()
     if played:
         doc = profile_document(f"{profile.name} (replay of {result.session_dir.name})", profile.specimen,
-                               played, notes=profile.notes, pause_s=profile.pause_s)
+                               played, notes=profile.notes, pause_s=profile.pause_s, base=result.session_dir)
         if profile.classroom is not None:
             doc["classroom"] = dataclasses.asdict(profile.classroom)
         out = result.session_dir / SAVED_PROFILE

@@ -33,6 +33,8 @@ class MotionRequest:
     `units` in RECORD_UNITS and `dt` s for one-column files), amplitude `scale` (> 0) or `fit=True`
     (scale to the largest that fits the rig's envelope), and `time_scale` = the similitude factor
     lambda (time x sqrt(lambda), displacement x lambda) - 1.0 plays the record as is.
+    drive_path: an iterated drive (drive-NNNN.csv, motion.iteration.load_drive) to step as it was
+    played instead of planning a new one (a replayed iteration).
 
     Construction raises ValueError naming the field and the allowed range for NaN, negative,
     absurd values, unknown kinds and contradictory fields.
@@ -47,6 +49,7 @@ class MotionRequest:
     scale: float = 1.0
     fit: bool = False
     time_scale: float = 1.0
+    drive_path: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in MOTION_KINDS:
@@ -84,12 +87,17 @@ class MotionRequest:
                            finite_number("time_scale", self.time_scale, 0.0, MAX_TIME_SCALE, lo_open=True))
         if self.kind == "pulse" and self.time_scale != 1.0:
             raise ValueError("time_scale applies to records only")
+        if self.drive_path is not None:
+            if not isinstance(self.drive_path, (str, Path)) or not str(self.drive_path).strip():
+                raise ValueError("drive_path must name a drive file (drive-NNNN.csv)")
+            object.__setattr__(self, "drive_path", str(self.drive_path))
 
     def describe(self) -> str:
+        via = f" (drive {Path(self.drive_path).name})" if self.drive_path else ""
         if self.kind == "pulse":
-            return f"pulse PGA {self.pga_g:g} g, PGV/PGA {self.pgv_pga_s:g} s"
+            return f"pulse PGA {self.pga_g:g} g, PGV/PGA {self.pgv_pga_s:g} s{via}"
         s = "fit" if self.fit else f"x{self.scale:g}"
-        return f"record {Path(str(self.record_path)).name} {s}, time scale {self.time_scale:g}"
+        return f"record {Path(str(self.record_path)).name} {s}, time scale {self.time_scale:g}{via}"
 
 
 @dataclass(frozen=True)
