@@ -157,11 +157,16 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     engine.wait_idle(30.0)
     result.lines = plan.lines()
     if played:
-        doc = profile_document(f"{profile.name} (replay of {result.session_dir.name})", profile.specimen,
-                               played, notes=profile.notes, pause_s=profile.pause_s, base=result.session_dir)
-        if profile.classroom is not None:
-            doc["classroom"] = dataclasses.asdict(profile.classroom)
-        out = result.session_dir / SAVED_PROFILE
-        atomic_write_text(out, tomli_w.dumps(doc))
-        result.saved_profile = out
+        result.saved_profile = _save_replay(profile, played, result.session_dir)
     return result
+
+
+def _save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:
+    """profile.toml in the session folder: replays the played motions (and drives) in order."""
+    doc = profile_document(f"{profile.name} (replay of {session_dir.name})", profile.specimen,
+                           played, notes=profile.notes, pause_s=profile.pause_s, base=session_dir)
+    if profile.classroom is not None:
+        doc["classroom"] = dataclasses.asdict(profile.classroom)
+    out = session_dir / SAVED_PROFILE
+    atomic_write_text(out, tomli_w.dumps(doc))
+    return out
