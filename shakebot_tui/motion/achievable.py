@@ -135,7 +135,7 @@ def check_achievable(target: Trajectory, schedule: StepSchedule, model: PlantMod
     if bad:
         reasons.append(f"fidelity: the identified table ({model.natural_freq_hz:.1f} Hz, damping "
                        f"{model.damping_ratio:.3f}) is predicted to miss the target through its "
-                       f"{step_bed * 1e6:.1f} um steps: " + ", ".join(bad) + "; a larger or faster motion rings it less")
+                       f"{step_bed * 1e6:.1f} um steps: " + ", ".join(bad) + "; each step rings the table: a larger PGA hides it better")
     return Achievability(e_a, e_v, e_d, got, want, tuple(reasons), bandwidth_warnings(target, model))
 
 

@@ -74,10 +74,9 @@ def verdict_text(p: Preview) -> Text:
     compensated = plan is not None and getattr(plan, "compensated", False)
     if p.ok:
         t.append("✓ envelope passes" + (" (compensated drive)" if compensated else ""), "bold green")
-    elif plan is not None and plan.envelope.ok:
-        t.append("✗ the rig cannot resolve this motion\n", "bold red")
     else:
-        t.append("✗ envelope fails\n", "bold red")
+        unresolved = plan is not None and plan.envelope.ok
+        t.append("✗ the rig cannot resolve this motion\n" if unresolved else "✗ envelope fails\n", "bold red")
         for v in p.violations:
             t.append(f"  {v}\n", "red")
     if p.max_pga_g is not None:
