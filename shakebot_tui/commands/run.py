@@ -17,6 +17,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from shakebot_tui.commands._args import check_data_dir, one_line_errors
 
@@ -66,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
     return _headless(args, profile, cfg)
 
 
+def _calibration_kw(cal: Any) -> dict[str, Any]:
+    """run_profile's calibration arguments (nominal values without a record)."""
+    return {"gamma": getattr(cal, "gamma", 1.0), "dynamics": getattr(cal, "dynamics", None), "calibration": cal}
+
+
 def _headless(args: argparse.Namespace, profile, cfg) -> int:
     from drivers.rig import build_rig
     from shakebot_tui.calibration.record import load_latest
@@ -105,7 +111,7 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             try:
                 result = run_profile(engine, cfg, profile, responder=responder,
                                      accept_nominal=args.accept_nominal, log=say, pause=pause,
-                                     gamma=getattr(cal, "gamma", 1.0), dynamics=getattr(cal, "dynamics", None))
+                                     **_calibration_kw(cal))
             except RunError as exc:  # homing failed, the engine stopped: a fault, not bad input
                 _err(str(exc))
                 return 2

@@ -200,8 +200,14 @@ def _iterate(engine: Any, rig: Any, cal: Any, motion: Any, specimen: Any, args: 
 
     _say(args, "drive iteration: every pass shakes the bed; use a glued or dummy specimen")
 
-    def one(drive: Any) -> dict:
-        row, report = _run_trial(engine, motion, specimen, args, drive)
+    def one(drive: Any) -> dict | None:
+        try:
+            row, report = _run_trial(engine, motion, specimen, args, drive)
+        except _Failed as exc:
+            if drive is None or "refused" not in str(exc):
+                raise
+            _say(args, str(exc))
+            return None                 # a corrected drive the rig refuses: the iteration backs off
         _record_sim_response(engine, row, report)
         return row
 

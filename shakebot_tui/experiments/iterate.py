@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from shakebot_tui.motion.iteration import corrected_drive
+from shakebot_tui.motion.iteration import CORRECTION_GAIN, corrected_drive
 from shakebot_tui.motion.plan import merge_window_s, plan_motion
 from shakebot_tui.motion.request import MotionRequest
 from shakebot_tui.motion.trajectory import Trajectory
@@ -59,32 +59,58 @@ def _measured(session_dir: Path, row: dict[str, Any], lead_s: float, duration_s:
     return t[keep], a[keep]
 
 
-def iterate(run_pass: Callable[[Trajectory | None], dict[str, Any]], motion: MotionRequest, rig_cfg: Any,
+def _score(row: dict[str, Any]) -> float:
+    """max(|PGA ratio - 1| / PGA_TOLERANCE, RMS error / RMS_TOLERANCE): <= 1 is within."""
+    a, e = row.get("run_pga_ratio"), row.get("run_rms_error")
+    if not (isinstance(a, float) and isinstance(e, float)):
+        return float("inf")
+    return max(abs(a - 1.0) / PGA_TOLERANCE, e / RMS_TOLERANCE)
+
+
+def iterate(run_pass: Callable[[Trajectory | None], dict[str, Any] | None], motion: MotionRequest, rig_cfg: Any,
             calibration: Any, session_dir: Path, *, passes: int, mass_kg: float = 0.0,
             log: Callable[[str], None] = lambda s: None) -> IterationResult:
-    """Up to `passes` trials of `motion` (run_pass(drive) runs one and returns its row), the drive
-    corrected after each by the measured error. Stops when a pass is within PGA_TOLERANCE and
-    RMS_TOLERANCE, when a pass is not completed, or after `passes`."""
+    """Up to `passes` trials of `motion` (run_pass(drive) runs one and returns its row, or None when
+    the drive was refused), the drive corrected after each by the measured error of the best pass
+    so far. A pass worse than the best (or refused) halves the correction gain and corrects the
+    best drive again, so the iteration cannot run away. Stops when a pass is within PGA_TOLERANCE
+    and RMS_TOLERANCE, when a pass is not completed, or after `passes`. result.rows[-1] is then
+    the best pass (its drive is what to play)."""
     dyn = getattr(calibration, "dynamics", None)
     if dyn is None:
         raise IterationError("drive iteration needs the identified plant: run `shakebot calibrate identify` first")
     if not 1 <= passes <= 20:
         raise IterationError(f"--iterate {passes}: must be a count in [1, 20]")
     out = IterationResult()
+    step = float(calibration.step_m)
     drive: Trajectory | None = None
+    best: tuple[float, dict[str, Any], Any] | None = None     # (score, row, plan of its drive)
+    gain = CORRECTION_GAIN
     for k in range(passes):
-        row = run_pass(drive)
-        out.rows.append(row)
-        log(f"pass {k + 1}: PGA ratio {row.get('run_pga_ratio')}, RMS error {row.get('run_rms_error')}")
-        if row.get("outcome") != "completed":
-            out.reason = f"pass {k + 1} was {row.get('outcome')}: {row.get('reason')}"
-            return out
-        if within(row):
-            out.converged, out.reason = True, f"within tolerance after {k + 1} pass(es)"
-            return out
         p = plan_motion(motion, rig_cfg, gamma=float(calibration.gamma), mass_kg=mass_kg, dynamics=dyn,
-                        step_m=float(calibration.step_m), merge_s=merge_window_s(rig_cfg), drive=drive)
-        t, a = _measured(session_dir, row, p.lead_s, p.desired.duration_s)
-        drive = corrected_drive(p.desired, p.stepped, dyn, t, a, step_m=float(calibration.step_m))
+                        step_m=step, merge_s=merge_window_s(rig_cfg), drive=drive)
+        row = run_pass(drive)
+        if row is not None:
+            out.rows.append(row)
+            log(f"pass {k + 1}: PGA ratio {row.get('run_pga_ratio')}, RMS error {row.get('run_rms_error')}")
+            if row.get("outcome") != "completed":
+                out.reason = f"pass {k + 1} was {row.get('outcome')}: {row.get('reason')}"
+                return out
+            if within(row):
+                out.converged, out.reason = True, f"within tolerance after {k + 1} pass(es)"
+                return out
+        else:
+            log(f"pass {k + 1}: the corrected drive was refused")
+        if row is not None and (best is None or _score(row) < best[0]):
+            best = (_score(row), row, p)
+        else:
+            gain *= 0.5
+        if best is None:
+            out.reason = "the first pass was refused"
+            return out
+        t, a = _measured(session_dir, best[1], best[2].lead_s, best[2].desired.duration_s)
+        drive = corrected_drive(best[2].desired, best[2].stepped, dyn, t, a, gain=gain, step_m=step)
+    if best is not None and out.rows and out.rows[-1] is not best[1]:
+        out.rows.append(best[1])       # the best pass last: its drive is the one to play
     out.reason = f"not within tolerance after {passes} pass(es)"
     return out

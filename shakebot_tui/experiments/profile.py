@@ -62,6 +62,7 @@ class Profile:
     pause_s: float = 0.0
     steps: tuple[LessonStep, ...] = ()
     classroom: ClassroomLimits | None = None
+    iterate: int = 0        # drive iteration passes before each trial (0: none; a dummy specimen)
 
     def planned_trials(self) -> list[MotionRequest]:
         """The fixed part of the plan, repeats expanded (adaptive lines are chosen while running)."""
@@ -230,6 +231,7 @@ def parse_profile(data: Mapping[str, Any], source: str | Path = "<profile>") -> 
     adaptive = tuple(_adaptive(t) for t in _tables(root, "adaptive"))
     repeats = root.integer("repeats", 1, 100, 1)
     pause_s = root.number("pause_s", 0.0, 3600.0, 0.0, unit="s")
+    iterate_n = root.integer("iterate", 0, 20, 0)
     steps: list[LessonStep] = []
     for t in _tables(root, "steps"):
         title = t.string("title")
@@ -263,7 +265,7 @@ def parse_profile(data: Mapping[str, Any], source: str | Path = "<profile>") -> 
         raise ConfigError(source, "repeats", repeats, f"the plan has {n} trials; at most {MAX_TRIALS} allowed")
     return Profile(name=name, source=str(source), kind=kind, notes=notes, specimen=specimen,
                    motions=tuple(motions), adaptive=adaptive, repeats=repeats, pause_s=pause_s,
-                   steps=tuple(steps), classroom=classroom)
+                   steps=tuple(steps), classroom=classroom, iterate=iterate_n)
 
 
 def load_profile(path: str | Path) -> Profile:

@@ -17,7 +17,8 @@ import tomli_w
 
 from drivers.rigconfig import RigConfig
 from shakebot_tui.engine.api import (
-    Engine, State, Faulted, HomingDone, Home, MotionRequest, Refused, RunTrial, SetResponse, TrialCompleted,
+    Engine, State, Faulted, HomingDone, Home, MotionRequest, Refused, RunTrial, SetResponse, SpecimenInfo,
+    TrialCompleted,
 )
 from shakebot_tui.experiments.plan import LineSummary, ProfilePlan
 from shakebot_tui.experiments.profile import Profile, profile_document
@@ -107,10 +108,12 @@ def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Cal
 def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, responder: Responder,
                 accept_nominal: bool = False, log: Callable[[str], None] = lambda s: None,
                 trial_timeout_s: float = 600.0, pause: Callable[[float], None] | None = None,
-                gamma: float = 1.0, dynamics: Any = None) -> RunResult:
+                gamma: float = 1.0, dynamics: Any = None, calibration: Any = None) -> RunResult:
     """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma and
     dynamics: the velocity factor and identified plant of the engine's calibration (adaptive lines
-    are planned for the compensated, gamma x drive, as the engine plays them).
+    are planned for the compensated, gamma x drive, as the engine plays them). calibration: the
+    engine's CalibrationRecord, which a profile's `iterate = N` needs (its identified plant): each
+    motion is then iterated with a dummy specimen first and played once from the final drive.
 
     A motion the rig (or the classroom envelope) refuses is skipped and noted; the run stops at the
     first fault or aborted trial, leaving every earlier row on disk."""
@@ -123,8 +126,10 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
         raise RunError(f"homing failed: {done.message}")
     played: list[MotionRequest] = []
     n = 0
-    while (motion := plan.next_motion()) is not None:
+    while (planned := plan.next_motion()) is not None:
         n += 1
+        motion, n = (_iterated(engine, rig_cfg, profile, planned, calibration, accept_nominal, trial_timeout_s,
+                               result, log), len(result.rows) + 1) if profile.iterate else (planned, n)
         log(f"trial {n}: {motion.describe()}")
         engine.submit(RunTrial(motion, profile.specimen, accept_nominal=accept_nominal, caps=profile.classroom))
         ev = _wait_for(engine, (TrialCompleted, Refused), trial_timeout_s, log)
@@ -147,7 +152,7 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
         # a pass played from a drive is replayed from the drive this session kept of it
         played.append(dataclasses.replace(motion, drive_path=str(result.session_dir / row["drive"]))
                       if row.get("drive") else motion)
-        plan.observe(motion, response, completed=completed)
+        plan.observe(planned, response, completed=completed)
         log(f"  -> {row.get('outcome')} {response}" + (f" ({row.get('reason')})" if row.get("reason") else ""))
         if not completed:
             result.fault = str(row.get("reason") or "aborted")
@@ -159,6 +164,36 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     if played:
         result.saved_profile = _save_replay(profile, played, result.session_dir)
     return result
+
+
+def _iterated(engine: Engine, rig_cfg: RigConfig, profile: Profile, motion: MotionRequest, calibration: Any,
+              accept_nominal: bool, timeout_s: float, result: RunResult, log: Callable[[str], None]) -> MotionRequest:
+    """`iterate = N`: the motion's drive iterated with a dummy specimen (experiments.iterate);
+    returns the motion to play for the record (from the final drive, when one was made). A motion
+    that already names a drive is played from it as is."""
+    from shakebot_tui.experiments.iterate import iterate
+
+    if motion.drive_path:
+        return motion
+    log(f"iterating {motion.describe()}: use a glued or dummy specimen for these passes")
+
+    def one(drive: Any) -> dict | None:
+        engine.submit(RunTrial(motion, SpecimenInfo("dummy (iteration)", profile.specimen.mass_kg),
+                               accept_nominal=accept_nominal, caps=profile.classroom, drive=drive))
+        ev = _wait_for(engine, (TrialCompleted, Refused), timeout_s, log)
+        if isinstance(ev, Refused):
+            log(f"iteration pass refused: {ev.reason}")
+            engine.wait_idle(10.0)
+            return None
+        row = dict(ev.row)
+        result.rows.append(row)
+        return row
+
+    it = iterate(one, motion, rig_cfg, calibration, result.session_dir, passes=profile.iterate,
+                 mass_kg=profile.specimen.mass_kg, log=log)
+    log(f"iteration: {it.reason}; place the specimen {profile.specimen.name or ''} for the trial")
+    last = it.rows[-1] if it.rows else {}
+    return dataclasses.replace(motion, drive_path=str(result.session_dir / last["drive"])) if last.get("drive") else motion
 
 
 def _save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:

@@ -21,6 +21,7 @@ from shakebot_tui.motion.dynamics import COMPARE_LOWPASS_HZ, PlantModel, compens
 from shakebot_tui.motion.trajectory import Trajectory
 
 CORRECTION_GAIN = 0.8
+CORRECTION_LOWPASS_HZ = COMPARE_LOWPASS_HZ
 HIGHPASS_HZ = 0.5
 
 
@@ -62,7 +63,7 @@ def acceleration_error(target: Trajectory, t_rel: np.ndarray, a_meas: np.ndarray
     fs = 1.0 / float(np.median(np.diff(t)))
     m = np.where(np.isfinite(m), m, 0.0)
     want = np.interp(t, target.t, target.a, left=0.0, right=0.0)
-    e = zero_phase_lowpass(want, fs, COMPARE_LOWPASS_HZ) - zero_phase_lowpass(m, fs, COMPARE_LOWPASS_HZ)
+    e = zero_phase_lowpass(want, fs, CORRECTION_LOWPASS_HZ) - zero_phase_lowpass(m, fs, CORRECTION_LOWPASS_HZ)
     # below HIGHPASS_HZ the error is the sensor's bias and noise integrating to a drift, not the
     # table's (the steps set the displacement): it is left out of the correction
     sos = signal.butter(2, HIGHPASS_HZ, btype="highpass", fs=fs, output="sos")
