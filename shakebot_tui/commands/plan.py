@@ -94,6 +94,7 @@ class _BeyondEngine:
     scale: float = 1.0
     fit: bool = False
     time_scale: float = 1.0
+    drive_path: str | None = None
 
     def describe(self) -> str:
         # the same fields as a MotionRequest, so the same words
