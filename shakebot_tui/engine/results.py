@@ -45,7 +45,11 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
     if t0 is None:
         return None, None
     ta, ax, tc, xc = rec.arrays()
-    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], plan.start_m))
+    # PGD from where the camera saw the bed rest before the motion (the step grid and the belt's
+    # dead band put that up to a step or so from the planned start)
+    still = tc < t0 - 0.02
+    x_rest = float(np.median(xc[still])) if still.sum() >= 3 else plan.start_m
+    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], x_rest))
     if complete and ta.size >= 16:
         from shakebot_tui.perception.quality import run_quality
 
