@@ -74,7 +74,12 @@ def _say(args: argparse.Namespace, msg: str) -> None:
 
 
 class _Failed(Exception):
-    """The run cannot go on: the message is printed as the one-line error (exit status 1)."""
+    """The run cannot go on: the message is printed as the one-line error (exit status `code`:
+    1 bad input / refused, 2 the engine faulted)."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 def _requests(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -108,7 +113,7 @@ def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace
     """Submit the trial (with `drive` instead of the planner's, when given) and follow its events
     (reported on stderr) until it completes; returns its row and report. _Failed when it is
     refused, or does not finish within args.timeout wall s."""
-    from shakebot_tui.engine.api import Faulted, Refused, RunTrial, TrialCompleted, TrialStarted
+    from shakebot_tui.engine.api import CommandFailed, Faulted, Refused, RunTrial, TrialCompleted, TrialStarted
 
     engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal, drive=drive))
     deadline = time.monotonic() + args.timeout
@@ -117,6 +122,8 @@ def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace
         for ev in engine.poll_events():
             if isinstance(ev, Refused):
                 raise _Failed(f"trial refused: {ev.reason}")
+            if isinstance(ev, CommandFailed):
+                raise _Failed(f"the engine failed during the trial: {ev.reason}", code=2)
             if isinstance(ev, TrialStarted):
                 _say(args, f"trial {ev.trial} started: {motion.describe()}")
             if isinstance(ev, Faulted):
@@ -181,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
             row, report = _run_trial(engine, motion, specimen, args)
             _record_sim_response(engine, row, report)
         except _Failed as exc:
-            return _err(str(exc))
+            _err(str(exc))
+            return exc.code
         finally:
             engine.shutdown()
             restore()

@@ -24,8 +24,8 @@ from shakebot_tui.engine.commands import (
     EnvelopeCaps, Home, Jog, MoveTo, RunTrial, SetResponse, Shutdown,
 )
 from shakebot_tui.engine.events import (
-    CalibrationDone, CalibrationProgress, Event, Faulted, HomingDone, Message, Refused, StateChanged,
-    TrialCompleted, TrialStarted,
+    CalibrationDone, CalibrationProgress, CommandFailed, Event, Faulted, HomingDone, Message, Refused,
+    StateChanged, TrialCompleted, TrialStarted,
 )
 from shakebot_tui.engine.facade import Engine
 from shakebot_tui.engine.port import EnginePort
@@ -51,7 +51,7 @@ __all__ = [
     "FAULT_REASONS", "FaultReason", "Fault", "InterlockPolicy", "TelemetrySnapshot",
     # events
     "StateChanged", "TrialStarted", "TrialCompleted", "Faulted", "HomingDone", "Refused", "Message",
-    "CalibrationProgress", "CalibrationDone", "Event",
+    "CalibrationProgress", "CalibrationDone", "CommandFailed", "Event",
     # the facade, and what the console needs of it
     "Engine", "EnginePort",
 ]

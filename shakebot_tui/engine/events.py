@@ -91,5 +91,15 @@ class CalibrationDone:
     error: str = ""
 
 
+@dataclass(frozen=True)
+class CommandFailed:
+    """A command broke off with an error (a bug, a device error) before it could report its
+    result: the engine has faulted (worker_exception) and `reason` is the cause. A caller waiting
+    for TrialCompleted / HomingDone / CalibrationDone stops waiting on this."""
+
+    command: Command
+    reason: str
+
+
 Event = (StateChanged | TrialStarted | TrialCompleted | Faulted | HomingDone | Refused | Message
-         | CalibrationProgress | CalibrationDone)
+         | CalibrationProgress | CalibrationDone | CommandFailed)

@@ -23,7 +23,7 @@ from shakebot_tui.engine.commands import (
     JOG_UNHOMED_MAX_M, Abort, Acknowledge, Calibrate, Command, Home, Jog, MoveTo, RunTrial, SetResponse,
     Shutdown,
 )
-from shakebot_tui.engine.events import Event, Faulted, Message, Refused, StateChanged
+from shakebot_tui.engine.events import CommandFailed, Event, Faulted, Message, Refused, StateChanged
 from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.mover import Interrupted, Mover
@@ -247,8 +247,10 @@ class Worker:
                 return False
             self._dispatch(cmd)
         except Exception as exc:  # noqa: BLE001 - any bug: stop, fault, keep serving
-            self.interlocks.trip("worker_exception", exc_text(exc))
+            why = exc_text(exc)
+            self.interlocks.trip("worker_exception", why)
             self.enter_fault(moving=True)
+            self.emit(CommandFailed(cmd, why))   # whoever waits for this command's result stops now
         finally:
             with self._cond:
                 self._pending -= 1

@@ -17,7 +17,8 @@ import tomli_w
 
 from drivers.rigconfig import RigConfig
 from shakebot_tui.engine.api import (
-    Engine, State, Faulted, HomingDone, Home, MotionRequest, Refused, RunTrial, SetResponse, SpecimenInfo,
+    CommandFailed, Engine, State, Faulted, HomingDone, Home, MotionRequest, Refused, RunTrial, SetResponse,
+    SpecimenInfo,
     TrialCompleted,
 )
 from shakebot_tui.experiments.plan import LineSummary, ProfilePlan
@@ -96,6 +97,8 @@ def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Cal
         for ev in engine.poll_events():
             if isinstance(ev, Faulted):
                 log(f"FAULT {ev.fault.describe()}")
+            if isinstance(ev, CommandFailed):
+                raise RunError(f"the engine failed: {ev.reason}")
             if isinstance(ev, want):
                 return ev
         if time.monotonic() > deadline:
