@@ -119,9 +119,14 @@ def _check_sigma(res: SigmaResult, intrinsics_given: bool) -> None:
     try:
         res.fit().check("sigma", (0.5, 2.0))
     except CalibrationError as exc:
-        if not intrinsics_given:
-            raise CalibrationError(f"{exc} (the camera intrinsics are nominal: calibrate them first)") from None
-        raise
+        raise _hinted(exc, intrinsics_given) from None
+
+
+def _hinted(exc: CalibrationError, intrinsics_given: bool) -> CalibrationError:
+    """The error, with the hint that nominal intrinsics (distortion unmodelled) are the likely cause."""
+    if intrinsics_given:
+        return exc
+    return CalibrationError(f"{exc} (the camera intrinsics are nominal: calibrate them first)")
 
 
 def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
@@ -164,8 +169,11 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
         raise
     if not np.isfinite(r).any():
         raise CalibrationError("sigma: the camera saw no tag at any position; nothing saved")
-    res = sigma_from_measurements(np.array(d), np.array(r), step_m=step_m, positions_m=targets,
-                                  min_samples=min_samples, tolerance_m=tolerance_m)
+    try:
+        res = sigma_from_measurements(np.array(d), np.array(r), step_m=step_m, positions_m=targets,
+                                      min_samples=min_samples, tolerance_m=tolerance_m)
+    except CalibrationError as exc:
+        raise _hinted(exc, intrinsics is not None) from None
     res = replace(res, times_s=np.array(ts), ref_time_s=t_ref)
     _check_sigma(res, intrinsics is not None)
     progress(1.0, f"sigma = {res.sigma:.5f} (RMS {res.rms_m * 1e6:.1f} um over {res.samples} positions)")
