@@ -38,11 +38,14 @@ class Mechanics:
         """Nominal bed travel per motor pulse, m."""
         return 2.0 * math.pi * self.pulley_radius_m / self.pulses_per_rev
 
-    def max_acceleration_for(self, specimen_mass_kg: float) -> float:
-        """a_max = tau / (r (m_carriage + m_specimen)) / margin, capped by the configured max, m/s^2."""
+    def torque_acceleration_for(self, specimen_mass_kg: float) -> float:
+        """What the motor can give carriage + specimen: tau / (r (m_carriage + m_specimen)) / margin, m/s^2."""
         force = self.motor_torque_nm / self.pulley_radius_m
-        a = force / (self.carriage_mass_kg + specimen_mass_kg) / self.torque_margin
-        return min(a, self.max_acceleration_mps2)
+        return force / (self.carriage_mass_kg + specimen_mass_kg) / self.torque_margin
+
+    def max_acceleration_for(self, specimen_mass_kg: float) -> float:
+        """The bed's limit: torque_acceleration_for, capped by the design maximum, m/s^2."""
+        return min(self.torque_acceleration_for(specimen_mass_kg), self.max_acceleration_mps2)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
-"""Drive iteration on the simulated table with a mis-identified plant (26 Hz / 0.15 / 6 ms for a
-true 30 Hz / 0.06 / 4 ms): the loop stops (within tolerance or out of passes), keeps the best
+"""Drive iteration on simulated tables with a mis-identified plant (26 Hz / 0.15 / 6 ms for a
+true 30 Hz / 0.06 / 4 ms, and others): it converges (the true bed PGA, read from the simulator,
+ends within the fidelity tolerance), stops (within tolerance or out of passes), keeps the best
 pass last (never worse than the first), keeps every iterated drive in the session, and a kept
-drive replays as it was played. (Convergence is not promised: it needs the model close to the
-table in the corrected band; see README.)"""
+drive replays as it was played."""
 
 import dataclasses
 from pathlib import Path
@@ -21,13 +21,22 @@ from simrig import sim_rig
 MOTION = MotionRequest("pulse", pga_g=0.6, pgv_pga_s=0.03)
 
 
-@pytest.fixture
-def setup(tmp_path):
-    rig = sim_rig(0.03)
-    wrong = PlantModel(26.0, 0.15, 0.006, backlash_m=3e-5)
+def true_pga_ratio(rig, t0: float, t1: float, motion: MotionRequest = MOTION) -> float:
+    """The simulator's true bed PGA between rig times t0 and t1 over the target's, both through
+    the same 25 Hz zero-phase low-pass."""
+    ts, a = rig.sim.true_acceleration(t0, t1)
+    fs = 1.0 / (ts[1] - ts[0])
+    target = cosine_pulse(motion.pga_g, motion.pgv_pga_s)
+    t = np.arange(-0.3, target.duration_s + 0.3, 1.0 / fs)
+    want = np.max(np.abs(zero_phase_lowpass(target_acceleration_on(t, target), fs, COMPARE_LOWPASS_HZ)))
+    return float(np.max(np.abs(zero_phase_lowpass(a, fs, COMPARE_LOWPASS_HZ))) / want)
+
+
+def _table(tmp_path, rig, model: PlantModel, motion: MotionRequest = MOTION):
+    """(engine, calibration with `model` as the identified plant, one(drive) -> row, truth list)."""
     base = CalibrationRecord.nominal_for(rig.config)
     step = Fit(value=rig.sim.true_step_m, residuals=(0.0,) * 3, samples=3, tolerance_m=5e-4)
-    cal = dataclasses.replace(base.updated(step=step), dynamics=wrong)
+    cal = dataclasses.replace(base.updated(step=step), dynamics=model)
     eng = Engine(rig, data_dir=tmp_path, session_name="it", calibration=cal, use_camera=False)
     eng.start()
     eng.submit(Home())
@@ -37,21 +46,49 @@ def setup(tmp_path):
 
     def one(drive):
         t0 = rig.clock.now()
-        eng.submit(RunTrial(MOTION, SpecimenInfo("dummy", 0.0), accept_nominal=True, drive=drive))
+        eng.submit(RunTrial(motion, SpecimenInfo("dummy", 0.0), accept_nominal=True, drive=drive))
         assert eng.wait_idle(120)
-        rows = [e.row for e in eng.poll_events() if isinstance(e, TrialCompleted)]
-        assert rows, "the pass was refused"
-        ts, a = rig.sim.true_acceleration(t0, rig.clock.now())
-        fs = 1.0 / (ts[1] - ts[0])
-        target = cosine_pulse(0.6, 0.03)
-        t = np.arange(-0.3, target.duration_s + 0.3, 1.0 / fs)
-        want = np.max(np.abs(zero_phase_lowpass(target_acceleration_on(t, target), fs, COMPARE_LOWPASS_HZ)))
-        truth.append(float(np.max(np.abs(zero_phase_lowpass(a, fs, COMPARE_LOWPASS_HZ))) / want))
+        events = eng.poll_events()
+        rows = [e.row for e in events if isinstance(e, TrialCompleted)]
+        assert rows, f"the pass was refused: {events}"
+        truth.append(true_pga_ratio(rig, t0, rig.clock.now(), motion))
         return dict(rows[0])
 
+    return eng, cal, one, truth
+
+
+@pytest.fixture
+def setup(tmp_path):
+    rig = sim_rig(0.03)
+    eng, cal, one, truth = _table(tmp_path, rig, PlantModel(26.0, 0.15, 0.006, backlash_m=3e-5))
     yield rig, eng, cal, one, truth
     eng.shutdown()
     rig.close()
+
+
+@pytest.mark.parametrize("plant, model, motion", [
+    ((30.0, 0.06, 0.004), PlantModel(26.0, 0.3, 0.008, backlash_m=3e-5), MOTION),
+    ((38.0, 0.2, 0.002), PlantModel(34.0, 0.35, 0.004, backlash_m=3e-5), MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1)),
+    ((22.0, 0.05, 0.006), PlantModel(25.0, 0.12, 0.008, backlash_m=3e-5), MotionRequest("pulse", pga_g=0.8, pgv_pga_s=0.03)),
+])
+def test_iteration_converges_on_a_table_the_model_misjudges(tmp_path, plant, model, motion):
+    """Hidden plants the model is 10-15 % off in resonance (and far off in damping and lag): pass 1
+    misses, the refitted model brings the pass within tolerance in at most 3 passes, and the
+    simulator's true bed PGA is then within the bench's 3 % (and closer than pass 1's)."""
+    from drivers.rig import build_rig
+    from shakebot_tui.benchmarks.fidelity import rig_config
+
+    rig = build_rig(rig_config(*plant), realtime=False)
+    eng, cal, one, truth = _table(tmp_path, rig, model, motion)
+    try:
+        res = iterate(one, motion, rig.config, cal, Path(eng.session.path), passes=3)
+    finally:
+        eng.shutdown()
+        rig.close()
+    print(f"\n{plant}: true PGA error {truth[0] - 1:+.1%} -> {truth[-1] - 1:+.1%} in {len(truth)} passes")
+    assert not within(res.rows[0]), "pass 1 was already within: the case tests nothing"
+    assert res.converged and len(res.rows) <= 3, res.reason
+    assert abs(truth[-1] - 1.0) <= 0.03 and abs(truth[-1] - 1.0) < abs(truth[0] - 1.0)
 
 
 def test_iteration_keeps_the_best_pass_and_its_drives(setup):
@@ -122,11 +159,16 @@ def test_an_iterated_drive_replays_as_played_from_a_profile(setup, tmp_path):
                     f'pgv_pga_s = 0.03\ndrive = "{drive_file}"\n')
     profile = load_profile(prof)
     assert profile.motions[0].drive_path == str(drive_file)
+    t0 = rig.clock.now()
     out = run_profile(eng, rig.config, profile, responder=lambda row, rep: "unknown", accept_nominal=True,
                       gamma=cal.gamma, dynamics=cal.dynamics)
     row = out.rows[-1]
     assert row["compensation"].startswith("identified, iterated") and row["drive"]
-    assert row["run_pga_ratio"] == pytest.approx(kept[-1]["run_pga_ratio"], abs=0.01)
+    # the true bed repeats the kept pass (the accelerometer's own figure moves by about 1 % with
+    # where its 200 Hz samples fall on the motion)
+    kept_truth = truth[[r["trial"] for r in res.rows].index(kept[-1]["trial"])]
+    assert true_pga_ratio(rig, t0, rig.clock.now()) == pytest.approx(kept_truth, abs=0.005)
+    assert row["run_pga_ratio"] == pytest.approx(kept[-1]["run_pga_ratio"], abs=0.02)
     saved = load_profile(out.saved_profile)        # the replay's profile replays its own copy
     assert Path(saved.motions[0].drive_path).parent == out.session_dir
     assert "drive = \"drive-" in out.saved_profile.read_text()

@@ -4,13 +4,20 @@ simulated table: identified trials pass, uncompensated ones on a lightly damped 
 import numpy as np
 import pytest
 
+from shakebot_tui.motion.dynamics import zero_phase_lowpass
 from shakebot_tui.motion.pulses import cosine_pulse
 from shakebot_tui.perception.quality import QualityTolerance, run_quality
 
 
-def _sampled(target, t0, rate=200.0, scale=1.0, delay=0.0, noise=0.0, seed=0):
+def _sampled(target, t0, rate=200.0, scale=1.0, delay=0.0, noise=0.0, seed=0, smooth_hz=None):
+    """The target as a sensor at `rate` Hz sees it from rig time t0 (+ delay); smooth_hz: as a
+    real bed moves it, without the pulse's end jumps (zero-phase low-pass at that frequency)."""
     t = np.arange(t0 - 0.5, t0 + target.duration_s + 0.5, 1.0 / rate)
-    a = scale * np.interp(t - t0 - delay, target.t, target.a, left=0.0, right=0.0)
+    tt, ta = target.t, target.a
+    if smooth_hz is not None:
+        tt = np.arange(-0.5, target.duration_s + 0.5, 1e-4)
+        ta = zero_phase_lowpass(np.interp(tt, target.t, target.a, left=0.0, right=0.0), 1e4, smooth_hz)
+    a = scale * np.interp(t - t0 - delay, tt, ta, left=0.0, right=0.0)
     return t, a + np.random.default_rng(seed).normal(0.0, noise, t.size)
 
 
@@ -22,6 +29,18 @@ def test_a_perfect_copy_scores_perfectly_and_a_delay_is_only_reported():
     assert q.pga_ratio == pytest.approx(1.0, abs=0.01)
     assert q.trac == pytest.approx(1.0, abs=1e-3) and q.rms_error < 0.02 and q.sa_outside == 0.0
     assert q.lag_s == pytest.approx(0.015, abs=0.006)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.0025, 0.0113, -0.0071])
+def test_a_delay_between_samples_is_found_to_a_fraction_of_one(delay):
+    """Half a 200 Hz sample off is 9 degrees at 10 Hz: aligned to the nearest sample only, a
+    perfect copy would read several per cent of RMS error (and its peak up to 1.2 % low)."""
+    tr = cosine_pulse(0.6, 0.03)
+    for t0 in (5.0, 5.0021, 5.0037):                 # where the samples fall on the motion
+        t, a = _sampled(tr, t0, delay=delay, smooth_hz=60.0)
+        q = run_quality(tr.t, tr.a, t0, t, a)
+        assert q.lag_s == pytest.approx(delay, abs=0.0005)
+        assert q.rms_error < 0.01 and q.pga_ratio == pytest.approx(1.0, abs=0.003)
 
 
 def test_a_scaled_copy_has_its_ratio_and_is_flagged_beyond_tolerance():

@@ -99,6 +99,7 @@ def timeseries(rec: Recorder, plan: TrialPlan, sched: StepSchedule | None, t0: f
     plan.lead_s earlier when compensated), stepped (the schedule, on the same time base, up to where
     the output stopped), camera-measured x and accelerometer x."""
     from shakebot_tui.motion.stepgen import stepped_position
+    from shakebot_tui.perception.resample import samples_at
 
     ref = t0 if t0 is not None else rec.t_begin
     grid = np.arange(rec.t_begin, t_end + 1e-12, TIMESERIES_DT)
@@ -115,7 +116,7 @@ def timeseries(rec: Recorder, plan: TrialPlan, sched: StepSchedule | None, t0: f
         stepped = np.full(grid.size, plan.start_m)
     ta, ax, tc, xc = rec.arrays()
     return {"t_s": rel, "desired_m": desired, "commanded_m": commanded, "stepped_m": stepped,
-            "measured_m": interp_or_nan(grid, tc, xc), "accel_mps2": interp_or_nan(grid, ta, ax)}
+            "measured_m": interp_or_nan(grid, tc, xc), "accel_mps2": samples_at(grid, ta, ax)}
 
 
 def interp_or_nan(grid: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:

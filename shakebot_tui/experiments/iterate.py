@@ -1,27 +1,31 @@
-"""Drive iteration on the rig: play, measure, correct the drive by the measured error through the
-identified model (motion.iteration), repeat until the run quality is within tolerance or the
-passes run out. Every pass is a trial row of the session; an iterated drive is kept in the session
-as drive-NNNN.csv (engine.trial_run) so it can be replayed as played.
+"""Drive iteration on the rig: play, measure, refit the identified model to what the table did
+(calibration.plant_refit: every pass so far, jointly), compensate the target through the refitted
+model for the next pass, repeat until the run quality is within tolerance or the passes run out.
+Every pass is a trial row of the session; an iterated drive is kept in the session as
+drive-NNNN.csv (engine.trial_run) so it can be replayed as played.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from shakebot_tui.motion.iteration import CORRECTION_GAIN, corrected_drive
-from shakebot_tui.motion.plan import merge_window_s, plan_motion
+from shakebot_tui.calibration.errors import CalibrationError
+from shakebot_tui.calibration.plant_refit import PassRecord, refit_plant
+from shakebot_tui.motion.dynamics import PlantModel
+from shakebot_tui.motion.plan import Plan, merge_window_s, plan_motion
 from shakebot_tui.motion.request import MotionRequest
 from shakebot_tui.motion.trajectory import Trajectory
 from shakebot_tui.storage.session import read_timeseries
 
 PGA_TOLERANCE = 0.02     # |achieved / target PGA - 1| (run quality, like for like)
 RMS_TOLERANCE = 0.10     # RMS acceleration error / target RMS
-SETTLE_S = 0.3
-
+PRE_S = 0.1              # the evidence of a pass: from this long before its first step ...
+SETTLE_S = 0.4           # ... to this long after the target ends (the table rings out), s
 
 class IterationError(RuntimeError):
     """Iteration cannot start or go on (no identified plant, a pass without measurement)."""
@@ -39,78 +43,154 @@ class IterationResult:
                  "drive": r.get("drive")} for r in self.rows]
 
 
+@dataclass(frozen=True)
+class IterationTolerance:
+    """When a pass is good enough: |achieved / target PGA - 1| <= pga and RMS error <= rms."""
+
+    pga: float = PGA_TOLERANCE
+    rms: float = RMS_TOLERANCE
+
+    def score(self, row: dict[str, Any]) -> float:
+        """max(|PGA ratio - 1| / pga, RMS error / rms): <= 1 is within; inf without figures."""
+        a, e = row.get("run_pga_ratio"), row.get("run_rms_error")
+        if not (isinstance(a, float) and isinstance(e, float)):
+            return float("inf")
+        return max(abs(a - 1.0) / self.pga, e / self.rms)
+
+    def within(self, row: dict[str, Any]) -> bool:
+        return self.score(row) <= 1.0
+
+
 def within(row: dict[str, Any]) -> bool:
-    a, e = row.get("run_pga_ratio"), row.get("run_rms_error")
-    return (isinstance(a, float) and isinstance(e, float)
-            and abs(a - 1.0) <= PGA_TOLERANCE and e <= RMS_TOLERANCE)
-
-
-def _measured(session_dir: Path, row: dict[str, Any], lead_s: float, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(t, a) of the pass's accelerometer on the target's time base, lag removed, cut to the motion."""
-    name = row.get("timeseries")
-    if not name:
-        raise IterationError(f"trial {row.get('trial')}: no time series was saved; cannot correct the drive")
-    ts = read_timeseries(Path(session_dir) / str(name))
-    t = np.asarray(ts["t_s"], dtype=float) - float(row.get("run_lag_s") or 0.0)
-    a = np.asarray(ts["accel_mps2"], dtype=float)
-    keep = (t >= -lead_s - 0.05) & (t <= duration_s + SETTLE_S)
-    if keep.sum() < 16 or not np.isfinite(a[keep]).any():
-        raise IterationError(f"trial {row.get('trial')}: no accelerometer data during the motion")
-    return t[keep], a[keep]
+    return IterationTolerance().within(row)
 
 
 def _score(row: dict[str, Any]) -> float:
-    """max(|PGA ratio - 1| / PGA_TOLERANCE, RMS error / RMS_TOLERANCE): <= 1 is within."""
-    a, e = row.get("run_pga_ratio"), row.get("run_rms_error")
-    if not (isinstance(a, float) and isinstance(e, float)):
-        return float("inf")
-    return max(abs(a - 1.0) / PGA_TOLERANCE, e / RMS_TOLERANCE)
+    return IterationTolerance().score(row)
+
+
+def evidence(session_dir: Path, row: dict[str, Any], played: Plan, gamma: float) -> PassRecord:
+    """The pass as evidence of the plant: the steps `played` stepped and the row's accelerometer,
+    both on the target's time base (the row's time series), cut to the motion and its ring-out."""
+    name = row.get("timeseries")
+    sched = played.schedule
+    if not name or sched is None:
+        raise IterationError(f"trial {row.get('trial')}: no time series or no step schedule; cannot refit")
+    ts = read_timeseries(Path(session_dir) / str(name))
+    t = np.asarray(ts["t_s"], dtype=float)
+    a = np.asarray(ts["accel_mps2"], dtype=float)
+    times = np.asarray(sched.times_s, dtype=float) - played.lead_s
+    keep = (t >= float(times[0]) - PRE_S) & (t <= played.desired.duration_s + SETTLE_S) & np.isfinite(a)
+    if keep.sum() < 16:
+        raise IterationError(f"trial {row.get('trial')}: no accelerometer data during the motion")
+    return PassRecord(times, np.asarray(sched.dirs), float(sched.step_m) / gamma, t[keep], a[keep])
+
+
+def next_drive(motion: MotionRequest, rig_cfg: Any, calibration: Any, model: PlantModel, k: int, *,
+               mass_kg: float) -> Trajectory | None:
+    """The target compensated through `model`, marked as pass k's iterated drive (None when the
+    planner cannot make one: the envelope refuses the motion itself)."""
+    p = plan_motion(motion, rig_cfg, gamma=float(calibration.gamma), mass_kg=mass_kg, dynamics=model,
+                    step_m=float(calibration.step_m), merge_s=merge_window_s(rig_cfg))
+    if p.drive is None:
+        return None
+    meta = dict(p.drive.meta)
+    meta.update(iterated=k, refit=model.describe())
+    return dataclasses.replace(p.drive, meta=meta)
+
+
+class Iteration:
+    """The drive iteration as a stepper (what iterate() loops over; the console drives it from
+    engine events): drive = it.next_drive() is what the next pass plays (None: the identified
+    compensation); it.record(row) takes that pass's row (None: the drive was refused) and says
+    whether another pass should run; it.finish() is the result, its best pass last.
+    IterationError (before any pass) without an identified plant or with passes outside [1, 20]."""
+
+    def __init__(self, motion: MotionRequest, rig_cfg: Any, calibration: Any, session_dir: Path, *,
+                 passes: int, mass_kg: float = 0.0, log: Callable[[str], None] = lambda s: None,
+                 tolerance: IterationTolerance = IterationTolerance()) -> None:
+        dyn = getattr(calibration, "dynamics", None)
+        if dyn is None:
+            raise IterationError("drive iteration needs the identified plant: run `shakebot calibrate identify` first")
+        if not 1 <= passes <= 20:
+            raise IterationError(f"--iterate {passes}: must be a count in [1, 20]")
+        self.motion, self.rig_cfg, self.calibration = motion, rig_cfg, calibration
+        self.session_dir, self.passes, self.mass_kg = Path(session_dir), passes, mass_kg
+        self.log, self.tolerance = log, tolerance
+        self.identified: PlantModel = dyn
+        self.model: PlantModel = dyn
+        self.result = IterationResult()
+        self.done = False
+        self.k = 0                                   # passes played
+        self._drive: Trajectory | None = None
+        self._played: Plan | None = None
+        self._seen: list[PassRecord] = []
+        self._best: tuple[float, dict[str, Any]] | None = None
+
+    def next_drive(self) -> Trajectory | None:
+        """The drive of the next pass (None: the identified compensation, pass 1)."""
+        self._played = plan_motion(self.motion, self.rig_cfg, gamma=float(self.calibration.gamma),
+                                   mass_kg=self.mass_kg, dynamics=self.identified,
+                                   step_m=float(self.calibration.step_m), merge_s=merge_window_s(self.rig_cfg),
+                                   drive=self._drive)
+        return self._drive
+
+    def record(self, row: dict[str, Any] | None) -> bool:
+        """Take the row of the pass next_drive() planned; True when another pass should run."""
+        self.k += 1
+        k, out = self.k, self.result
+        if row is None:
+            return self._stop(f"pass {k}: the drive was refused")
+        out.rows.append(row)
+        self.log(f"pass {k}: PGA ratio {row.get('run_pga_ratio')}, RMS error {row.get('run_rms_error')}")
+        if row.get("outcome") != "completed":
+            self.done, out.reason = True, f"pass {k} was {row.get('outcome')}: {row.get('reason')}"
+            return False                             # nothing to keep: a stopped pass is the end
+        if self._best is None or self.tolerance.score(row) < self._best[0]:
+            self._best = (self.tolerance.score(row), row)
+        if self.tolerance.within(row):
+            out.converged = True
+            return self._stop(f"within tolerance after {k} pass(es)")
+        if k >= self.passes:
+            return self._stop(f"not within tolerance after {self.passes} pass(es)")
+        assert self._played is not None, "record() before next_drive()"
+        self._seen.append(evidence(self.session_dir, row, self._played, float(self.calibration.gamma)))
+        try:
+            self.model = refit_plant(self.model, self._seen)
+        except CalibrationError as exc:
+            return self._stop(str(exc))
+        m = self.model
+        self.log(f"pass {k}: refitted {m.natural_freq_hz:.2f} Hz, damping {m.damping_ratio:.3f}, "
+                 f"lag {m.lag_s * 1e3:.2f} ms, delay {m.delay_s * 1e3:.2f} ms, gain {m.gain:.3f}")
+        self._drive = next_drive(self.motion, self.rig_cfg, self.calibration, m, k, mass_kg=self.mass_kg)
+        if self._drive is None:
+            return self._stop(f"pass {k + 1}: the planner cannot compensate the motion through the refitted model")
+        return True
+
+    def _stop(self, reason: str) -> bool:
+        self.done = True
+        self.result.reason = reason
+        best = self._best
+        if best is not None and self.result.rows and self.result.rows[-1] is not best[1]:
+            self.result.rows.append(best[1])   # the best pass last: its drive is the one to play
+        return False
+
+    def finish(self) -> IterationResult:
+        return self.result
 
 
 def iterate(run_pass: Callable[[Trajectory | None], dict[str, Any] | None], motion: MotionRequest, rig_cfg: Any,
             calibration: Any, session_dir: Path, *, passes: int, mass_kg: float = 0.0,
-            log: Callable[[str], None] = lambda s: None) -> IterationResult:
+            log: Callable[[str], None] = lambda s: None,
+            tolerance: IterationTolerance = IterationTolerance()) -> IterationResult:
     """Up to `passes` trials of `motion` (run_pass(drive) runs one and returns its row, or None when
-    the drive was refused), the drive corrected after each by the measured error of the best pass
-    so far. A pass worse than the best (or refused) halves the correction gain and corrects the
-    best drive again, so the iteration cannot run away. Stops when a pass is within PGA_TOLERANCE
-    and RMS_TOLERANCE, when a pass is not completed, or after `passes`. result.rows[-1] is then
-    the best pass (its drive is what to play)."""
-    dyn = getattr(calibration, "dynamics", None)
-    if dyn is None:
-        raise IterationError("drive iteration needs the identified plant: run `shakebot calibrate identify` first")
-    if not 1 <= passes <= 20:
-        raise IterationError(f"--iterate {passes}: must be a count in [1, 20]")
-    out = IterationResult()
-    step = float(calibration.step_m)
-    drive: Trajectory | None = None
-    best: tuple[float, dict[str, Any], Any] | None = None     # (score, row, plan of its drive)
-    gain = CORRECTION_GAIN
-    for k in range(passes):
-        p = plan_motion(motion, rig_cfg, gamma=float(calibration.gamma), mass_kg=mass_kg, dynamics=dyn,
-                        step_m=step, merge_s=merge_window_s(rig_cfg), drive=drive)
-        row = run_pass(drive)
-        if row is not None:
-            out.rows.append(row)
-            log(f"pass {k + 1}: PGA ratio {row.get('run_pga_ratio')}, RMS error {row.get('run_rms_error')}")
-            if row.get("outcome") != "completed":
-                out.reason = f"pass {k + 1} was {row.get('outcome')}: {row.get('reason')}"
-                return out
-            if within(row):
-                out.converged, out.reason = True, f"within tolerance after {k + 1} pass(es)"
-                return out
-        else:
-            log(f"pass {k + 1}: the corrected drive was refused")
-        if row is not None and (best is None or _score(row) < best[0]):
-            best = (_score(row), row, p)
-        else:
-            gain *= 0.5
-        if best is None:
-            out.reason = "the first pass was refused"
-            return out
-        t, a = _measured(session_dir, best[1], best[2].lead_s, best[2].desired.duration_s)
-        drive = corrected_drive(best[2].desired, best[2].stepped, dyn, t, a, gain=gain, step_m=step)
-    if best is not None and out.rows and out.rows[-1] is not best[1]:
-        out.rows.append(best[1])       # the best pass last: its drive is the one to play
-    out.reason = f"not within tolerance after {passes} pass(es)"
-    return out
+    the drive was refused; see Iteration). Pass 1 plays the identified compensation; after each
+    pass the model is refitted to every completed pass so far and the next drive is the target
+    compensated through it. Stops when a pass is within `tolerance`, when a pass is not
+    completed, when the passes no longer fit the model, or after `passes`. result.rows[-1] is the
+    best pass (its drive is what to play)."""
+    it = Iteration(motion, rig_cfg, calibration, session_dir, passes=passes, mass_kg=mass_kg, log=log,
+                   tolerance=tolerance)
+    while it.record(run_pass(it.next_drive())):
+        pass
+    return it.finish()

@@ -3,7 +3,11 @@
 Limits (all from drivers.rigconfig.Mechanics):
 - travel: start + x(t) within [margin, travel_between_switches - margin] (bed coordinate, m);
 - peak velocity <= max_velocity_mps;
-- peak acceleration <= max_acceleration_for(specimen mass) = tau/(r (m_c + m_s))/margin, capped;
+- peak acceleration <= max_acceleration_for(specimen mass) = tau/(r (m_c + m_s))/margin, capped
+  by the design maximum. For a compensated drive (`bed` given: the motion the bed then makes) the
+  bed's peak is judged against that, and the drive's against the motor alone
+  (torque_acceleration_for): the drive runs ahead of the belt's resonance, and near a pulse's
+  end jumps it needs 1.3-1.6x the bed's peak, which the motor gives and the bed never sees;
 - peak step rate |v|/step_m <= 1/min_step_interval_s;
 - specimen mass <= max_specimen_mass_kg.
 Peaks scale linearly with amplitude, so the largest passing scale is found in closed form.
@@ -66,10 +70,11 @@ def _ratio(allowed: float, value: float) -> float:
 
 
 def scale_limits(traj: Trajectory, mechanics: Mechanics, *, start_m: float | None,
-                 specimen_mass_kg: float = 0.0) -> dict[str, float]:
+                 specimen_mass_kg: float = 0.0, bed: Trajectory | None = None) -> dict[str, float]:
     """Largest amplitude scale allowed by each limit (inf when the limit cannot bind).
 
-    With start_m=None the start is assumed re-centred for each scale (start_position_for)."""
+    With start_m=None the start is assumed re-centred for each scale (start_position_for). bed:
+    the bed's motion when traj is a compensated drive (module doc)."""
     lo, hi = usable_travel(mechanics)
     xmin, xmax = traj.x_min, traj.x_max
     out: dict[str, float] = {}
@@ -82,8 +87,12 @@ def scale_limits(traj: Trajectory, mechanics: Mechanics, *, start_m: float | Non
             out["travel_right"] = _ratio(hi - start_m, xmax)
             out["travel_left"] = _ratio(start_m - lo, -xmin)
     out["velocity"] = _ratio(mechanics.max_velocity_mps, traj.peak_velocity_mps)
-    out["acceleration"] = _ratio(mechanics.max_acceleration_for(specimen_mass_kg),
-                                 traj.peak_acceleration_mps2)
+    if bed is None:
+        out["acceleration"] = _ratio(mechanics.max_acceleration_for(specimen_mass_kg), traj.peak_acceleration_mps2)
+    else:
+        out["acceleration"] = _ratio(mechanics.max_acceleration_for(specimen_mass_kg), bed.peak_acceleration_mps2)
+        out["drive_acceleration"] = _ratio(mechanics.torque_acceleration_for(specimen_mass_kg),
+                                           traj.peak_acceleration_mps2)
     out["step_rate"] = _ratio(max_step_rate_hz(mechanics) * mechanics.step_m, traj.peak_velocity_mps)
     if specimen_mass_kg > mechanics.max_specimen_mass_kg:
         out["specimen_mass"] = 0.0
@@ -91,8 +100,9 @@ def scale_limits(traj: Trajectory, mechanics: Mechanics, *, start_m: float | Non
 
 
 def check_envelope(traj: Trajectory, mechanics: Mechanics, *, start_m: float,
-                   specimen_mass_kg: float = 0.0) -> EnvelopeResult:
-    """Every violated limit in words and numbers, and the largest scale that would pass."""
+                   specimen_mass_kg: float = 0.0, bed: Trajectory | None = None) -> EnvelopeResult:
+    """Every violated limit in words and numbers, and the largest scale that would pass (bed:
+    the bed's motion when traj is a compensated drive, module doc)."""
     if not math.isfinite(start_m):
         raise ValueError(f"start_m = {start_m!r}: must be a finite bed position in m")
     if not math.isfinite(specimen_mass_kg) or specimen_mass_kg < 0:
@@ -118,13 +128,7 @@ def check_envelope(traj: Trajectory, mechanics: Mechanics, *, start_m: float,
         viol.append(Violation(
             "velocity", pv, mechanics.max_velocity_mps,
             f"velocity: peak {pv:.3f} m/s exceeds the rig's {mechanics.max_velocity_mps:.3f} m/s"))
-    pa = traj.peak_acceleration_mps2
-    amax = mechanics.max_acceleration_for(specimen_mass_kg)
-    if pa > amax:
-        viol.append(Violation(
-            "acceleration", pa, amax,
-            f"acceleration: peak {pa:.2f} m/s^2 exceeds {amax:.2f} m/s^2 allowed with a "
-            f"{specimen_mass_kg:g} kg specimen"))
+    viol.extend(_acceleration(traj, mechanics, specimen_mass_kg, bed))
     rate = pv / mechanics.step_m
     rmax = max_step_rate_hz(mechanics)
     if rate > rmax:
@@ -137,9 +141,27 @@ def check_envelope(traj: Trajectory, mechanics: Mechanics, *, start_m: float,
             "specimen_mass", specimen_mass_kg, mechanics.max_specimen_mass_kg,
             f"specimen mass: {specimen_mass_kg:g} kg exceeds the rig's "
             f"{mechanics.max_specimen_mass_kg:g} kg"))
-    limits = scale_limits(traj, mechanics, start_m=start_m, specimen_mass_kg=specimen_mass_kg)
+    limits = scale_limits(traj, mechanics, start_m=start_m, specimen_mass_kg=specimen_mass_kg, bed=bed)
     ms = min(limits.values())
     return EnvelopeResult(ok=not viol, violations=viol, max_scale=ms, start_m=start_m, limits=limits)
+
+
+def _acceleration(traj: Trajectory, mechanics: Mechanics, mass_kg: float, bed: Trajectory | None) -> list[Violation]:
+    """The acceleration violations: of traj, or of the bed and of the drive traj (module doc)."""
+    out = []
+    amax = mechanics.max_acceleration_for(mass_kg)
+    pa = (traj if bed is None else bed).peak_acceleration_mps2
+    if pa > amax:
+        whose = "peak" if bed is None else "the bed's peak"
+        out.append(Violation("acceleration", pa, amax, f"acceleration: {whose} {pa:.2f} m/s^2 exceeds {amax:.2f} "
+                             f"m/s^2 allowed with a {mass_kg:g} kg specimen"))
+    if bed is not None:
+        pd, dmax = traj.peak_acceleration_mps2, mechanics.torque_acceleration_for(mass_kg)
+        if pd > dmax:
+            out.append(Violation("drive_acceleration", pd, dmax, f"acceleration: the compensated drive's peak "
+                                 f"{pd:.2f} m/s^2 exceeds the {dmax:.2f} m/s^2 the motor can give with a "
+                                 f"{mass_kg:g} kg specimen"))
+    return out
 
 
 def start_position_for(traj: Trajectory, mechanics: Mechanics) -> float:
@@ -150,11 +172,11 @@ def start_position_for(traj: Trajectory, mechanics: Mechanics) -> float:
 
 
 def fit_scale(traj: Trajectory, mechanics: Mechanics, *, start_m: float | None = None,
-              specimen_mass_kg: float = 0.0) -> float:
+              specimen_mass_kg: float = 0.0, bed: Trajectory | None = None) -> float:
     """Largest amplitude scale that passes (start re-centred when start_m is None), verified.
 
     Raises ValueError if no positive scale can pass (e.g. the specimen is too heavy)."""
-    limits = scale_limits(traj, mechanics, start_m=start_m, specimen_mass_kg=specimen_mass_kg)
+    limits = scale_limits(traj, mechanics, start_m=start_m, specimen_mass_kg=specimen_mass_kg, bed=bed)
     k = min(limits.values())
     if not math.isfinite(k):
         raise ValueError("the trajectory does not move: any scale fits")
@@ -164,7 +186,8 @@ def fit_scale(traj: Trajectory, mechanics: Mechanics, *, start_m: float | None =
         raise ValueError(f"no amplitude scale fits: limited by {', '.join(binding)}")
     scaled = traj.scaled(k)
     start = start_position_for(scaled, mechanics) if start_m is None else start_m
-    res = check_envelope(scaled, mechanics, start_m=start, specimen_mass_kg=specimen_mass_kg)
+    res = check_envelope(scaled, mechanics, start_m=start, specimen_mass_kg=specimen_mass_kg,
+                         bed=None if bed is None else bed.scaled(k))
     if not res.ok:  # pragma: no cover - would mean the closed form is wrong
         raise AssertionError(f"fit scale {k} does not pass: {res.summary()}")
     return k

@@ -190,12 +190,13 @@ def _fit(base: Trajectory, mech: Mechanics, gamma: float, start_m: float | None,
     """FIT_MARGIN x the largest scale at which gamma x drive(base) passes; 1.0 when a limit allows
     no scale at all (the verdict then names it). PlanError for a record that does not move."""
     commanded = drive_for(base, dynamics, mech.step_m).scaled(gamma)
-    k = min(scale_limits(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg).values())
+    bed = base if dynamics is not None else None
+    k = min(scale_limits(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg, bed=bed).values())
     if not math.isfinite(k):
         raise PlanError("the record cannot be fitted to this rig: the trajectory does not move")
     if k <= 0.0:
         return 1.0
-    return fit_scale(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg) * FIT_MARGIN
+    return fit_scale(commanded, mech, start_m=start_m, specimen_mass_kg=mass_kg, bed=bed) * FIT_MARGIN
 
 
 def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg: float = 0.0,
@@ -274,10 +275,11 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         raise PlanError(f"cannot compensate {request.describe()}: {exc}") from None
     commanded = drive.scaled(g) if g != 1.0 else drive
     start = start_position_for(commanded, mech) if start_m is None else float(start_m)
-    env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=mass_kg)
+    bed = desired if dynamics is not None else None   # a compensated drive: the bed follows the desired motion
+    env = check_envelope(commanded, mech, start_m=start, specimen_mass_kg=mass_kg, bed=bed)
     max_scale = env.max_scale
     if start_m is None:  # the start is the planner's to choose: the largest scale is the re-centred one
-        max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg).values())
+        max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg, bed=bed).values())
     info["duration_s"] = desired.duration_s
     info["lead_s"] = lead_s(drive)
     stepped = backlash_corrected(drive, dynamics.backlash_m) if dynamics is not None else drive

@@ -20,8 +20,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import signal
 
 from shakebot_tui.perception.accel import lowpass
+from shakebot_tui.perception.resample import regular_samples
 from shakebot_tui.perception.spectra import response_spectrum
 
 LOWPASS_HZ = 25.0
@@ -64,16 +66,54 @@ class RunQuality:
                 "run_sa_outside": self.sa_outside, "run_lag_s": self.lag_s, "run_quality": self.verdict()}
 
 
-def _best_lag(a: np.ndarray, b: np.ndarray, max_shift: int) -> int:
-    """Shift k (samples, |k| <= max_shift) maximising sum a[i + k] b[i]."""
-    best, best_k = -math.inf, 0
+def _best_lag(a: np.ndarray, b: np.ndarray, max_shift: int) -> float:
+    """Shift k (samples, |k| <= max_shift, fractional) maximising sum a[i + k] b[i]: the best
+    whole-sample shift refined by a parabola through its neighbours' correlations (an alignment to
+    the nearest sample is up to half a sample off: 9 degrees at 10 Hz on a 200 Hz sensor, several
+    per cent of RMS error that the table did not make)."""
     n = a.size
-    for k in range(-max_shift, max_shift + 1):
+    shifts = np.arange(-max_shift, max_shift + 1)
+    corr = np.empty(shifts.size)
+    for i, k in enumerate(shifts.tolist()):
         lo, hi = max(0, -k), min(n, n - k)
-        c = float(np.dot(a[lo + k:hi + k], b[lo:hi]))
-        if c > best:
-            best, best_k = c, k
-    return best_k
+        corr[i] = float(np.dot(a[lo + k:hi + k], b[lo:hi]))
+    i = int(np.argmax(corr))
+    if 0 < i < corr.size - 1:
+        c0, c1, c2 = corr[i - 1], corr[i], corr[i + 1]
+        den = c0 - 2.0 * c1 + c2
+        if den < 0.0:
+            return float(shifts[i]) + float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
+    return float(shifts[i])
+
+
+def shifted(y: np.ndarray, lag: float) -> np.ndarray:
+    """y advanced by `lag` samples (out[i] = y(i + lag), band-limited interpolation; zero-padded,
+    so y should be at rest at both ends)."""
+    n = y.size
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    f = np.fft.rfftfreq(size)
+    out: np.ndarray = np.fft.irfft(np.fft.rfft(y, size) * np.exp(2j * np.pi * f * lag), size)[:n]
+    return out
+
+
+def peak(y: np.ndarray, upsample: int = 8) -> float:
+    """Peak |y| of a band-limited signal between its samples too (y upsampled `upsample` x): the
+    samples of a 10 Hz peak on a 200 Hz grid can miss it by 1.2 %, which is most of a 2 % tolerance."""
+    if y.size < 4:
+        return float(np.max(np.abs(y))) if y.size else math.nan
+    return float(np.max(np.abs(signal.resample_poly(y, upsample, 1))))
+
+
+def _band_limited(tt: np.ndarray, ta: np.ndarray, cutoff_hz: float, dt: float = 5e-4
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(t, a) of the target low-passed on a fine grid (dt s) with rest around it, before it is
+    sampled like the measurement: a cosine pulse's acceleration jumps at both ends, and a jump
+    point-sampled where the sensor's samples happen to fall is several per cent of RMS error
+    between two copies of the same motion."""
+    pad = 0.5
+    t = np.arange(-pad, float(tt[-1]) + pad, dt)
+    a = lowpass(np.interp(t, tt, ta, left=0.0, right=0.0), 1.0 / dt, cutoff_hz)
+    return t, a
 
 
 def run_quality(target_t: np.ndarray, target_a: np.ndarray, t0: float, t_acc: np.ndarray, a_acc: np.ndarray, *,
@@ -90,20 +130,24 @@ def run_quality(target_t: np.ndarray, target_a: np.ndarray, t0: float, t_acc: np
     y = np.asarray(a_acc, dtype=float)
     if t.size < 16:
         raise ValueError(f"run quality: {t.size} accelerometer samples, at least 16 are needed")
-    order = np.argsort(t, kind="stable")
-    t, y = t[order], y[order]
-    rate = (t.size - 1) / float(t[-1] - t[0])
-    grid = np.arange(t[0], t[-1], 1.0 / rate)
-    meas = lowpass(np.interp(grid, t, y), rate, min(LOWPASS_HZ, 0.4 * rate))
-    tgt = lowpass(np.interp(grid - t0, tt, ta, left=0.0, right=0.0), rate, min(LOWPASS_HZ, 0.4 * rate))
+    reg = regular_samples(t, y)
+    if reg is not None:               # the samples themselves (see perception.resample)
+        grid, rate, raw = reg.t, 1.0 / reg.dt, reg.y
+    else:
+        order = np.argsort(t, kind="stable")
+        t, y = t[order], y[order]
+        rate = (t.size - 1) / float(t[-1] - t[0])
+        grid = np.arange(t[0], t[-1], 1.0 / rate)
+        raw = np.interp(grid, t, y)
+    meas = lowpass(raw, rate, min(LOWPASS_HZ, 0.4 * rate))
+    tgt = np.interp(grid - t0, *_band_limited(tt, ta, min(LOWPASS_HZ, 0.4 * rate)), left=0.0, right=0.0)
     win = (grid >= t0 - 0.05) & (grid <= t0 + duration + settle_s)
     if win.sum() < 8:
         raise ValueError("run quality: the accelerometer has no samples during the motion")
     k = _best_lag(meas, tgt, int(round(MAX_LAG_S * rate)))
-    shifted = np.roll(meas, -k)
-    m, g = shifted[win], tgt[win]
-    pga_t = float(np.max(np.abs(g)))
-    pga_ratio = float(np.max(np.abs(m))) / pga_t if pga_t > 0 else math.nan
+    m, g = shifted(meas, k)[win], tgt[win]
+    pga_t = peak(g)
+    pga_ratio = peak(m) / pga_t if pga_t > 0 else math.nan
     rms_t = float(np.sqrt(np.mean(g * g)))
     rms_error = float(np.sqrt(np.mean((m - g) ** 2))) / rms_t if rms_t > 0 else math.nan
     den = float(np.dot(m, m) * np.dot(g, g))

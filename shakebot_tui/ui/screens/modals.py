@@ -10,13 +10,15 @@ from textual.widgets import Button, Label, Static
 
 
 class ConfirmScreen(ModalScreen[bool]):
-    """A question with Go (Enter / y) and Cancel (n / Esc)."""
+    """A question with Go (Enter / y) and Cancel (n / Esc). default_go=False: no button has focus,
+    so Enter does nothing and the operator must press y (or click)."""
 
     BINDINGS = [Binding("y", "answer(True)", "Go"), Binding("n,escape", "answer(False)", "Cancel")]
 
-    def __init__(self, title: str, body: str, go: str = "Go") -> None:
+    def __init__(self, title: str, body: str, go: str = "Go", *, default_go: bool = True) -> None:
         super().__init__()
         self.title_text, self.body_text, self.go = title, body, go
+        self.default_go = default_go
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="modal-box"):
@@ -27,7 +29,8 @@ class ConfirmScreen(ModalScreen[bool]):
                 yield Button("Cancel (n)", id="cancel")
 
     def on_mount(self) -> None:
-        self.query_one("#go", Button).focus()
+        if self.default_go:
+            self.query_one("#go", Button).focus()
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         event.stop()
@@ -35,6 +38,15 @@ class ConfirmScreen(ModalScreen[bool]):
 
     def action_answer(self, yes: bool) -> None:
         self.dismiss(yes)
+
+
+class ConfirmNoDefaultScreen(ConfirmScreen):
+    """ConfirmScreen with no button focused: Enter does nothing, the operator presses y or n."""
+
+    AUTO_FOCUS = None
+
+    def __init__(self, title: str, body: str, go: str = "Go") -> None:
+        super().__init__(title, body, go, default_go=False)
 
 
 class ResponseScreen(ModalScreen[str]):

@@ -18,9 +18,11 @@ from textual.widgets import Button, Checkbox, ContentSwitcher, DirectoryTree, In
 from drivers.rigconfig import G
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
+from shakebot_tui.experiments.iterate import IterationError, IterationResult
+from shakebot_tui.ui.iteration import DEFAULT_PASSES, ConsoleIteration, summary
 from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
 
@@ -44,8 +46,8 @@ def default_record_dir(data_dir: Path) -> Path:
 
 class PlaybackScreen(ConsoleScreen):
     TITLE_TEXT = "Play record"
-    BINDINGS = [Binding("ctrl+r", "run_record", "Run"), Binding("m", "app.report", "Last report"),
-                Binding("a", "app.abort", "Abort", show=False)]
+    BINDINGS = [Binding("ctrl+r", "run_record", "Run"), Binding("ctrl+t", "iterate_record", "Iterate drive"),
+                Binding("m", "app.report", "Last report"), Binding("a", "app.abort", "Abort", show=False)]
 
     def __init__(self, root: str | Path | None = None) -> None:
         super().__init__()
@@ -55,6 +57,8 @@ class PlaybackScreen(ConsoleScreen):
         self.traj: Any = None
         self.ok = False
         self.plans = 0
+        self.iteration: ConsoleIteration | None = None
+        self.iteration_result: IterationResult | None = None
 
     def body(self) -> ComposeResult:
         root = self.root or default_record_dir(self.app.data_dir)
@@ -78,6 +82,9 @@ class PlaybackScreen(ConsoleScreen):
                     with Horizontal(classes="trial-buttons"):
                         yield Button("Run (ctrl+r)", id="rec-run", variant="success", compact=True,
                                      disabled=True)
+                        yield Button("Iterate drive (ctrl+t)", id="rec-iterate", compact=True, disabled=True)
+                        yield Label(" passes", classes="short")
+                        yield Input(str(DEFAULT_PASSES), id="rec-passes", compact=True, classes="short-input")
             yield RunPanel(self.app.mechanics, id="run")
 
     def on_mount(self) -> None:
@@ -219,12 +226,15 @@ class PlaybackScreen(ConsoleScreen):
         self.ok = ok
         self.query_one("#record-verdict", Static).update(text)
         self.query_one("#rec-run", Button).disabled = not ok
+        self.query_one("#rec-iterate", Button).disabled = not ok
 
     # ------------------------------------------------------------------------------- running
     def on_button_pressed(self, event: Button.Pressed) -> None:
         event.stop()
         if event.button.id == "rec-run":
             self.action_run_record()
+        elif event.button.id == "rec-iterate":
+            self.action_iterate_record()
 
     def request(self) -> api.MotionRequest | None:
         scale, fit, lam, errs = self.settings()
@@ -268,6 +278,13 @@ class PlaybackScreen(ConsoleScreen):
         self.app.push_screen(ConfirmScreen("Play the record", body, go="Shake"), go)
 
     def _on_event(self, ev: Any) -> None:
+        if self.iteration is not None:
+            got = self.iteration.on_event(ev)
+            if got is not False:
+                self._after_pass(self.iteration, got)
+            if isinstance(ev, api.TrialStarted):
+                self.query_one(RunPanel).reset(since=self.app.snapshot.t)
+            return
         if isinstance(ev, api.TrialStarted):
             panel = self.query_one(RunPanel)
             panel.reset(since=self.app.snapshot.t)
@@ -283,6 +300,60 @@ class PlaybackScreen(ConsoleScreen):
                         severity="warning" if str(q).startswith("flagged") else "information")
         elif isinstance(ev, api.Refused) and isinstance(ev.command, api.RunTrial):
             self.query_one(ContentSwitcher).current = "pick"
+
+    # ------------------------------------------------------------------------------- iterating
+    def action_iterate_record(self) -> None:
+        """Drive iteration of the chosen record (ui.iteration), after a confirmation with no default."""
+        if self.view != "pick" or self.iteration is not None:
+            return
+        req = self.request()
+        if req is None or not self.ok:
+            self.notify("Choose a record whose motion passes the envelope first.", severity="warning")
+            return
+        if self.app.dynamics is None:
+            self.notify("Drive iteration needs the identified plant: run the calibration wizard's Table "
+                        "dynamics step (or `shakebot calibrate identify`) first.", severity="warning")
+            return
+        passes, err = parse_number(self.query_one("#rec-passes", Input).value, "passes", "passes", lo=1.0,
+                                   lo_open=False, hi=20.0)
+        if err or passes is None or passes != int(passes):
+            self.notify(err or "passes: a whole number of passes in [1, 20]", severity="warning")
+            return
+        if self.app.moving():
+            self.notify("The bed is moving.", severity="warning")
+            return
+        body = (f"Iterate the drive of {req.describe()}: up to {int(passes)} passes of "
+                f"{self.traj.duration_s:.1f} s, until PGA is within 2 % and the RMS error within 10 %.\n\n"
+                "Every pass shakes the bed. Fix a glued or dummy specimen, not the rock under test.\n"
+                "Keep clear of the table. F1 or Esc Esc stops it at once.")
+        self.app.push_screen(ConfirmNoDefaultScreen("Drive iteration", body, go="Iterate"),
+                             lambda yes: self._start_iteration(req, int(passes)) if yes else None)
+
+    def _start_iteration(self, req: api.MotionRequest, passes: int) -> None:
+        try:
+            self.app.use_default_session()
+            run = ConsoleIteration.create(self.app, req, passes, submit=self.app.engine.submit,
+                                          report=lambda text: self.query_one(RunPanel).set_title(text),
+                                          done=self._iteration_done)
+        except (IterationError, RuntimeError) as exc:
+            self.notify(f"Cannot iterate: {exc}", severity="error")
+            return
+        self.iteration, self.iteration_result = run, None
+        self.query_one(RunPanel).reset(since=self.app.snapshot.t)
+        self.query_one(ContentSwitcher).current = "run"
+        if not self.app.snapshot.homed:
+            self.app.engine.submit(api.Home())
+        run.start()
+
+    @work(thread=True, exclusive=True, group="iterate")
+    def _after_pass(self, run: ConsoleIteration, row: dict[str, Any] | None) -> None:
+        more = run.after(row)
+        self.app.call_from_thread(run.next_or_done, more)
+
+    def _iteration_done(self, res: IterationResult) -> None:
+        self.iteration, self.iteration_result = None, res
+        self.query_one(ContentSwitcher).current = "pick"
+        self.notify(summary(res), timeout=12, severity="information" if res.converged else "warning")
 
     def on_telemetry(self, snap: TelemetrySnapshot) -> None:
         if self.view == "run" or snap.state in MOVING:
