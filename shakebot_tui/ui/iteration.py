@@ -54,6 +54,7 @@ class ConsoleIteration:
     report: Callable[[str], None]
     done: Callable[[IterationResult], None]
     pending: bool = False            # a pass was submitted and its row is awaited
+    last: str = ""                   # the previous pass's figures (shown with the next pass)
 
     @classmethod
     def create(cls, app: Any, motion: api.MotionRequest, passes: int, **callbacks: Any) -> "ConsoleIteration":
@@ -68,7 +69,8 @@ class ConsoleIteration:
         drive = self.it.next_drive()
         self.pending = True
         self.report(f"Drive iteration: pass {self.it.k + 1} of up to {self.it.passes}"
-                    + (" (the identified compensation)" if drive is None else " (refitted drive)"))
+                    + (" (the identified compensation)" if drive is None else " (refitted drive)")
+                    + (f"; {self.last}" if self.last else ""))
         self.submit(api.RunTrial(self.motion, api.SpecimenInfo(ITERATION_SPECIMEN), accept_nominal=self.accept_nominal,
                                  drive=drive))
 
@@ -88,7 +90,8 @@ class ConsoleIteration:
         """Take a pass's row (on a worker thread: the refit); True when the next pass should play."""
         more = self.it.record(row)
         if row is not None:
-            self.report(pass_line(self.it.k, row))
+            self.last = pass_line(self.it.k, row)
+            self.report(f"Drive iteration: {self.last}" + ("; refitting the model" if more else ""))
         return more
 
     def next_or_done(self, more: bool) -> None:

@@ -43,7 +43,7 @@ class ConfirmScreen(ModalScreen[bool]):
 class ConfirmNoDefaultScreen(ConfirmScreen):
     """ConfirmScreen with no button focused: Enter does nothing, the operator presses y or n."""
 
-    AUTO_FOCUS = None
+    AUTO_FOCUS = ""       # not None: None inherits the app's "*" (the first button)
 
     def __init__(self, title: str, body: str, go: str = "Go") -> None:
         super().__init__(title, body, go, default_go=False)

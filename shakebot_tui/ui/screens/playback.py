@@ -83,7 +83,7 @@ class PlaybackScreen(ConsoleScreen):
                         yield Button("Run (ctrl+r)", id="rec-run", variant="success", compact=True,
                                      disabled=True)
                         yield Button("Iterate drive (ctrl+t)", id="rec-iterate", compact=True, disabled=True)
-                        yield Label(" passes", classes="short")
+                        yield Label("  passes ", classes="short")
                         yield Input(str(DEFAULT_PASSES), id="rec-passes", compact=True, classes="short-input")
             yield RunPanel(self.app.mechanics, id="run")
 
@@ -323,7 +323,8 @@ class PlaybackScreen(ConsoleScreen):
             self.notify("The bed is moving.", severity="warning")
             return
         body = (f"Iterate the drive of {req.describe()}: up to {int(passes)} passes of "
-                f"{self.traj.duration_s:.1f} s, until PGA is within 2 % and the RMS error within 10 %.\n\n"
+                f"{self.traj.duration_s:.1f} s, until PGA is within 2 % and the RMS error within 10 %."
+                + ("\nThe bed is not homed: it will home first." if not self.app.snapshot.homed else "") + "\n\n"
                 "Every pass shakes the bed. Fix a glued or dummy specimen, not the rock under test.\n"
                 "Keep clear of the table. F1 or Esc Esc stops it at once.")
         self.app.push_screen(ConfirmNoDefaultScreen("Drive iteration", body, go="Iterate"),
