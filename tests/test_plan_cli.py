@@ -215,3 +215,60 @@ def test_envelope_is_checked_on_gamma_x_the_motion(capsys):
     assert rc == 2 and [v["limit"] for v in d["envelope"]["violations"]] == ["velocity"]
     assert d["envelope"]["violations"][0]["value"] == pytest.approx(1.01 * 0.499, rel=1e-4)
     assert d["envelope"]["max_scale"] == pytest.approx(0.5 / (1.01 * 0.499), rel=1e-4)
+
+
+@pytest.mark.parametrize("motion", [["pulse", "--pga", "0.3", "--pgv-pga", "0.1"],
+                                    ["pulse", "--pga", "1.2", "--pgv-pga", "0.03"],
+                                    ["record", ELC, "--fit", "--time-scale", "0.25"]])
+def test_steps_out_is_the_schedule_the_engine_plays(capsys, tmp_path, motion):
+    """`plan --calibration FILE --steps-out` against the steps the engine hands the step output for
+    the same motion and calibration (compensated, backlash-corrected): the same steps in the same
+    directions at the same times from the first step, to the file's 1 ns resolution."""
+    import dataclasses
+
+    from shakebot_tui.calibration.record import CalibrationRecord, Fit, save
+    from shakebot_tui.engine.api import Engine, Home, MotionRequest, RunTrial, SpecimenInfo, TrialCompleted
+    from shakebot_tui.motion.dynamics import PlantModel
+    from simrig import sim_rig
+
+    rig = sim_rig(0.03)
+    base = CalibrationRecord.nominal_for(rig.config)
+    step = Fit(value=rig.sim.true_step_m, residuals=(0.0,) * 3, samples=3, tolerance_m=5e-4)
+    cal = save(dataclasses.replace(base.updated(step=step), dynamics=PlantModel(30.0, 0.06, 0.004, backlash_m=3e-5)),
+               tmp_path / "data")
+    out = tmp_path / "steps.csv"
+    assert cli.main(["plan", *motion, "--calibration", str(cal.path), "--steps-out", str(out)]) == 0
+    capsys.readouterr()
+    planned = np.loadtxt(out, delimiter=",", skiprows=1, ndmin=2)
+    queued: list[tuple[np.ndarray, np.ndarray]] = []
+    real_queue = rig.steps.queue
+
+    def recording(times_s, dirs):
+        queued.append((np.array(times_s, dtype=float), np.array(dirs, dtype=np.int8)))
+        real_queue(times_s, dirs)
+
+    rig.steps.queue = recording
+    eng = Engine(rig, data_dir=tmp_path / "data", session_name="same", calibration=cal, use_camera=False)
+    try:
+        eng.start()
+        eng.submit(Home())
+        assert eng.wait_idle(60)
+        queued.clear()
+        if motion[0] == "pulse":
+            req = MotionRequest("pulse", pga_g=float(motion[2]), pgv_pga_s=float(motion[4]))
+        else:
+            req = MotionRequest("record", record_path=ELC, fit=True, time_scale=0.25)
+        eng.submit(RunTrial(req, SpecimenInfo("dummy", 0.0), accept_nominal=True))
+        assert eng.wait_idle(120)
+        rows = [e.row for e in eng.poll_events() if isinstance(e, TrialCompleted)]
+    finally:
+        eng.shutdown()
+        rig.close()
+    assert rows and rows[0]["outcome"] == "completed"
+    t = np.concatenate([q[0] for q in queued])
+    d = np.concatenate([q[1] for q in queued])
+    n = planned.shape[0]
+    # the trial's block among the queued steps (the moves to the start and back come around it)
+    starts = [i for i in range(t.size - n + 1) if np.array_equal(d[i:i + n], planned[:, 1].astype(np.int8))
+              and np.allclose(t[i:i + n] - t[i], planned[:, 0] - planned[0, 0], rtol=0.0, atol=1e-9)]
+    assert len(starts) == 1, f"the planned {n} steps are not one block of the {t.size} queued"
