@@ -120,7 +120,9 @@ def test_an_estop_during_a_pass_ends_the_iteration(tmp_path):
         finally:
             close_sim_app(app)
         rows = read_trials(folder)
-        assert len(rows) == 1 and rows[0]["outcome"] == "aborted" and not res.converged
-        assert res.reason.startswith("pass 1 was aborted")
+        # the pass the e-stop hit is the last one (on a busy machine the fast clock may have finished
+        # pass 1 before the key arrived: then it hit pass 2)
+        assert rows[-1]["outcome"] == "aborted" and all(r["outcome"] == "completed" for r in rows[:-1])
+        assert not res.converged and res.reason.startswith(f"pass {len(rows)} was aborted")
 
     asyncio.run(go())
