@@ -12,7 +12,7 @@ from shakebot_tui.engine.api import (
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(kind="sine"), "motion kind must be one of pulse, record; got 'sine'"),
+    (dict(kind="wave"), "motion kind must be one of pulse, record, sine, sweep, noise; got 'wave'"),
     (dict(kind="pulse", pga_g=math.nan, pgv_pga_s=0.1), r"pga_g must be a finite number in \(0, 5\] g; got nan"),
     (dict(kind="pulse", pga_g=-0.3, pgv_pga_s=0.1), "pga_g .* got -0.3"),
     (dict(kind="pulse", pga_g=0.0, pgv_pga_s=0.1), "pga_g"),

@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Callable
 
 
 def one_line_errors(parser: argparse.ArgumentParser) -> None:
@@ -36,3 +37,43 @@ def check_data_dir(path: Path, option: str = "--data") -> Path:
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {p}: {probe} is not writable; give a folder you can write to")
     return p
+
+
+def add_excitation_parsers(sub: "argparse._SubParsersAction[argparse.ArgumentParser]",
+                           common: Callable[[argparse.ArgumentParser], None]) -> None:
+    """The `sine`, `sweep` and `noise` motions (motion.request), with `common` adding the
+    command's own options to each."""
+    specs = (("sine", "a sine at one frequency (whole cycles, faded in and out over two)"),
+             ("sweep", "an exponential sine sweep (kept within the rig's velocity and travel at low frequency)"),
+             ("noise", "band-limited random motion (kept within the rig's velocity and travel)"))
+    for name, text in specs:
+        p = sub.add_parser(name, help=text, description=text)
+        p.add_argument("--pga", type=float, required=True, metavar="G", help="acceleration amplitude, g")
+        if name == "sine":
+            p.add_argument("--freq", type=float, required=True, metavar="HZ", help="frequency, Hz")
+        else:
+            p.add_argument("--f0", type=float, required=True, metavar="HZ", help="lowest frequency, Hz")
+            p.add_argument("--f1", type=float, required=True, metavar="HZ", help="highest frequency, Hz")
+        p.add_argument("--duration", type=float, required=True, metavar="S", help="length of the motion, s")
+        if name == "noise":
+            p.add_argument("--seed", type=int, default=0, help="which random realisation (default 0)")
+        common(p)
+
+
+def excitation_fields(kind: str, args: argparse.Namespace) -> dict[str, object]:
+    """MotionRequest fields of a sine / sweep / noise from its arguments."""
+    f0 = args.freq if kind == "sine" else args.f0
+    out: dict[str, object] = {"kind": kind, "pga_g": args.pga, "freq_hz": f0, "duration_s": args.duration}
+    if kind != "sine":
+        out["freq_end_hz"] = args.f1
+    if kind == "noise":
+        out["seed"] = args.seed
+    return out
+
+
+def excitation_flags(message: str) -> str:
+    """A MotionRequest message about an excitation in the command line's words (freq_hz -> --freq/--f0, ...)."""
+    for field, flag in (("freq_end_hz", "--f1"), ("freq_hz", "--freq/--f0"), ("duration_s", "--duration"),
+                        ("pga_g", "--pga"), ("seed", "--seed")):
+        message = message.replace(field, flag)
+    return message

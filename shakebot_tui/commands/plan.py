@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from drivers.validate import finite_number
-from shakebot_tui.commands._args import one_line_errors
+from shakebot_tui.commands._args import add_excitation_parsers, excitation_fields, excitation_flags, one_line_errors
 from shakebot_tui.motion.plan import Plan, merge_window_s, plan_motion
-from shakebot_tui.motion.request import MotionRequest
+from shakebot_tui.motion.request import EXCITATION_KINDS, MotionRequest
 
 NAME = "plan"
 HELP = "Plan a cosine pulse or a recorded ground motion: envelope check and exact step schedule."
@@ -73,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                     help="velocity high-pass corner of the source record, Hz (default 0.1; "
                          "x 1/sqrt(LAMBDA) in model time)")
     _common(pr)
+    add_excitation_parsers(sub, _common)
 
 
 def _finite(name: str, v: float, *, lo: float = -math.inf, open_lo: bool = False) -> None:
@@ -95,6 +96,10 @@ class _BeyondEngine:
     fit: bool = False
     time_scale: float = 1.0
     drive_path: str | None = None
+    freq_hz: float | None = None
+    freq_end_hz: float | None = None
+    duration_s: float | None = None
+    seed: int = 0
 
     def describe(self) -> str:
         # the same fields as a MotionRequest, so the same words
@@ -106,10 +111,16 @@ def _request(args) -> tuple[Any, str | None]:
     absurd but the maths can plan, (a _BeyondEngine, the engine's message). Messages name the flag."""
     from shakebot_tui.motion import processing
 
-    if args.motion == "pulse":
+    if args.motion in EXCITATION_KINDS:   # no beyond-the-engine planning: the maths checks the same bounds
+        fields: dict[str, Any] = excitation_fields(args.motion, args)
+        try:
+            return MotionRequest(**fields), None
+        except ValueError as exc:
+            raise ValueError(excitation_flags(str(exc))) from None
+    elif args.motion == "pulse":
         _finite("--pga", args.pga, lo=0.0, open_lo=True)
         _finite("--pgv-pga", args.pgv_pga, lo=0.0, open_lo=True)
-        fields: dict[str, Any] = {"kind": "pulse", "pga_g": args.pga, "pgv_pga_s": args.pgv_pga}
+        fields = {"kind": "pulse", "pga_g": args.pga, "pgv_pga_s": args.pgv_pga}
     else:
         _finite("--dt", args.dt, lo=0.0, open_lo=True)
         _finite("--scale", args.scale)
@@ -212,6 +223,11 @@ def plan(args) -> tuple[dict, object, object]:
         amp, freq = m["amplitude_m"], m["frequency_hz"]
         pga, pgv = m["pga_mps2"], m["pgv_mps"]
         extra: dict = {"pga_g": m["pga_g"], "pgv_pga_s": m["pgv_pga_s"]}
+    elif traj.kind in EXCITATION_KINDS:
+        pga, pgv = traj.peak_acceleration_mps2, traj.peak_velocity_mps
+        amp, freq = 0.5 * (traj.x_max - traj.x_min), float(req.freq_hz or 0.0)
+        extra = {"pga_g": req.pga_g, "freq_hz": req.freq_hz, "freq_end_hz": req.freq_end_hz,
+                 "requested_duration_s": req.duration_s, **({"seed": req.seed} if traj.kind == "noise" else {})}
     else:
         pga, pgv = traj.peak_acceleration_mps2, traj.peak_velocity_mps
         amp = 0.5 * (traj.x_max - traj.x_min)
@@ -270,6 +286,10 @@ def _table(out: dict) -> None:
     mm = 1e3
     if out["kind"] == "pulse":
         t.add_row("PGA / PGV/PGA", f"{out['pga_g']:.3g} g / {out['pgv_pga_s']:.3g} s")
+    elif out["kind"] in EXCITATION_KINDS:
+        band = f"{out['freq_hz']:g} Hz" + (f" - {out['freq_end_hz']:g} Hz" if out.get("freq_end_hz") else "")
+        t.add_row("asked: amplitude / band", f"{out['pga_g']:.3g} g / {band}"
+                  + (f" (seed {out['seed']})" if "seed" in out else ""))
     else:
         t.add_row("source PGA / PGV / PGD", f"{out['source_pga_mps2']:.3f} m/s^2 / "
                   f"{out['source_pgv_mps']:.3f} m/s / {out['source_pgd_m'] * mm:.1f} mm")

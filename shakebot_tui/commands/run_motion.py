@@ -20,8 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from shakebot_tui.commands._args import add_excitation_parsers, excitation_fields, excitation_flags
+
 NAME = "run-motion"
-HELP = "run one ground motion (cosine pulse or record) and print the trial row"
+HELP = "run one ground motion (cosine pulse, record, sine, sweep or noise) and print the trial row"
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -62,6 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pr.add_argument("--units", default=None, help="record units: g, m/s2, cm/s2 (columns files)")
     pr.add_argument("--dt", type=float, default=None, metavar="S", help="sample interval of a one-column file")
     _common(pr)
+    add_excitation_parsers(sub, _common)
 
 
 def _err(msg: str) -> int:
@@ -85,8 +88,14 @@ class _Failed(Exception):
 def _requests(args: argparse.Namespace) -> tuple[Any, Any]:
     """The motion and specimen the flags ask for (ValueError naming the bad flag or file)."""
     from shakebot_tui.engine.api import MotionRequest, SpecimenInfo
+    from shakebot_tui.motion.request import EXCITATION_KINDS
 
-    if args.motion_kind == "pulse":
+    if args.motion_kind in EXCITATION_KINDS:
+        try:
+            motion = MotionRequest(**excitation_fields(args.motion_kind, args))  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise ValueError(excitation_flags(str(exc))) from None
+    elif args.motion_kind == "pulse":
         motion = MotionRequest("pulse", pga_g=args.pga, pgv_pga_s=args.pgv_pga)
     else:
         motion = MotionRequest("record", record_path=args.file, units=args.units, dt=args.dt,

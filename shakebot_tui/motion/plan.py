@@ -35,7 +35,7 @@ from shakebot_tui.motion.dynamics import Compensation, PlantModel, compensate, l
 from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
 )
-from shakebot_tui.motion.request import MotionRequest
+from shakebot_tui.motion.request import EXCITATION_KINDS, MotionRequest
 from shakebot_tui.motion.stepgen import MERGE_S, StepLimitError, StepSchedule, generate_steps
 from shakebot_tui.motion.trajectory import Trajectory
 
@@ -205,6 +205,16 @@ def desired_motion(req: MotionRequest, mech: Mechanics, *, gamma: float, mass_kg
                    dynamics: PlantModel | None = None) -> tuple[Trajectory, float, dict[str, Any]]:
     """(desired trajectory, amplitude scale used, info) for `req`; a fit is resolved for
     gamma x the record on `mech` from start_m (re-centred when None). Raises PlanError / ValueError."""
+    if req.kind in EXCITATION_KINDS:
+        from shakebot_tui.motion.envelope import usable_travel
+        from shakebot_tui.motion.excitation import excitation_motion
+
+        lo, hi = usable_travel(mech)
+        assert req.pga_g is not None and req.freq_hz is not None and req.duration_s is not None
+        traj = excitation_motion(req.kind, req.pga_g * G, req.freq_hz, req.freq_end_hz, req.duration_s,
+                                 v_max_mps=0.9 * mech.max_velocity_mps / gamma, x_max_m=0.45 * (hi - lo) / gamma,
+                                 seed=req.seed)
+        return traj, 1.0, {"frequency_hz": req.freq_hz, "duration_s": traj.duration_s}
     if req.kind == "pulse":
         from shakebot_tui.motion.pulses import cosine_pulse
 

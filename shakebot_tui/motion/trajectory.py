@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-KINDS = ("pulse", "half_cosine", "record", "move")
+KINDS = ("pulse", "half_cosine", "record", "move", "sine", "sweep", "noise")
 # meta entries that are amplitudes (scaled by Trajectory.scaled); "source_*" entries never are
 AMPLITUDE_KEYS = frozenset({
     "amplitude_m", "pga_g", "pga_mps2", "pgv_mps", "pgd_m", "distance_m", "peak_velocity_mps",
