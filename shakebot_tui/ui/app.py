@@ -230,8 +230,14 @@ class ShakebotApp(App):
         if self._fault_shown is not None:
             return
         from shakebot_tui.ui.screens.fault import FaultScreen
+        from shakebot_tui.ui.screens.modals import ConfirmScreen
 
         self._fault_shown = fault
+        # nothing that moves the bed survives a fault: every pending confirmation is answered "no"
+        for _ in range(len(self.screen_stack)):
+            if not isinstance(self.screen, ConfirmScreen):
+                break
+            self.screen.dismiss(False)
 
         def done(_: Any) -> None:
             self._fault_shown = None

@@ -17,7 +17,7 @@ from textual.widgets.option_list import Option
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.profile import profile_files
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.engine.api import MOVING
@@ -177,7 +177,7 @@ class ClassroomScreen(ConsoleScreen):
             self.runner.start(st.motion, sp, caps=self.lesson.classroom)
 
         said = f"You predicted: {self.prediction}.\n\n" if self.prediction else ""
-        self.app.push_screen(ConfirmScreen(
+        self.app.push_screen(ConfirmNoDefaultScreen(
             "Ready to shake", f"{said}Stand the block '{sp.name}' upright on the bed.\n"
             f"Motion: {st.motion.describe()} (classroom limits apply).\n\n"
             "Everybody stand back. F1 stops the table at once.", go="Shake"), go)

@@ -50,7 +50,10 @@ class ConfirmNoDefaultScreen(ConfirmScreen):
 
 
 class ResponseScreen(ModalScreen[str]):
-    """Did the specimen topple? Returns 'toppled', 'balanced' or 'unknown' (skip)."""
+    """Did the specimen topple? Returns 'toppled', 'balanced' or 'unknown' (skip). No button has
+    focus: Enter records nothing, the operator presses t, b or s (or clicks)."""
+
+    AUTO_FOCUS = ""
 
     BINDINGS = [Binding("t", "answer('toppled')", "Toppled"),
                 Binding("b", "answer('balanced')", "Balanced"),

@@ -275,7 +275,7 @@ class PlaybackScreen(ConsoleScreen):
                     self.app.engine.submit(api.Home())
                 self.app.engine.submit(cmd)
 
-        self.app.push_screen(ConfirmScreen("Play the record", body, go="Shake"), go)
+        self.app.push_screen(ConfirmNoDefaultScreen("Play the record", body, go="Shake"), go)
 
     def _on_event(self, ev: Any) -> None:
         if self.iteration is not None:

@@ -19,7 +19,7 @@ from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
@@ -165,7 +165,7 @@ class ProfileScreen(ConsoleScreen):
             assert self.runner is not None  # made in on_mount
             self.runner.start(self.motion, sp, caps=self.profile.classroom)
 
-        self.app.push_screen(ConfirmScreen(
+        self.app.push_screen(ConfirmNoDefaultScreen(
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
             "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
