@@ -103,7 +103,7 @@ def _stop_on_signals(app: Any) -> list[int]:
     def stop(signum, _frame) -> None:  # stop the motor before anything else
         got_signal.append(signum)
         try:
-            app.stop_motion(f"signal {signal.Signals(signum).name}")
+            app.stop_motion(f"the console received {signal.Signals(signum).name} (asked to quit)")
         finally:
             app.exit()
 

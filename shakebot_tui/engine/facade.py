@@ -68,7 +68,7 @@ class Engine:
                              f"{', '.join(c.__name__ for c in COMMAND_TYPES)})")
         self._worker.submit(cmd)
 
-    def estop(self, reason: str = "operator") -> None:
+    def estop(self, reason: str = "requested by the program") -> None:
         """Emergency stop from any thread: stops the step output now and faults the engine."""
         self._worker.estop(reason)
 

@@ -128,8 +128,9 @@ class Worker:
             self._pending += 1
         self._q.put(cmd)
 
-    def estop(self, reason: str = "operator") -> None:
-        self.interlocks.trip("estop", f"software e-stop ({reason})")
+    def estop(self, reason: str = "requested by the program") -> None:
+        """Fault as an e-stop; `reason` says who pressed it, in words (the dialog's and the row's)."""
+        self.interlocks.trip("estop", reason)
 
     def trip(self, reason: str, detail: str = "") -> Fault:
         """Raise a fault from any thread (stops the motor at once)."""

@@ -247,7 +247,7 @@ class ShakebotApp(App):
     # ---------------------------------------------------------------------------------- actions
     def action_estop(self) -> None:
         """The global e-stop: stop the motor now (any screen, over modals and inputs)."""
-        self.stop_motion("operator e-stop (console)")
+        self.stop_motion("pressed in the console (F1 / Esc Esc)")
         self.notify("E-STOP: motor stopped", severity="error", timeout=4)
 
     def stop_motion(self, reason: str) -> None:
