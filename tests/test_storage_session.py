@@ -26,7 +26,7 @@ def test_folder_name_and_session_toml(tmp_path):
     assert s.path.parent == tmp_path / "sessions"
     stamp, _, rest = s.path.name.partition("-PBR")
     assert len(s.path.name.split("-")[0]) == 8 and s.path.name.split("-")[1].isdigit()
-    assert rest == "-run-1"
+    assert rest.startswith("-run-1_") and len(rest) == len("-run-1_") + 6   # lossy: + the name's hash
     meta = tomllib.loads((s.path / "session.toml").read_text())
     assert meta["rig"] == {"name": "Sim"}          # None values are left out, not written as garbage
     assert meta["specimen"]["mass_kg"] == 0.5
@@ -145,9 +145,10 @@ def test_new_session_with_same_second_does_not_collide(tmp_path):
 def test_session_folder_names_keep_case_dots_and_underscores(tmp_path):
     from datetime import datetime
     now = datetime(2026, 1, 2, 3, 4, 5)
-    for name, part in (("  ", "session"), ("v1.2_Test run", "v1.2_Test-run"), ("..a//b..", "a-b")):
+    for name, part in (("  ", "session_"), ("v1.2_Test run", "v1.2_Test-run_"), ("..a//b..", "a-b_"),
+                       ("v1.2_Test-run", "v1.2_Test-run")):
         s = Session.create(tmp_path, name, now=now)
-        assert s.path.name == f"20260102-030405-{part}"
+        assert s.path.name.startswith(f"20260102-030405-{part}")
         assert Session.find(tmp_path, name) == s.path
     # a folder made by an older version (same naming) is found by its session name
     old = tmp_path / "sessions" / "20250101-000000-PBR-run-1"

@@ -86,7 +86,7 @@ def test_full_pbr_session_writes_the_session_files(tmp_path):
         finally:
             close_sim_app(app)
         # read the files back (the engine's storage wrote them; responses via SetResponse)
-        assert folder.parent == tmp_path / "sessions" and folder.name.endswith("granite-A")
+        assert folder.parent == tmp_path / "sessions" and "-granite-A_" in folder.name   # "granite A": its slug + hash
         rows = read_trials(folder)
         assert [r["trial"] for r in rows] == [1, 2, 3]
         assert [(r["pga_g"], r["pgv_pga_s"]) for r in rows] == [(a, k) for a, k, _, _ in trials]

@@ -8,6 +8,7 @@ trial's row is on disk (fsynced) before the next starts; after the run the sessi
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -199,9 +200,16 @@ def _iterated(engine: Engine, rig_cfg: RigConfig, profile: Profile, motion: Moti
     return dataclasses.replace(motion, drive_path=str(result.session_dir / last["drive"])) if last.get("drive") else motion
 
 
+def replay_name(name: str, session_folder: str) -> str:
+    """The saved replay profile's name: `name (replay of FOLDER)`, one suffix however often a
+    replay is replayed (it used to double each time until the folder name was too long)."""
+    base = re.sub(r"( \(replay of [^()]*\))+$", "", name)
+    return f"{base} (replay of {session_folder})"
+
+
 def _save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:
     """profile.toml in the session folder: replays the played motions (and drives) in order."""
-    doc = profile_document(f"{profile.name} (replay of {session_dir.name})", profile.specimen,
+    doc = profile_document(replay_name(profile.name, session_dir.name), profile.specimen,
                            played, notes=profile.notes, pause_s=profile.pause_s, base=session_dir)
     if profile.classroom is not None:
         doc["classroom"] = dataclasses.asdict(profile.classroom)

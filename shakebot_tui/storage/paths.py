@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 from pathlib import Path
@@ -15,6 +16,20 @@ def default_data_dir() -> Path:
     xdg = os.environ.get("XDG_DATA_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".local" / "share"
     return base / "shakebot"
+
+
+MAX_SESSION_SLUG = 60   # characters of a session name kept in its folder name
+
+
+def session_folder_name(name: str) -> str:
+    """The folder-name part of a session called `name`: its slug (below), at most
+    MAX_SESSION_SLUG characters, plus '_' and 6 hex digits of the name's hash whenever the slug is
+    not the name itself, so distinct names never share a folder ("rock 1" and "rock/1", "PBR A"
+    and "PBR-A", "岩石" and "地震", ".", a tab) and a long name stays a legal file name."""
+    s = slug(name, "session")[:MAX_SESSION_SLUG].rstrip("-.") or "session"
+    if s == name:
+        return s
+    return f"{s}_{hashlib.sha1(name.encode('utf-8', 'surrogatepass')).hexdigest()[:6]}"
 
 
 def slug(text: str, fallback: str, *, fold: bool = False) -> str:

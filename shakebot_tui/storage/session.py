@@ -25,7 +25,7 @@ import numpy as np
 import tomli_w
 
 from shakebot_tui.storage.atomic import append_durable, atomic_write_text
-from shakebot_tui.storage.paths import slug
+from shakebot_tui.storage.paths import session_folder_name, slug
 from shakebot_tui.storage.trialrow import (  # noqa: F401 - TRIAL_COLUMNS etc. re-exported for readers
     BOOL_COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, OUTCOMES, RESPONSES, TRIAL_COLUMNS, TrialRow,
 )
@@ -137,6 +137,16 @@ def _toml_clean(v: Any) -> Any:
     return v
 
 
+def _named(folder: Path) -> str | None:
+    """The name in a session folder's session.toml (None when it cannot be read)."""
+    try:
+        with open(folder / SESSION_FILE, "rb") as fh:
+            name = tomllib.load(fh).get("session", {}).get("name")
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    return name if isinstance(name, str) else None
+
+
 class Session:
     """One session folder. Methods are thread-safe; the engine worker is the only writer."""
 
@@ -158,7 +168,7 @@ class Session:
         now = (now or datetime.now()).astimezone().replace(microsecond=0)
         base = sessions_dir(data_dir)
         base.mkdir(parents=True, exist_ok=True)
-        stem = f"{now.strftime(_STAMP)}-{slug(name, 'session')}"
+        stem = f"{now.strftime(_STAMP)}-{session_folder_name(name)}"
         path = base / stem
         n = 1
         while path.exists():
@@ -197,7 +207,7 @@ class Session:
     @classmethod
     def find(cls, data_dir: str | Path, name: str) -> Path | None:
         """The newest existing session folder named `name` under data_dir, or None."""
-        want = slug(name, "session")
+        wants = {session_folder_name(name), slug(name, "session")}   # and as older versions named it
         base = sessions_dir(data_dir)
         if not base.is_dir():
             return None
@@ -207,8 +217,9 @@ class Session:
             if not (d.is_dir() and m):
                 continue
             rest = m.group(2)
-            if rest == want or (rest.startswith(want + "-") and rest[len(want) + 1:].isdigit()):
+            if any(rest == w or (rest.startswith(w + "-") and rest[len(w) + 1:].isdigit()) for w in wants):
                 hits.append(d)
+        hits = [d for d in hits if _named(d) in (name, None)]   # "rock-2" is a name too, not rock's second
         return sorted(hits)[-1] if hits else None
 
     @classmethod
