@@ -47,6 +47,9 @@ def timeseries_name(trial: int) -> str:
 
 # ---- CSV cells ------------------------------------------------------------------------------------
 
+FORMULA_STARTS = frozenset("=+-@\t")
+
+
 def format_cell(v: Any) -> str:
     """A row value -> CSV text: None/NaN -> '', bools -> true/false, floats -> 10 significant digits."""
     if v is None:
@@ -58,7 +61,10 @@ def format_cell(v: Any) -> str:
         return "" if not math.isfinite(f) else f"{f:.10g}"
     if isinstance(v, (int, np.integer)):
         return str(int(v))
-    return str(v).replace("\r", " ").replace("\n", " ")
+    text = str(v).replace("\r", " ").replace("\n", " ")
+    # a text cell a spreadsheet would run as a formula (=, +, -, @, tab) is quoted with a leading '
+    # (OWASP's CSV-injection rule); parse_cell takes it off again
+    return "'" + text if text[:1] in FORMULA_STARTS or text[:1] == "'" and text[1:2] in FORMULA_STARTS else text
 
 
 def parse_cell(column: str, text: str) -> Any:
@@ -71,6 +77,8 @@ def parse_cell(column: str, text: str) -> Any:
         return float(text)
     if column in BOOL_COLUMNS:
         return text.strip().lower() == "true"
+    if text[:1] == "'" and text[1:2] in FORMULA_STARTS | {"'"}:
+        return text[1:]
     return text
 
 
