@@ -60,13 +60,14 @@ class CvCamera(Camera):
 
     def __init__(self, clock: Clock, source: str | int = "0", *, width: int | None = None,
                  height: int | None = None, fps: float | None = None, buffer_frames: int = 64,
-                 pace: bool = True, capture: Any = None, start: bool = True) -> None:
+                 pace: bool = True, capture: Any = None, start: bool = True, allow_stream: bool = False) -> None:
         self.clock = clock
         self.kind, self.target = parse_source(source)
         self.source = str(source)
         self.pace = pace
         if capture is None:
-            if self.kind == "file" and isinstance(self.target, str) and not Path(self.target).exists():
+            if (self.kind == "file" and isinstance(self.target, str) and not Path(self.target).exists()
+                    and not allow_stream):
                 raise DriverError(f"camera: video file {self.target!r} not found "
                                   "(fix: set camera.source to a device index, a /dev/video path or a file)")
             if self.kind == "device" and isinstance(self.target, str) and not Path(self.target).exists():

@@ -98,7 +98,8 @@ def open_camera(cfg: RigConfig, clock: Clock) -> Camera | None:
         return None
     from drivers.cv_camera import CvCamera
 
-    return CvCamera(clock, cam.source, width=cam.width, height=cam.height, fps=cam.fps)
+    return CvCamera(clock, cam.source, width=cam.width, height=cam.height, fps=cam.fps,
+                    allow_stream=cam.allow_stream)
 
 
 def build_pi_rig(cfg: RigConfig, *, clock: Clock | None = None,

@@ -84,6 +84,7 @@ class AccelerometerConfig:
 class CameraConfig:
     enabled: bool = True
     source: str = "0"  # device index, /dev path or video file
+    allow_stream: bool = False  # also open a URL or a GStreamer pipeline as camera.source
     width: int = 1280
     height: int = 1024
     fps: float = 100.0
@@ -215,6 +216,11 @@ def _camera(s: Section) -> CameraConfig:
     src = s.raw("source", d.source)
     if isinstance(src, bool) or not isinstance(src, (str, int)):
         raise ConfigError(s.source, s.key("source"), src, "must be a device index, a /dev path or a video file")
+    allow_stream = s.boolean("allow_stream", d.allow_stream)
+    if isinstance(src, str) and not allow_stream and ("://" in src or "!" in src or "\n" in src):
+        raise ConfigError(s.source, s.key("source"), src,
+                          "looks like a URL or a GStreamer pipeline, which is not opened: give a device index, "
+                          "a /dev/video path or a video file (or set camera.allow_stream = true to open it)")
     ids = s.raw("tag_ids", list(d.tag_ids))
     if (not isinstance(ids, list) or not ids or len(ids) > 16
             or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < 587 for i in ids)
@@ -223,6 +229,7 @@ def _camera(s: Section) -> CameraConfig:
     c = CameraConfig(
         enabled=s.boolean("enabled", d.enabled),
         source=str(src),
+        allow_stream=allow_stream,
         width=s.integer("width", 64, 8192, d.width),
         height=s.integer("height", 64, 8192, d.height),
         fps=s.number("fps", 1.0, 1000.0, d.fps, unit="frames/s"),

@@ -58,3 +58,15 @@ def test_kind_required_and_checked():
 
 def test_default_rig_path_exists():
     assert DEFAULT_RIG.exists()
+
+
+@pytest.mark.parametrize("source", ["rtsp://10.0.0.5/stream", "http://cam.local/mjpg",
+                                    "v4l2src device=/dev/video0 ! videoconvert ! appsink"])
+def test_a_url_or_pipeline_camera_source_is_refused_unless_allowed(source):
+    """camera.source goes to OpenCV: a URL or a GStreamer pipeline would be opened (issue 13 item 11)."""
+    with pytest.raises(ConfigError, match=r"camera\.source.*URL or a GStreamer pipeline.*allow_stream"):
+        parse_rig({"kind": "pi", "camera": {"source": source}}, "r.toml")
+    cfg = parse_rig({"kind": "pi", "camera": {"source": source, "allow_stream": True}}, "r.toml")
+    assert cfg.camera.source == source and cfg.camera.allow_stream
+    for fine in ("0", "/dev/video2", "clips/bed.mp4"):
+        assert parse_rig({"kind": "pi", "camera": {"source": fine}}, "r.toml").camera.source == fine
