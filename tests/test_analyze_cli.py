@@ -125,6 +125,14 @@ def test_session_geometry_from_the_saved_profile_and_a_far_off_block(tmp_path, c
     # b/h = 2: Housner's e = 1 - 1.5 sin^2(atan 2) = 1 - 1.5 x 0.8 = -0.2 (was: "restitution e = -0.2")
     ([str(GRANITE), "--response-column", "specimen1_toppled", "--half-width-m", "0.02", "--half-height-m",
       "0.01"], "b/h must be <= 1.41"),
+    # issue 13 item 10: sizes bounded, numbers validated, the allowed range named
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--height", "999999999"], "--height 999999999: must be"),
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--width", "100000000000000000000000000000000000"],
+     "[10, 400]"),
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--folds", "999999999"], "--folds 999999999: must be"),
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--half-width-m", "1e-320", "--half-height-m", "0.1"],
+     "--half-width-m 1e-320: must be a number in [0.0001, 10] m"),
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--png", "out.xyz"], "must end in .png"),
 ])
 def test_bad_input_exits_1_with_one_line(capsys, tmp_path, argv, needle):
     (tmp_path / "huge.csv").write_text("pga_g,pgv_pga_s,response\n0.1,0.1,balanced\n1e300,0.1,toppled\n")

@@ -34,6 +34,8 @@ NAME = "analyze"
 HELP = ("Fit the overturning boundary of a session (or any outcome CSV) and show the response "
         "diagram, the boundary and its cross-validated accuracy.")
 MAX_BOOTSTRAP = 10_000  # resamples (each is a logistic fit)
+MAX_FOLDS = 100         # cross-validation folds (fewer are used when a class has fewer rows; the output says how many)
+MAX_WIDTH, MAX_HEIGHT = 400, 200   # diagram size, characters x lines
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -121,12 +123,17 @@ def _check_args(args: argparse.Namespace) -> list[str]:
     responses: list[str] = []
     for item in args.response_column or [DEFAULT_RESPONSE_COLUMN]:
         responses.extend(c.strip() for c in item.split(",") if c.strip())
-    if args.folds < 2:
-        raise ValueError(f"--folds {args.folds}: must be at least 2")
-    if not 0 <= args.bootstrap <= MAX_BOOTSTRAP:
-        raise ValueError(f"--bootstrap {args.bootstrap}: must be a count in [0, {MAX_BOOTSTRAP}]")
-    if args.width < 10 or args.height < 5:
-        raise ValueError("--width must be >= 10 and --height >= 5")
+    for flag, v, lo, hi in (("--folds", args.folds, 2, MAX_FOLDS), ("--bootstrap", args.bootstrap, 0, MAX_BOOTSTRAP),
+                            ("--width", args.width, 10, MAX_WIDTH), ("--height", args.height, 5, MAX_HEIGHT)):
+        if not lo <= v <= hi:
+            raise ValueError(f"{flag} {v}: must be a whole number in [{lo}, {hi}]")
+    for flag, x, x_lo, x_hi, unit in (("--half-width-m", args.half_width_m, 1e-4, 10.0, "m"),
+                                      ("--half-height-m", args.half_height_m, 1e-4, 10.0, "m"),
+                                      ("--restitution", args.restitution, 0.0, 1.0, "")):
+        if x is not None and not (math.isfinite(x) and x_lo <= x <= x_hi):
+            raise ValueError(f"{flag} {x!r}: must be a number in [{x_lo:g}, {x_hi:g}]{' ' + unit if unit else ''}")
+    if args.png and Path(args.png).suffix.lower() != ".png":
+        raise ValueError(f"--png {args.png}: the file name must end in .png")
     return responses
 
 
