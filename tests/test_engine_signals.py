@@ -1,6 +1,6 @@
 """Process-level safety, in subprocesses on the simulated rig (fast clock):
 
-- SIGTERM / SIGHUP in the middle of a trial (an SSH drop): engine.signals' handler stops the motor
+- SIGTERM / SIGHUP / SIGINT (Ctrl-C) in the middle of a trial (an SSH drop): engine.signals' handler stops the motor
   at once, the interrupted trial is recorded as aborted with the signal as reason, the process exits
   128 + signum, and the earlier trial is intact on disk.
 - kill -9 in the middle of a session: every completed trial is on disk, the files parse, and a new
@@ -94,7 +94,7 @@ def _session_dir(tmp_path):
     return dirs[0]
 
 
-@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP", "SIGINT"])   # SIGINT: Ctrl-C, exit 130
 def test_signal_stops_motion_records_and_exits(tmp_path, signame):
     proc = _child(tmp_path, "signal", signame)
     try:

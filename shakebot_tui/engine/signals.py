@@ -1,4 +1,5 @@
-"""SIGTERM / SIGHUP (an SSH drop, a service stop): stop the motor first, then exit.
+"""SIGTERM / SIGHUP (an SSH drop, a service stop) and SIGINT (Ctrl-C on a headless run): stop the
+motor first, then exit.
 
 Call `install(engine)` once from the MAIN thread (Python delivers signals there). The handler trips
 a "signal" fault (rig.steps.stop() at once), lets the worker record the interrupted trial's row,
@@ -18,8 +19,8 @@ if TYPE_CHECKING:
 #: What signal.signal() returns: a handler, SIG_DFL / SIG_IGN (ints), or None (not set from Python).
 _Handler = Callable[[int, FrameType | None], Any] | int | None
 
-DEFAULT_SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None))
-                        if s is not None)
+DEFAULT_SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None),
+                                    getattr(signal, "SIGINT", None)) if s is not None)
 
 
 def install(engine: Engine, signals: Iterable[int] = DEFAULT_SIGNALS, *, exit: bool = True,
