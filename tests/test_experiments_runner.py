@@ -257,3 +257,32 @@ def test_every_motion_refused_exits_2(tmp_path, capsys, rig):
     rc = main(["run", str(prof), "--headless", "--accept-nominal", "--data", str(tmp_path / "d"), "--rig", rig])
     assert rc == 2
     assert "every motion was refused" in capsys.readouterr().err
+
+
+def test_a_sensor_lost_between_trials_stops_the_run_as_a_fault(tmp_path):
+    """The accelerometer is unplugged after trial 1 (while the operator answers): the next trial is
+    refused for the rig's state (or faults in its first moments), and the run stops there with a
+    fault (exit 2), instead of skipping every later motion as 'refused' and ending 0 (issue 13 item 7)."""
+    from shakebot_tui.engine.api import Engine
+    from shakebot_tui.experiments.runner import run_profile
+    from simrig import sim_rig
+
+    rig = sim_rig(0.03)
+    prof = parse_profile({"name": "lost", "pulses": [{"pga_g": 0.2, "pgv_pga_s": 0.1}, {"pga_g": 0.25, "pgv_pga_s": 0.1},
+                                                      {"pga_g": 0.3, "pgv_pga_s": 0.1}]}, "p.toml")
+    eng = Engine(rig, data_dir=tmp_path, session_name="lost", use_camera=False)
+    eng.start()
+
+    def responder(row, report):
+        rig.sim.faults.unplug_accelerometer()
+        rig.clock.sleep(0.5)                     # long past the sensor-lost limit before trial 2
+        return "balanced"
+
+    try:
+        out = run_profile(eng, rig.config, prof, responder=responder, accept_nominal=True)
+    finally:
+        eng.shutdown()
+        rig.close()
+    assert [r["outcome"] for r in out.rows] in (["completed"], ["completed", "aborted"])
+    assert out.fault is not None and "accelerometer" in out.fault, out.fault
+    assert len(read_trials(out.session_dir)) == len(out.rows)

@@ -61,10 +61,13 @@ class HomingDone:
 
 @dataclass(frozen=True)
 class Refused:
-    """A command was not carried out; reason says why (and nothing moved)."""
+    """A command was not carried out; reason says why (and nothing moved). rig: the reason is the
+    rig's state (not homed, an input active, a sensor unhealthy, no calibration, a fault), not this
+    command's: the next command will be refused the same way."""
 
     command: Command
     reason: str
+    rig: bool = False
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,7 @@ class Host(Protocol):
     def position_m(self) -> float | None: ...
     def set_state(self, new: State) -> None: ...
     def emit(self, ev: Event) -> None: ...
-    def refuse(self, cmd: Command, reason: str) -> None: ...
+    def refuse(self, cmd: Command, reason: str, *, rig: bool = False) -> None: ...
     def finish_interrupted(self, it: Interrupted, *, moving: bool) -> None: ...
 
 
@@ -64,24 +64,28 @@ class _Shake:
     specimen_response: str | None = None   # "toppled" / "balanced" (a simulated specimen only)
 
 
+class RigNotReady(PreflightError):
+    """The rig's state, not the motion, forbids the trial (any motion would be refused)."""
+
+
 def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
     """The plan, or PreflightError saying why the trial may not run (nothing has moved)."""
     if w.calibration_record.nominal and not cmd.accept_nominal:
-        raise PreflightError("the rig has no calibration: calibrate it (shakebot calibrate) or accept the "
+        raise RigNotReady("the rig has no calibration: calibrate it (shakebot calibrate) or accept the "
                              "nominal values for this trial (accept_nominal / --accept-nominal)")
     if not w.homed:
-        raise PreflightError("the rig is not homed: home it first")
+        raise RigNotReady("the rig is not homed: home it first")
     st = w.rig.inputs.state()
     if st.active():
-        raise PreflightError(f"inputs active: {', '.join(st.active())} (clear them before a trial)")
+        raise RigNotReady(f"inputs active: {', '.join(st.active())} (clear them before a trial)")
     if w.rig.accel is not None and w.policy.require_accelerometer:
         h = w.rig.accel.health()
         if not h.ok:
-            raise PreflightError(f"accelerometer not healthy: {h.message or 'no data'}")
+            raise RigNotReady(f"accelerometer not healthy: {h.message or 'no data'}")
     if w.rig.camera is not None and w.policy.require_camera:
         h = w.sensors.camera_health()
         if not h.ok:
-            raise PreflightError(f"camera not healthy: {h.message or 'no frames'}")
+            raise RigNotReady(f"camera not healthy: {h.message or 'no frames'}")
     cfg = w.rig.config
     if cmd.caps is not None:  # a stricter envelope for this trial (classroom): never looser
         cfg = dataclasses.replace(cfg, mechanics=cmd.caps.apply(cfg.mechanics))
@@ -103,7 +107,7 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     try:
         plan = preflight(w, cmd)
     except PreflightError as exc:
-        w.refuse(cmd, str(exc))
+        w.refuse(cmd, str(exc), rig=isinstance(exc, RigNotReady))
         return
     ach = plan.plan.achievability if plan.plan is not None else None
     for warning in ach.warnings if ach is not None else ():

@@ -192,9 +192,9 @@ class Worker:
     def underruns(self) -> int:
         return self.mover.underruns()
 
-    def refuse(self, cmd: Command, reason: str) -> None:
+    def refuse(self, cmd: Command, reason: str, *, rig: bool = False) -> None:
         self.telemetry.update(message=f"refused: {reason}")
-        self.emit(Refused(cmd, reason))
+        self.emit(Refused(cmd, reason, rig))
 
     def enter_fault(self, *, moving: bool) -> None:
         f = self.interlocks.fault
@@ -302,7 +302,8 @@ class Worker:
         name = type(cmd).__name__
         if name not in ACCEPTS[self._state]:
             self.refuse(cmd, f"{name} is not possible while the engine is {self._state.value}"
-                        + (" (acknowledge the fault first)" if self._state == State.FAULTED else ""))
+                        + (" (acknowledge the fault first)" if self._state == State.FAULTED else ""),
+                        rig=self._state == State.FAULTED)
             return
         self.abort.clear()          # a fresh motion command: forget an old abort request
         if self.interlocks.fault is None:

@@ -142,8 +142,8 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
             result.refused.append((motion.describe(), ev.reason))
             plan.skip()
             engine.wait_idle(10.0)
-            if engine.state == State.READY:
-                continue  # this motion does not fit; the next may
+            if engine.state == State.READY and not ev.rig:
+                continue  # this motion does not fit; the next may (a rig that is not ready refuses them all)
             result.fault = f"refused: {ev.reason}"
             break
         row = dict(ev.row)
