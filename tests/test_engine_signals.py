@@ -137,9 +137,15 @@ def test_kill_9_mid_session_keeps_completed_trials_and_resumes(tmp_path):
         ts = read_timeseries(sdir / r["timeseries"])
         assert ts["t_s"].size > 100 and set(ts) >= {"t_s", "commanded_m", "measured_m", "accel_mps2"}
     before = (sdir / "trials.csv").read_bytes()
-    # resume: a new process-less engine on the same session continues the numbering
+    # the trial in flight left its trace (issue 13 item 6): trial 3, in its motion
+    assert (sdir / "in-flight.toml").is_file() and "trial = 3" in (sdir / "in-flight.toml").read_text()
+    # resume: reopening records trial 3 as interrupted, and a new engine continues the numbering
     s = Session.open_or_create(tmp_path / "data", "crash")
-    assert s.path == sdir and s.next_trial == 3
+    assert s.path == sdir and s.next_trial == 4
+    third = read_trials(sdir)[2]
+    assert third["trial"] == 3 and third["outcome"] == "aborted" and not (sdir / "in-flight.toml").exists()
+    assert third["reason"].startswith("interrupted: the process ended during the trial (")
+    assert "s into the motion of" in third["reason"] and third["pga_g"] == rows[0]["pga_g"]
     proc2 = _child(tmp_path, "loop")
     try:
         _events(proc2, lambda e: e["event"] == "done", timeout=90)
@@ -147,5 +153,5 @@ def test_kill_9_mid_session_keeps_completed_trials_and_resumes(tmp_path):
         proc2.kill()
         proc2.wait(10)
     rows2 = read_trials(sdir)
-    assert rows2[:2] == rows and rows2[2]["trial"] == 3 and rows2[2]["outcome"] == "completed"
+    assert rows2[:2] == rows and rows2[2] == third and rows2[3]["trial"] == 4 and rows2[3]["outcome"] == "completed"
     assert (sdir / "trials.csv").read_bytes().startswith(before)

@@ -43,6 +43,8 @@ class Mover:
         self.motion_stats: StreamStats | None = None   # the last trial motion's stream
         self._motion_underruns = 0                      # driver underruns while streaming trial motions
         self._u0: int | None = None
+        # on_progress(phase, seconds into it, rig time): a trial's in-flight record (storage.inflight)
+        self.on_progress: Callable[[str, float, float], None] | None = None
 
     def underruns(self) -> int:
         """Underruns while streaming trial motions (what matters for the motion's timing); the late
@@ -68,6 +70,8 @@ class Mover:
                     self.sensors.expect = command.position
             self.sensors.sample(phase=phase, rec=rec, command=command, progress=tick.elapsed_s / dur,
                                 queued_s=tick.queued_s, min_queued=tick.min_queued_s)
+            if self.on_progress is not None:
+                self.on_progress(phase, tick.elapsed_s, self.rig.clock.now())
             return False
 
         try:
@@ -91,6 +95,8 @@ class Mover:
             self.check()
             self.sensors.sample(phase=phase, rec=rec)
             now = clock.now()
+            if self.on_progress is not None:
+                self.on_progress(phase, duration_s - (end - now), now)
             if now >= end:
                 break
             clock.sleep(min(self.chunk_s, end - now))

@@ -124,10 +124,16 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     w.emit(TrialStarted(n, cmd.motion, cmd.specimen))
     steps0 = w.rig.steps.steps_emitted()
     w.mover.motion_stats = None
-    shake = _shake(w, cmd, plan)
+    w.session.in_flight.start(row)            # a crash from here on still leaves this trial's trace
+    w.mover.on_progress = w.session.in_flight.progress
+    try:
+        shake = _shake(w, cmd, plan)
+    finally:
+        w.mover.on_progress = None
     w.sensors.stop_perception()
     w.sensors.expect = None
     report = _record(w, n, row, plan, shake, steps0)
+    w.session.in_flight.clear()
     w.emit(TrialCompleted(report[0], report[1]))
     if shake.interrupted is None:
         w.set_state(State.READY)

@@ -25,6 +25,7 @@ import numpy as np
 import tomli_w
 
 from shakebot_tui.storage.atomic import append_durable, atomic_write_text
+from shakebot_tui.storage.inflight import InFlight, clear_in_flight, read_in_flight
 from shakebot_tui.storage.paths import session_folder_name, slug
 from shakebot_tui.storage.trialrow import (  # noqa: F401 - TRIAL_COLUMNS etc. re-exported for readers
     BOOL_COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, OUTCOMES, RESPONSES, TRIAL_COLUMNS, TrialRow,
@@ -166,6 +167,7 @@ class Session:
         self._rows = rows
         self._next = next_trial
         self._lock = threading.Lock()
+        self.in_flight = InFlight(path)   # the running trial's trace until its row is written
 
     # ---- construction ---------------------------------------------------------------------------
     @classmethod
@@ -205,6 +207,13 @@ class Session:
         if torn or not text:
             # Rewrite without the fragment so the next append starts on a fresh line.
             atomic_write_text(tp, _header_line(header) + "".join(_row_line(header, r) for r in rows))
+        left = read_in_flight(p)          # a trial the process did not live to record
+        if left is not None:
+            if all(r.get("trial") != left["trial"] for r in rows):
+                line = _row_line(header, {k: v for k, v in left.items() if k in header})
+                append_durable(tp, line)
+                rows.append({c: parse_cell(c, v) for c, v in zip(header, next(csv.reader([line])))})
+            clear_in_flight(p)
         top = max([r["trial"] for r in rows if isinstance(r.get("trial"), int)] + [0])
         for f in p.glob("trial-*.csv"):
             m = _TS_RE.match(f.name)
