@@ -316,7 +316,17 @@ def test_jogs(rig, engine):
     snap = engine.telemetry.snapshot()
     assert engine.state is State.READY
     assert snap.position_m == pytest.approx(rig.config.mechanics.travel_margin_m + 0.05, abs=1e-4)
-    _refused(_do(engine, Jog(-0.2)), "outside the usable travel")
+    # a jog past the usable travel stops at its end, in whole steps (issue 14 item 5: h, ->, <- was
+    # refused as 'x = 10.0 mm outside [10.0, 375.0] mm': 5 mm is 61 steps = 4.97 mm)
+    lo = rig.config.mechanics.travel_margin_m
+    _do(engine, Jog(-0.2))
+    assert engine.state is State.READY
+    step = rig.config.mechanics.step_m
+    assert lo - 1e-9 <= engine.telemetry.snapshot().position_m < lo + step
+    _refused(_do(engine, Jog(-0.005)), "at the left end of the usable travel")
+    _do(engine, Jog(0.005))
+    _do(engine, Jog(-0.005))
+    assert engine.state is State.READY and engine.telemetry.snapshot().position_m >= lo - 1e-9
 
 
 def test_a_new_engine_on_a_rig_homed_at_rest_starts_ready_and_lands_where_the_old_one_would(tmp_path):
