@@ -190,3 +190,50 @@ def test_f1_mid_sample_of_a_camera_step_opens_the_fault_dialog(tmp_path, key):
             close_sim_app(app)
 
     asyncio.run(go())
+
+
+def test_leaving_with_accepted_unsaved_values_asks_and_the_hint_names_the_accept(tmp_path):
+    """Issue 14 item 4: Esc with an accepted, unsaved value asks first (no default button: Enter
+    does nothing, n stays, y leaves); sigma after a steps run that is not accepted says to press its
+    Accept (it used to say 'run the steps calibration first' and offer a nominal option)."""
+    from shakebot_tui.calibration.record import CalibrationRecord, Fit
+    from shakebot_tui.ui.screens.home import HomeScreen
+    from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(100, 30)) as pilot:
+                await pilot.press("c")
+                scr = await on_screen(pilot, CalibrationScreen)
+                base = CalibrationRecord.nominal_for(app.rig.config)
+                fit = Fit(value=app.rig.config.mechanics.step_m * 1.001, residuals=(0.0,) * 3, samples=3,
+                          tolerance_m=5e-4)
+
+                class Run:                       # what a finished steps run hands the wizard
+                    record = base.updated(step=fit)
+
+                scr.panel("steps").run = Run()
+                scr.run_step("sigma")
+                assert scr.running is None
+                await pilot.pause()
+                assert any("not accepted yet" in n.message and "Accept" in n.message for n in app._notifications), [n.message for n in app._notifications]
+                scr.accept_step("steps")
+                assert scr.unsaved and scr.working.step_fit is not None
+                await pilot.press("escape")
+                dialog = await on_screen(pilot, ConfirmNoDefaultScreen)
+                assert "2. Step resolution" in dialog.body_text and app.focused is None
+                await pilot.press("enter")
+                await pilot.pause(0.2)
+                assert app.screen is dialog
+                await pilot.press("n")
+                assert await wait_for(pilot, lambda: app.screen is scr)
+                await pilot.press("escape")
+                await on_screen(pilot, ConfirmNoDefaultScreen)
+                await pilot.press("y")
+                assert await wait_for(pilot, lambda: isinstance(app.screen, HomeScreen))
+        finally:
+            close_sim_app(app)
+        assert load_latest(tmp_path, app.rig.config.name) is None
+
+    asyncio.run(go())

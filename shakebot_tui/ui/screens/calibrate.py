@@ -110,6 +110,7 @@ class CalibrationScreen(ConsoleScreen):
         self.running: str | None = None
         self.saved: Any = None
         self.working: Any = None   # the record the next step builds on
+        self.unsaved = False       # accepted values that Save has not written yet
 
     def body(self) -> ComposeResult:
         with VerticalScroll(id="cal-body"):
@@ -176,6 +177,11 @@ class CalibrationScreen(ConsoleScreen):
         if self.app.snapshot.state in MOVING:
             self.notify("The bed is moving: wait for it to stop.", severity="warning")
             return
+        need = self._needs(key)
+        if need:
+            self.query_one(f"#live-{key}", Static).update(f"[b red]✗[/] {need}")
+            self.notify(need, severity="warning", timeout=8)
+            return
         settings = self.settings or getattr(self.app, "calibration_settings", None)
         if not self.app.submit(api.Calibrate(key, settings=settings, base=self.working)):
             return
@@ -188,6 +194,19 @@ class CalibrationScreen(ConsoleScreen):
             self.query_one(f"#{b}-{key}", Button).disabled = True
         self.query_one(f"#live-{key}", Static).update("starting ...")
         self.query_one(f"#prog-{key}", ProgressBar).update(progress=0.0)
+
+    def _needs(self, key: str) -> str | None:
+        """What the step needs first, in the wizard's own terms (None: it can run): sigma builds on
+        an accepted step size, gamma on an accepted sigma."""
+        before = {"sigma": ("steps", "step_fit", "the step size"), "gamma": ("sigma", "sigma_fit", "sigma")}.get(key)
+        settings = self.settings or getattr(self.app, "calibration_settings", None)
+        if before is None or getattr(self.working, before[1], None) is not None or getattr(settings, "allow_nominal", False):
+            return None
+        prev, _, what = before
+        title = next(s.title for s in STEPS if s.key == prev)
+        if self.panel(prev).run is not None and not self.panel(prev).accepted:
+            return f"{title} has a result that is not accepted yet: press its Accept first ({key} uses {what})."
+        return f"{key} uses a calibrated {what}: run {title} and Accept it first."
 
     def _progress(self, key: str, fraction: float, message: str) -> None:
         self.query_one(f"#prog-{key}", ProgressBar).update(progress=max(0.0, min(1.0, fraction)))
@@ -218,6 +237,7 @@ class CalibrationScreen(ConsoleScreen):
             return
         p.accepted = True
         p.add_class("-done")
+        self.unsaved = True
         self.working = p.run.record
         self.query_one("#cal-base", Static).update(self._base_text(self.working))
         self.query_one(f"#accept-{key}", Button).disabled = True
@@ -229,6 +249,19 @@ class CalibrationScreen(ConsoleScreen):
     def action_stop(self) -> None:
         if self.running:
             self.app.submit(api.Abort())
+
+    def action_back(self) -> None:
+        """Leaving with accepted, unsaved values asks first (Esc used to discard them silently)."""
+        if not self.unsaved or self.app.moving():
+            super().action_back()
+            return
+        from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen
+
+        done = [s.title for s in STEPS if self.panel(s.key).accepted]
+        body = (f"Accepted but not saved: {', '.join(done)}.\n\nSave them first (n, then ctrl+s), or leave and "
+                "discard them (y). The rig keeps its current calibration either way.")
+        self.app.push_screen(ConfirmNoDefaultScreen("Leave without saving?", body, go="Discard and leave"),
+                             lambda yes: super(CalibrationScreen, self).action_back() if yes else None)
 
     # ------------------------------------------------------------------------------- save
     def action_save(self) -> None:
@@ -243,6 +276,7 @@ class CalibrationScreen(ConsoleScreen):
             self.query_one("#cal-saved", Static).update(f"[b red]✗ not saved:[/] {exc}")
             return
         self.saved = rec
+        self.unsaved = False
         self.app.calibration = rec
         try:   # the engine takes the new record (and the session its snapshot); homed stays homed
             self.app.replace_engine(session_name=self.app.default_session, calibration=rec)
