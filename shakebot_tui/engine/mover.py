@@ -111,3 +111,12 @@ class Mover:
         traj = point_to_point(distance_m, MOVE_SPEED_MPS, MOVE_ACCEL_MPS2)
         sched = generate_steps(traj, self.step_m, gamma=1.0, merge_s=self.merge_s)
         self.stream(sched, traj, x0=x0, phase=phase, rec=rec)
+
+
+def jog_steps(here_m: float, delta_m: float, lo_m: float, hi_m: float, step_m: float) -> int:
+    """Whole steps of a jog of delta_m from here_m that end inside [lo_m, hi_m] (the travel's end
+    when delta_m would pass it; 0 when the bed is already there)."""
+    n = round((min(max(here_m + delta_m, lo_m), hi_m) - here_m) / step_m)
+    while n and not lo_m - 1e-9 <= here_m + n * step_m <= hi_m + 1e-9:
+        n -= 1 if n > 0 else -1
+    return int(n)

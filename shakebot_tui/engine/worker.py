@@ -26,7 +26,7 @@ from shakebot_tui.engine.commands import (
 from shakebot_tui.engine.events import CommandFailed, Event, Faulted, Message, Refused, StateChanged
 from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
-from shakebot_tui.engine.mover import Interrupted, Mover
+from shakebot_tui.engine.mover import Interrupted, Mover, jog_steps
 from shakebot_tui.engine.results import calibration_section, exc_text, rig_section
 from shakebot_tui.engine.sensors import ChunkInfo, Sensors
 from shakebot_tui.engine.states import ACCEPTS, MOVING, State, check_transition
@@ -355,8 +355,14 @@ class Worker:
 
     def _jog(self, cmd: Jog) -> None:
         here = self.position_m()
-        if here is not None:
-            self._jog_homed(cmd, here)
+        if here is not None:   # whole steps, stopped at the travel's end (mover.jog_steps)
+            lo, hi = self._travel_limits()
+            n = jog_steps(here, cmd.delta_m, lo, hi, self.mover.step_m)
+            if n:
+                self._positioning(n * self.mover.step_m)
+            else:
+                self.refuse(cmd, f"the bed is at the {'right' if cmd.delta_m > 0 else 'left'} end of the usable "
+                                 f"travel (x = {here * 1e3:.2f} mm, [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm): jog the other way")
             return
         if abs(cmd.delta_m) > JOG_UNHOMED_MAX_M:
             self.refuse(cmd, f"not homed: jogs are limited to {JOG_UNHOMED_MAX_M * 1e3:.0f} mm until the "
@@ -369,21 +375,6 @@ class Worker:
             return
         away = "left_limit" if cmd.delta_m > 0 else "right_limit"
         self._positioning(cmd.delta_m, ignore=frozenset({away}) if getattr(st, away) else frozenset())
-
-    def _jog_homed(self, cmd: Jog, here: float) -> None:
-        """A jog of whole steps toward cmd.delta_m, stopped at the usable travel's end (a 5 mm jog is
-        61 steps = 4.97 mm: back and forth it would land a hair outside and be refused)."""
-        lo, hi = self._travel_limits()
-        step = self.mover.step_m
-        n = round((min(max(here + cmd.delta_m, lo), hi) - here) / step)
-        while n and not lo - 1e-9 <= here + n * step <= hi + 1e-9:
-            n -= 1 if n > 0 else -1
-        if n == 0:
-            end = "right" if cmd.delta_m > 0 else "left"
-            self.refuse(cmd, f"the bed is at the {end} end of the usable travel (x = {here * 1e3:.2f} mm, "
-                             f"travel [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm): jog the other way")
-            return
-        self._positioning(n * step)
 
     def _move_to(self, cmd: Jog | MoveTo, target: float) -> None:
         lo, hi = self._travel_limits()
