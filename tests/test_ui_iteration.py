@@ -14,8 +14,8 @@ from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.iteration import ITERATION_SPECIMEN, summary
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen
-from shakebot_tui.ui.screens.playback import PlaybackScreen, RecordTree
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, sim_app, wait_for
+from shakebot_tui.ui.screens.playback import PlaybackScreen
+from shakebot_tui.ui.testing import close_sim_app, on_screen, pick_record, quick_rig_file, sim_app, wait_for
 
 RECORD = "burst.csv"
 
@@ -46,16 +46,7 @@ async def _pick_record(pilot, app, root: Path) -> PlaybackScreen:
     app.replace_engine()                                 # the engine serves the calibration
     await pilot.press("r")
     scr = await on_screen(pilot, PlaybackScreen)
-    inp = scr.query_one("#record-dir")
-    inp.focus()
-    inp.value = str(root)
-    await pilot.press("enter")
-    tree = scr.query_one(RecordTree)
-    assert await wait_for(pilot, lambda: any(str(n.label) == RECORD for n in tree.root.children))
-    tree.focus()
-    tree.move_cursor(next(n for n in tree.root.children if str(n.label) == RECORD))
-    await pilot.press("enter")
-    assert await wait_for(pilot, lambda: scr.acc is not None and scr.plans >= 1, 20)
+    await pick_record(pilot, scr, root, RECORD)
     assert await wait_for(pilot, lambda: scr.ok, 30), scr.query_one("#record-verdict").render()
     return scr
 

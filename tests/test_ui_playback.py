@@ -12,7 +12,8 @@ from drivers.rigconfig import G
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.screens.playback import PlaybackScreen, RecordTree
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, on_screen, pick_record, quick_rig_file, screen_text, sim_app,
+                                     wait_for)
 
 DATA = Path(__file__).parent / "data"
 RECORD = "RSN6_IMPVALL.I_I-ELC180-hor1.AT2"
@@ -42,18 +43,9 @@ def test_record_playback(tmp_path):
             async with app.run_test(size=(100, 30)) as pilot:
                 await pilot.press("r")
                 scr = await on_screen(pilot, PlaybackScreen)
-                # point the picker at the folder: only folders and record types are listed
-                inp = scr.query_one("#record-dir")
-                inp.focus()
-                inp.value = str(root)
-                await pilot.press("enter")
-                tree = scr.query_one(RecordTree)
-                assert await wait_for(pilot, lambda: _tree_labels(tree) == {"more", RECORD, "two-column.csv"})
-                node = next(n for n in tree.root.children if str(n.label) == RECORD)
-                tree.focus()
-                tree.move_cursor(node)
-                await pilot.press("enter")
-                assert await wait_for(pilot, lambda: scr.acc is not None and scr.plans >= 1, 20)
+                await pick_record(pilot, scr, root, RECORD)
+                # the picker lists only folders and record types
+                assert _tree_labels(scr.query_one(RecordTree)) == {"more", RECORD, "two-column.csv"}
                 text = screen_text(app)
                 assert f"source PGA {_at2_pga_g(root / RECORD):.3f} g" in text, text
                 # fit to the rig, and play it 10x faster (similitude time scale 0.01)

@@ -98,10 +98,27 @@ def first_screen(repeats: int, folder: Path, *, camera: bool = True) -> tuple[fl
     return min(ours), min(bare), min(rig)
 
 
+async def _home(app: Any) -> None:
+    """Home the real-time rig; a loaded machine can stall real-time homing (a step_stall fault):
+    acknowledge and home again, up to three times. RuntimeError when it never homes."""
+    from shakebot_tui.engine.api import Acknowledge, Home, State
+
+    for _ in range(3):
+        app.submit(Home())
+        if await _until(lambda: (app.snapshot.homed and app.engine.wait_idle(0))
+                        or app.engine.state == State.FAULTED, 120) and app.snapshot.homed:
+            return
+        if app.engine.state == State.FAULTED:
+            app.submit(Acknowledge())
+            await _until(lambda: app.engine.state != State.FAULTED, 10)
+    if not app.snapshot.homed:
+        raise RuntimeError("homing did not finish")
+
+
 def trial_in_real_time(folder: Path) -> dict:
     """One default PBR-session pulse on the real-time sim rig through the session screen: gauge
     updates and wall time while RUNNING, the app's poll rate, the trial's row and stream report."""
-    from shakebot_tui.engine.api import Acknowledge, Home, State
+    from shakebot_tui.engine.api import State
     from shakebot_tui.ui.screens.fault import FaultScreen
     from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
     from shakebot_tui.ui.screens.session import SessionScreen
@@ -114,16 +131,7 @@ def trial_in_real_time(folder: Path) -> dict:
     async def go() -> dict:
         async with app.run_test(size=SIZE) as pilot:
             await pilot.pause(0)
-            for _ in range(3):   # a loaded machine can stall real-time homing (a step_stall fault): again
-                app.submit(Home())
-                if await _until(lambda: (app.snapshot.homed and app.engine.wait_idle(0))
-                                or app.engine.state == State.FAULTED, 120) and app.snapshot.homed:
-                    break
-                if app.engine.state == State.FAULTED:
-                    app.submit(Acknowledge())
-                    await _until(lambda: app.engine.state != State.FAULTED, 10)
-            if not app.snapshot.homed:
-                raise RuntimeError("homing did not finish")
+            await _home(app)
             app.open_screen("session")
             if not await _until(lambda: isinstance(app.screen, SessionScreen) and app.screen.is_mounted, 30):
                 raise RuntimeError("no session screen")

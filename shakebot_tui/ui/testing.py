@@ -205,3 +205,18 @@ async def run_virtual_until(pilot: Any, cond: Callable[[], bool], max_s: float) 
 
 __all__ = ["screen_text", "sim_app", "close_sim_app", "wait_for", "on_screen", "PacedClock", "run_virtual",
            "run_virtual_until"]
+
+
+async def pick_record(pilot: Any, screen: Any, folder: str | Path, name: str, timeout: float = 20.0) -> None:
+    """On the playback screen: point the picker at `folder`, select the record file `name` and wait
+    until it is read and planned (Pilot tests)."""
+    inp = screen.query_one("#record-dir")
+    inp.focus()
+    inp.value = str(folder)
+    await pilot.press("enter")
+    tree = screen.query_one("#record-tree")
+    assert await wait_for(pilot, lambda: any(str(n.label) == name for n in tree.root.children), timeout)
+    tree.focus()
+    tree.move_cursor(next(n for n in tree.root.children if str(n.label) == name))
+    await pilot.press("enter")
+    assert await wait_for(pilot, lambda: screen.acc is not None and screen.plans >= 1, timeout)
