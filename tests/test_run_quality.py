@@ -61,3 +61,36 @@ def test_noise_lowers_trac_and_no_samples_in_the_motion_is_an_error():
     assert q.trac < 0.9 and q.rms_error > 0.2
     with pytest.raises(ValueError, match="no samples during the motion"):
         run_quality(tr.t, tr.a, 100.0, t, a)
+
+
+def test_a_weak_motor_losing_steps_is_flagged_without_a_camera(tmp_path):
+    """Issue 13 item 2: a motor with 15 % of its rated torque loses steps on a 0.6 g pulse; with no
+    camera the accelerometer's run quality still shows it (the row is flagged with the figures),
+    and the simulator confirms steps were lost."""
+    import tomllib
+
+    from drivers.rig import build_rig
+    from drivers.rigconfig import DEFAULT_RIG, parse_rig
+    from shakebot_tui.engine.api import Engine, Home, MotionRequest, RunTrial, SpecimenInfo, TrialCompleted
+
+    with open(DEFAULT_RIG, "rb") as fh:
+        data = tomllib.load(fh)
+    data["sim"]["start_position_m"] = 0.03
+    data["sim"]["truth"]["torque_capacity"] = 0.15
+    data["camera"]["enabled"] = False
+    rig = build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
+    eng = Engine(rig, data_dir=tmp_path, session_name="weak", use_camera=False)
+    try:
+        eng.start()
+        eng.submit(Home())
+        assert eng.wait_idle(60)
+        eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.6, pgv_pga_s=0.03), SpecimenInfo("x"), accept_nominal=True))
+        assert eng.wait_idle(120)
+        rows = [e.row for e in eng.poll_events() if isinstance(e, TrialCompleted)]
+        lost = rig.sim.plant.lost_steps
+    finally:
+        eng.shutdown()
+        rig.close()
+    assert lost > 0 and rows
+    q = rows[0]["run_quality"]
+    assert q.startswith("flagged: PGA ratio") and "TRAC" in q and rows[0]["run_pga_ratio"] > 1.5
