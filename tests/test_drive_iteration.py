@@ -208,3 +208,22 @@ def test_a_profile_with_iterate_plays_each_motion_from_its_iterated_drive(setup,
     assert final["specimen"] == "rock" and final["drive"]
     assert asked == [final["trial"]]                      # only the real trial is asked about
     assert load_profile(out.saved_profile).motions[0].drive_path.endswith(final["drive"])
+
+
+def test_a_pass_without_accelerometer_data_ends_the_iteration_with_its_reason(tmp_path):
+    """The stepper never raises mid-iteration (the console runs it on a worker thread): a pass
+    whose row has no time series stops it, saying so."""
+    from shakebot_tui.experiments.iterate import Iteration
+    from simrig import sim_rig
+
+    rig = sim_rig(0.03)
+    try:
+        cal = dataclasses.replace(CalibrationRecord.nominal_for(rig.config), dynamics=PlantModel(30.0, 0.06, 0.004))
+        it = Iteration(MOTION, rig.config, cal, tmp_path, passes=3)
+        assert it.next_drive() is None
+        more = it.record({"trial": 1, "outcome": "completed", "run_pga_ratio": 1.2, "run_rms_error": 0.3,
+                          "timeseries": None})
+    finally:
+        rig.close()
+    res = it.finish()
+    assert not more and not res.converged and "no time series" in res.reason and res.rows[-1]["trial"] == 1

@@ -154,10 +154,10 @@ class Iteration:
         if k >= self.passes:
             return self._stop(f"not within tolerance after {self.passes} pass(es)")
         assert self._played is not None, "record() before next_drive()"
-        self._seen.append(evidence(self.session_dir, row, self._played, float(self.calibration.gamma)))
         try:
+            self._seen.append(evidence(self.session_dir, row, self._played, float(self.calibration.gamma)))
             self.model = refit_plant(self.model, self._seen)
-        except CalibrationError as exc:
+        except (CalibrationError, IterationError) as exc:   # no accelerometer data, or it does not fit
             return self._stop(str(exc))
         m = self.model
         self.log(f"pass {k}: refitted {m.natural_freq_hz:.2f} Hz, damping {m.damping_ratio:.3f}, "
