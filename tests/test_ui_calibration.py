@@ -102,13 +102,15 @@ def test_estop_stops_a_running_calibration_step(tmp_path):
                 await pilot.press("c")
                 scr = await on_screen(pilot, CalibrationScreen)
                 app.add_listener(lambda ev: seen.append(ev))
+                moving: list[bool] = []                      # asked at virtual 1.5 s, mid-homing
+                app.rig.sim.schedule_fault(app.rig.clock.now() + 1.5, lambda: moving.append(app.moving()))
                 scr.run_step("steps")
-                assert app.moving()                          # quitting is refused meanwhile
                 fault = await on_screen(pilot, FaultScreen, 20)
                 assert fault is not None and fault.fault.reason == "estop", screen_text(app)
                 states = [ev.new for ev in seen if isinstance(ev, api.StateChanged)]
                 assert states[:2] == [State.CALIBRATING, State.FAULTED], states
                 assert any(isinstance(ev, api.CalibrationProgress) for ev in seen)
+                assert moving == [True]                      # quitting is refused meanwhile
                 n = app.rig.steps.steps_emitted()
                 assert n > 200                               # it was moving when the e-stop came
                 app.rig.clock.sleep(0.3)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import threading
 from pathlib import Path
 
 from shakebot_tui.calibration.record import CalibrationRecord, Fit
@@ -87,7 +88,6 @@ def test_iterate_a_record_from_the_playback_screen(tmp_path):
 
 
 def test_an_estop_during_a_pass_ends_the_iteration(tmp_path):
-    from shakebot_tui.engine.states import State
     from shakebot_tui.ui.screens.fault import FaultScreen
 
     root = tmp_path / "records"
@@ -99,11 +99,30 @@ def test_an_estop_during_a_pass_ends_the_iteration(tmp_path):
         try:
             async with app.run_test(size=(100, 30)) as pilot:
                 scr = await _pick_record(pilot, app, root)
+                # the worker holds (virtual time stands still) a fifth into pass 1's motion until
+                # F1 is pressed: the e-stop lands mid-pass however fast or busy the machine is
+                reached, go_on = threading.Event(), threading.Event()
+
+                def hold(info) -> None:
+                    if info.phase == "motion" and info.progress > 0.2 and not reached.is_set():
+                        reached.set()
+                        go_on.wait(30.0)
+
+                replace = app.replace_engine                # the iteration's engine gets it too
+
+                def replaced(**kw):
+                    new = replace(**kw)
+                    new.add_chunk_hook(hold)
+                    return new
+
+                app.replace_engine = replaced
+                app.engine.add_chunk_hook(hold)
                 await pilot.press("ctrl+t")
                 await on_screen(pilot, ConfirmNoDefaultScreen)
                 await pilot.press("y")
-                assert await wait_for(pilot, lambda: app.snapshot.state == State.RUNNING and app.snapshot.trial_progress > 0.2, 60)
+                assert await wait_for(pilot, reached.is_set, 60)
                 await pilot.press("f1")
+                go_on.set()
                 assert await on_screen(pilot, FaultScreen)
                 assert await wait_for(pilot, lambda: scr.iteration_result is not None, 60)
                 res = scr.iteration_result
@@ -111,9 +130,7 @@ def test_an_estop_during_a_pass_ends_the_iteration(tmp_path):
         finally:
             close_sim_app(app)
         rows = read_trials(folder)
-        # the pass the e-stop hit is the last one (on a busy machine the fast clock may have finished
-        # pass 1 before the key arrived: then it hit pass 2)
-        assert rows[-1]["outcome"] == "aborted" and all(r["outcome"] == "completed" for r in rows[:-1])
-        assert not res.converged and res.reason.startswith(f"pass {len(rows)} was aborted")
+        assert len(rows) == 1 and rows[0]["outcome"] == "aborted" and rows[0]["reason"].startswith("estop: pressed in the console")
+        assert not res.converged and res.reason.startswith("pass 1 was aborted")
 
     asyncio.run(go())

@@ -50,3 +50,6 @@ class FaultSink(Protocol):
 
     def set_fault(self, apply: Callable[[], None]) -> None:
         """Bring the world to now, run apply(), report the input edges it caused."""
+
+    def schedule_fault(self, t_s: float, apply: Callable[[], None]) -> None:
+        """Run apply() when the world reaches clock time t_s (as `[sim.faults]` entries are)."""

@@ -185,6 +185,12 @@ class SimWorld:
             events = self._edges(max(self.t, self.clock.now()))
         self._fire(events)
 
+    def schedule_fault(self, t_s: float, apply: Callable[[], None]) -> None:
+        """Run apply() when the world reaches clock time t_s (at once if it is past)."""
+        with self.lock:
+            self._schedule.append((float(t_s), apply))
+            self._schedule.sort(key=lambda it: it[0])
+
     def _fire(self, events: list[Event]) -> None:
         for name, active, t in events:
             self.inputs.fire(name, active, t)
