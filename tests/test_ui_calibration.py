@@ -31,9 +31,7 @@ def test_calibration_wizard_end_to_end(tmp_path):
                     # focus sits on this step's Run button: Enter runs it, Enter again accepts it
                     assert await wait_for(pilot, lambda: app.focused is not None
                                           and app.focused.id == f"run-{step.key}")
-                    await pilot.press("enter")
-                    if scr.running == step.key:
-                        assert app.moving()                  # quitting is refused meanwhile
+                    await pilot.press("enter")           # (the quit guard mid-step: the e-stop test)
                     assert await wait_for(pilot, lambda: scr.running is None, 60)
                     assert scr.panel(step.key).run is not None, screen_text(app)
                     assert await wait_for(pilot, lambda: app.focused is not None
