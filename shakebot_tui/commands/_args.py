@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Callable
@@ -20,23 +19,12 @@ def one_line_errors(parser: argparse.ArgumentParser) -> None:
     parser.error = error  # type: ignore[method-assign]
 
 
-def check_data_dir(path: Path, option: str = "--data") -> Path:
-    """`path` if it is (or can be created as) a writable folder, else ValueError naming it.
+def check_data_dir(path: Path, option: str = "--data", *, need_bytes: int = 0) -> Path:
+    """`path` if it is (or can be created as) a writable folder with room for `need_bytes`, else
+    ValueError naming it (storage.space). Checked before a command does any work."""
+    from shakebot_tui.storage.space import check_data_folder
 
-    Checked before a command does any work, so a bad folder never costs a calibration or a
-    session; nothing is created here."""
-    p = Path(path).expanduser()
-    probe = p
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        what = "is a file" if probe == p else f"{probe} is a file"
-        raise ValueError(f"{option} {p}: {what}; give a folder for the data")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {p}: {probe} is not writable; give a folder you can write to")
-    return p
+    return check_data_folder(path, need_bytes=need_bytes, option=option)
 
 
 def add_excitation_parsers(sub: "argparse._SubParsersAction[argparse.ArgumentParser]",

@@ -48,11 +48,15 @@ def _rig_and_data(args: argparse.Namespace) -> tuple[Any, Path]:
         cfg = load_rig(args.rig)
     except ConfigError as exc:
         raise _SetupError(str(exc)) from exc
-    data_dir = Path(args.data).expanduser() if args.data else default_data_dir()
+    from shakebot_tui.storage.space import DataFolderError, check_data_folder, write_error_text
+
     try:
+        data_dir = check_data_folder(Path(args.data) if args.data else default_data_dir())
         data_dir.mkdir(parents=True, exist_ok=True)
+    except DataFolderError as exc:
+        raise _SetupError(str(exc)) from exc
     except OSError as exc:
-        raise _SetupError(f"cannot use the data folder {data_dir}: {exc}") from exc
+        raise _SetupError(f"cannot use the data folder {data_dir}: {write_error_text(exc)}") from exc
     if args.fast and not cfg.simulated:
         raise _SetupError("--fast only applies to a simulated rig")
     return cfg, data_dir

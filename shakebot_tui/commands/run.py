@@ -17,7 +17,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from shakebot_tui.commands._args import check_data_dir, one_line_errors
 
@@ -101,8 +101,11 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
         if (cal is None or cal.nominal) and not args.accept_nominal:
             return _err(f"the rig {cfg.name!r} has no calibration in {data}: run `shakebot calibrate` first, "
                         f"or pass --accept-nominal to run on nominal values (recorded in every trial row)")
-        engine = Engine(rig, data_dir=data, session_name=args.session or profile.name, calibration=cal,
-                        profile={"name": profile.name, "source": profile.source, "kind": profile.kind})
+        try:
+            engine = Engine(rig, data_dir=data, session_name=args.session or profile.name, calibration=cal,
+                            profile={"name": profile.name, "source": profile.source, "kind": profile.kind})
+        except (OSError, ValueError) as exc:   # the session cannot be created or opened
+            return _err(f"cannot open the session: {exc}")
         restore = signals.install(engine)
         try:
             engine.start()
@@ -120,6 +123,11 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             restore()
     finally:
         rig.close()
+    return _report(args, responder, result, say)
+
+
+def _report(args: argparse.Namespace, responder: Any, result: Any, say: Callable[[str], None]) -> int:
+    """Print the run's summary (JSON or a table); the exit status."""
     given = getattr(responder, "count", None)
     if given is not None and given != len(result.rows):
         say(f"warning: --responses {args.responses} holds {given} answers for {len(result.rows)} trials played "

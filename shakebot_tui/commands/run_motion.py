@@ -7,8 +7,9 @@
 It builds the rig (the simulated table by default, on its fast clock unless --realtime), starts the
 engine, homes, runs the trial (preflight, move, baseline, motion, settle, return), records the
 simulated specimen's response when the rig has one, and prints the row that is in trials.csv.
-Exit status: 0 completed, 1 bad input or refused (nothing moved), 2 the trial was aborted by a fault,
-3 (--iterate) every pass completed but none reached the tolerance.
+Exit status: 0 completed, 1 bad input or refused (nothing moved; also a data folder that is a file,
+read-only or too full), 2 the trial was aborted by a fault or a file of it could not be saved (the
+row's `lost` says which), 3 (--iterate) every pass completed but none reached the tolerance.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from shakebot_tui.commands._args import add_excitation_parsers, excitation_fields, excitation_flags
+from shakebot_tui.commands._args import add_excitation_parsers, check_data_dir, excitation_fields, excitation_flags
 
 NAME = "run-motion"
 HELP = "run one ground motion (cosine pulse, record, sine, sweep or noise) and print the trial row"
@@ -163,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     from shakebot_tui.engine import signals
     from shakebot_tui.engine.api import Engine
     from shakebot_tui.storage.paths import default_data_dir
+    from shakebot_tui.storage.space import trial_bytes
 
     try:
         motion, specimen = _requests(args)
@@ -170,7 +172,11 @@ def run(args: argparse.Namespace) -> int:
         return _err(str(exc))
     if not (args.timeout > 0):
         return _err("--timeout must be > 0 s")
-    data = Path(args.data) if args.data else default_data_dir()
+    try:   # the trial's own need is checked again once it is planned (engine preflight)
+        data = check_data_dir(Path(args.data) if args.data else default_data_dir(),
+                              need_bytes=trial_bytes(0.0) * max(1, args.iterate))
+    except ValueError as exc:
+        return _err(str(exc))
     try:
         rig = build_rig(args.rig, realtime=True if args.realtime else False)
     except (ConfigError, OSError) as exc:
@@ -184,8 +190,11 @@ def run(args: argparse.Namespace) -> int:
             cal = load_latest(data, rig.config.name)
         except (ConfigError, ValueError) as exc:
             return _err(f"the rig's calibration cannot be read: {exc}")
-        engine = Engine(rig, data_dir=data, session_name=args.session, calibration=cal,
-                        use_camera=False if args.no_camera else None)
+        try:
+            engine = Engine(rig, data_dir=data, session_name=args.session, calibration=cal,
+                            use_camera=False if args.no_camera else None)
+        except (OSError, ValueError) as exc:   # the session cannot be created or opened
+            return _err(f"cannot open the session: {exc}")
         restore = signals.install(engine)
         try:
             engine.start()
@@ -204,10 +213,18 @@ def run(args: argparse.Namespace) -> int:
             restore()
     finally:
         rig.close()
+    return _report(args, row)
+
+
+def _report(args: argparse.Namespace, row: dict) -> int:
+    """Print the row (JSON or a table); the exit status."""
     if args.json:
         print(json.dumps(row))
     else:
         _print_row(row)
+    if row.get("lost"):
+        _err(f"trial {row['trial']}: data NOT saved: {row['lost']}")
+        return 2
     return 0 if row.get("outcome") == "completed" else 2
 
 

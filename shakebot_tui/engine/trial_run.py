@@ -22,6 +22,8 @@ from shakebot_tui.engine.sensors import Recorder, Sensors
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
 from shakebot_tui.motion.stepgen import StepSchedule
+from shakebot_tui.storage.session import timeseries_name
+from shakebot_tui.storage.space import write_error_text
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -97,8 +99,21 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
             drive = load_drive(cmd.motion.drive_path)
         except ValueError as exc:
             raise PreflightError(str(exc)) from None
-    return plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
+    plan = plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
                       step_m=w.step_m, merge_s=w.mover.merge_s, drive=drive)
+    _room_for(w, plan.drive.duration_s)
+    return plan
+
+
+def _room_for(w: Host, duration_s: float) -> None:
+    """RigNotReady unless the session folder can take the trial's files (a full disk would lose
+    them after the specimen was shaken)."""
+    from shakebot_tui.storage.space import DataFolderError, check_data_folder, trial_bytes
+
+    try:
+        check_data_folder(w.session.path, need_bytes=trial_bytes(duration_s), option="the session folder")
+    except DataFolderError as exc:
+        raise RigNotReady(str(exc)) from None
 
 
 def run_trial(w: Host, cmd: RunTrial) -> None:
@@ -215,24 +230,35 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
         except Exception as exc:  # noqa: BLE001 - reported; the row is still written
             w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
         report = trial_report(row, perception, stats, shake.specimen_response)
-        try:
-            _save_drive(w, n, row, plan)
-            sched = shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None
-            ts = timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())
-            row["timeseries"] = w.session.write_timeseries(n, ts).name
-        except Exception as exc:  # noqa: BLE001 - reported; the row is still written
-            w.emit(Message(f"trial {n}: time series not saved: {exc_text(exc)}", "error"))
+        sched = shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None
+        _save(w, n, row, "drive", f"drive-{n:04d}.csv", lambda: _save_drive(w, n, plan))
+        _save(w, n, row, "timeseries", timeseries_name(n), lambda: w.session.write_timeseries(
+            n, timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())).name)
     return w.session.append_trial(row), report
 
 
-def _save_drive(w: Host, n: int, row: dict[str, Any], plan: TrialPlan) -> None:
+def _save(w: Host, n: int, row: dict[str, Any], column: str, file: str, write: Callable[[], str | None]) -> None:
+    """row[column] = write() (the file's name); when it fails the row's `lost` names the file and
+    why (a full disk, ...) and the operator is told. The row is still written."""
+    try:
+        name = write()
+    except Exception as exc:  # noqa: BLE001 - reported in the row; the row is still written
+        why = write_error_text(exc) if isinstance(exc, OSError) else f"not computed ({exc_text(exc)})"
+        row["lost"] = f"{row['lost']}; {file}: {why}" if row.get("lost") else f"{file}: {why}"
+        w.emit(Message(f"trial {n}: {file} NOT saved: {why}", "error"))
+        return
+    if name is not None:
+        row[column] = name
+
+
+def _save_drive(w: Host, n: int, plan: TrialPlan) -> str | None:
     """An iterated drive is kept in the session (drive-NNNN.csv, t from the target's start) so the
-    pass can be replayed as it was played."""
+    pass can be replayed as it was played; None when the drive was not iterated."""
     d = plan.drive
     if not d.meta.get("iterated"):
-        return
+        return None
     cols = {"t_s": d.t - plan.lead_s, "x_m": d.x, "v_mps": d.v, "a_mps2": d.a}
-    row["drive"] = w.session.write_timeseries(n, cols, name=f"drive-{n:04d}.csv").name
+    return w.session.write_timeseries(n, cols, name=f"drive-{n:04d}.csv").name
 
 
 def _reset_specimen(specimen: Specimen | None, cmd: RunTrial) -> None:

@@ -88,11 +88,12 @@ class Worker:
     def _open_session(self, name: str | None, folder: str | Path | None, profile: dict[str, Any]) -> Session:
         from shakebot_tui.storage.session import Session
 
-        if folder is not None:
-            return Session.open(folder)
-        return Session.open_or_create(self.data_dir, name, rig=rig_section(self.rig),
-                                      calibration=calibration_section(self.calibration_record),
-                                      profile=profile or None)
+        s = Session.open(folder) if folder is not None else Session.open_or_create(
+            self.data_dir, name, rig=rig_section(self.rig), calibration=calibration_section(self.calibration_record),
+            profile=profile or None)
+        for text in s.repairs:   # what reopening mended (a torn line, an interrupted trial)
+            self.emit(Message(f"session {s.path.name}: {text}", "warning"))
+        return s
 
     # ================================================================ public (any thread)
     @property

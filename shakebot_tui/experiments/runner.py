@@ -158,8 +158,8 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
                       if row.get("drive") else motion)
         plan.observe(planned, response, completed=completed)
         log(f"  -> {row.get('outcome')} {response}" + (f" ({row.get('reason')})" if row.get("reason") else ""))
-        if not completed:
-            result.fault = str(row.get("reason") or "aborted")
+        result.fault = _stop_reason(row)
+        if result.fault is not None:
             break
         if profile.pause_s and pause is not None and plan.next_motion() is not None:
             pause(profile.pause_s)
@@ -168,6 +168,16 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     if played:
         result.saved_profile = _save_replay(profile, played, result.session_dir)
     return result
+
+
+def _stop_reason(row: dict) -> str | None:
+    """Why the run stops after this row (None: it goes on): an aborted trial, or a file of it
+    that could not be written (a full disk: the next trials would lose their data too)."""
+    if row.get("outcome") != "completed":
+        return str(row.get("reason") or "aborted")
+    if row.get("lost"):
+        return f"data not saved: {row['lost']}"
+    return None
 
 
 def _iterated(engine: Engine, rig_cfg: RigConfig, profile: Profile, motion: MotionRequest, calibration: Any,

@@ -56,12 +56,48 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 def append_durable(path: str | Path, text: str) -> None:
-    """Append `text` to `path`, then flush and fsync before returning (the line is on disk)."""
+    """Append `text` to `path`, then fsync before returning (the line is on disk).
+
+    All or nothing: if the write or fsync fails (a full disk, a size limit) the file is cut back
+    to its old length and the error raised, so a half-written line is never left for the next
+    append to be glued onto. A fragment an earlier crash left at the end (no closing newline) is
+    cut off first for the same reason."""
     p = Path(path)
     new = not p.exists()
-    with open(p, "a", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
+    data = text.encode("utf-8")
+    fd = os.open(p, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
+    try:
+        size = os.lseek(fd, 0, os.SEEK_END)
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            size = _cut_to_last_newline(fd, size)
+        try:
+            done = 0
+            while done < len(data):
+                done += os.write(fd, data[done:])
+            os.fsync(fd)
+        except BaseException:
+            _truncate_quietly(fd, size)
+            raise
+    finally:
+        os.close(fd)
     if new:
         fsync_dir(p.parent)
+
+
+def _cut_to_last_newline(fd: int, size: int) -> int:
+    """Truncate an open file after its last newline (to 0 if it has none); returns the new length."""
+    start = max(0, size - 1_000_000)
+    tail = os.pread(fd, size - start, start)
+    keep = start + tail.rfind(b"\n") + 1
+    os.ftruncate(fd, keep)
+    os.fsync(fd)
+    return keep
+
+
+def _truncate_quietly(fd: int, size: int) -> None:
+    """Put an appended-to file back to `size` bytes (best effort: it is called while failing)."""
+    try:
+        os.ftruncate(fd, size)
+        os.fsync(fd)
+    except OSError:
+        pass

@@ -5,8 +5,9 @@
 - ``trial-NNNN.csv`` the trial's time series (written atomically BEFORE its row is appended, so a
   row on disk always has its complete time series).
 
-Reopening a session (after a crash or on purpose) keeps every complete row, drops a torn last line
-(a write cut short by a power loss or ``kill -9``) and resumes numbering after the highest trial seen.
+Reopening a session (after a crash or on purpose) keeps every complete row, moves a line that is
+not a whole row (a write cut short by a power loss, ``kill -9`` or a full disk) to
+``trials-damaged.txt`` and resumes numbering after the highest trial seen.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ import csv
 import io
 import math
 import re
+import shutil
 import threading
 import tomllib
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 import tomli_w
@@ -27,12 +29,15 @@ import tomli_w
 from shakebot_tui.storage.atomic import append_durable, atomic_write_text
 from shakebot_tui.storage.inflight import InFlight, clear_in_flight, read_in_flight
 from shakebot_tui.storage.paths import session_folder_name, slug
+from shakebot_tui.storage.space import DataFolderError, write_error_text
+from shakebot_tui.storage.trialcsv import header_line, parse_cell, read_trials_text, row_line, trial_of
 from shakebot_tui.storage.trialrow import (  # noqa: F401 - TRIAL_COLUMNS etc. re-exported for readers
     BOOL_COLUMNS, FLOAT_COLUMNS, INT_COLUMNS, OUTCOMES, RESPONSES, TRIAL_COLUMNS, TrialRow,
 )
 
 SESSION_FILE = "session.toml"
 TRIALS_FILE = "trials.csv"
+DAMAGED_FILE = "trials-damaged.txt"   # lines of trials.csv that were not whole rows, kept verbatim
 _STAMP = "%Y%m%d-%H%M%S"
 _DIR_RE = re.compile(r"^(\d{8}-\d{6})-(.+)$")
 _TS_RE = re.compile(r"^trial-(\d{4,})\.csv$")
@@ -44,71 +49,6 @@ def sessions_dir(data_dir: str | Path) -> Path:
 
 def timeseries_name(trial: int) -> str:
     return f"trial-{trial:04d}.csv"
-
-
-# ---- CSV cells ------------------------------------------------------------------------------------
-
-FORMULA_STARTS = frozenset("=+-@\t")
-
-
-def format_cell(v: Any) -> str:
-    """A row value -> CSV text: None/NaN -> '', bools -> true/false, floats -> 10 significant digits."""
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        return "" if not math.isfinite(f) else f"{f:.10g}"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    text = str(v).replace("\r", " ").replace("\n", " ")
-    # a text cell a spreadsheet would run as a formula (=, +, -, @, tab) is quoted with a leading '
-    # (OWASP's CSV-injection rule); parse_cell takes it off again
-    return "'" + text if text[:1] in FORMULA_STARTS or text[:1] == "'" and text[1:2] in FORMULA_STARTS else text
-
-
-def parse_cell(column: str, text: str) -> Any:
-    """CSV text -> the typed value for `column` (empty -> None)."""
-    if text == "":
-        return None
-    if column in INT_COLUMNS:
-        return int(text)
-    if column in FLOAT_COLUMNS:
-        return float(text)
-    if column in BOOL_COLUMNS:
-        return text.strip().lower() == "true"
-    if text[:1] == "'" and text[1:2] in FORMULA_STARTS | {"'"}:
-        return text[1:]
-    return text
-
-
-def _row_line(header: Iterable[str], row: Mapping[str, Any]) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow([format_cell(row.get(c)) for c in header])
-    return buf.getvalue()
-
-
-def read_trials_text(text: str) -> tuple[list[str], list[dict[str, Any]], bool]:
-    """Parse trials.csv content -> (header, rows, torn). A last line without its newline, or with
-    the wrong number of fields, is a torn write: it is dropped and `torn` is True."""
-    torn = False
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-        torn = True
-    lines = list(csv.reader(io.StringIO(text)))
-    if not lines:
-        return list(TRIAL_COLUMNS), [], torn
-    header = lines[0]
-    rows: list[dict[str, Any]] = []
-    for i, cells in enumerate(lines[1:], start=1):
-        if len(cells) != len(header):
-            if i == len(lines) - 1:
-                torn = True
-                break
-            raise ValueError(f"trials.csv line {i + 1} has {len(cells)} fields, the header has {len(header)}")
-        rows.append({c: parse_cell(c, v) for c, v in zip(header, cells)})
-    return header, rows, torn
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:
@@ -168,6 +108,7 @@ class Session:
         self._next = next_trial
         self._lock = threading.Lock()
         self.in_flight = InFlight(path)   # the running trial's trace until its row is written
+        self.repairs: list[str] = []      # what open() found and mended, in the operator's words
 
     # ---- construction ---------------------------------------------------------------------------
     @classmethod
@@ -177,23 +118,31 @@ class Session:
         `sections` (rig=..., calibration=..., specimen=..., profile=...) go into session.toml."""
         now = (now or datetime.now()).astimezone().replace(microsecond=0)
         base = sessions_dir(data_dir)
-        base.mkdir(parents=True, exist_ok=True)
-        stem = f"{now.strftime(_STAMP)}-{session_folder_name(name)}"
-        path = base / stem
-        n = 1
-        while path.exists():
-            n += 1
-            path = base / f"{stem}-{n}"
-        path.mkdir()
         meta = {"session": {"name": name, "created_at": now.isoformat()}}
         meta.update({k: v for k, v in sections.items() if v is not None})
-        atomic_write_text(path / SESSION_FILE, tomli_w.dumps(_toml_clean(meta)))
-        atomic_write_text(path / TRIALS_FILE, _header_line(TRIAL_COLUMNS))
+        stem = f"{now.strftime(_STAMP)}-{session_folder_name(name)}"
+        path = base / stem
+        try:
+            base.mkdir(parents=True, exist_ok=True)
+            n = 1
+            while path.exists():
+                n += 1
+                path = base / f"{stem}-{n}"
+            path.mkdir()
+        except OSError as exc:
+            raise DataFolderError(f"cannot create the session folder {path}: {write_error_text(exc)}") from None
+        try:
+            atomic_write_text(path / SESSION_FILE, tomli_w.dumps(_toml_clean(meta)))
+            atomic_write_text(path / TRIALS_FILE, header_line(TRIAL_COLUMNS))
+        except OSError as exc:   # no half-made session is left behind
+            shutil.rmtree(path, ignore_errors=True)
+            raise DataFolderError(f"cannot write the session {path}: {write_error_text(exc)}") from None
         return cls(path, meta, list(TRIAL_COLUMNS), [], 1)
 
     @classmethod
     def open(cls, path: str | Path) -> "Session":
-        """Reopen an existing session folder (repairing a torn last row; numbering resumes)."""
+        """Reopen an existing session folder: damaged lines are moved aside (`repairs` says what was
+        mended), an interrupted trial is recorded, numbering resumes after every trial seen."""
         p = Path(path)
         if not (p / SESSION_FILE).exists() and not (p / TRIALS_FILE).exists():
             raise FileNotFoundError(f"{p} is not a session folder (no {SESSION_FILE} or {TRIALS_FILE})")
@@ -203,23 +152,32 @@ class Session:
                 meta = tomllib.load(fh)
         tp = p / TRIALS_FILE
         text = tp.read_text(encoding="utf-8") if tp.exists() else ""
-        header, rows, torn = read_trials_text(text)
-        if torn or not text:
+        header, rows, damaged = read_trials_text(text)
+        repairs: list[str] = []
+        if damaged:
+            # kept, not lost: the lines go to trials-damaged.txt before trials.csv is rewritten
+            append_durable(p / DAMAGED_FILE, "".join(line + "\n" for line in damaged))
+            repairs.append(f"{len(damaged)} damaged line(s) of {TRIALS_FILE} (a write cut short) moved to "
+                           f"{DAMAGED_FILE}; the {len(rows)} complete row(s) are kept")
+        if damaged or not text:
             # Rewrite without the fragment so the next append starts on a fresh line.
-            atomic_write_text(tp, _header_line(header) + "".join(_row_line(header, r) for r in rows))
+            atomic_write_text(tp, header_line(header) + "".join(row_line(header, r) for r in rows))
         left = read_in_flight(p)          # a trial the process did not live to record
         if left is not None:
             if all(r.get("trial") != left["trial"] for r in rows):
-                line = _row_line(header, {k: v for k, v in left.items() if k in header})
+                line = row_line(header, {k: v for k, v in left.items() if k in header})
                 append_durable(tp, line)
                 rows.append({c: parse_cell(c, v) for c, v in zip(header, next(csv.reader([line])))})
+                repairs.append(f"trial {left['trial']} was interrupted: recorded as aborted")
             clear_in_flight(p)
-        top = max([r["trial"] for r in rows if isinstance(r.get("trial"), int)] + [0])
+        top = max([r["trial"] for r in rows if isinstance(r.get("trial"), int)] + [trial_of(d) for d in damaged] + [0])
         for f in p.glob("trial-*.csv"):
             m = _TS_RE.match(f.name)
             if m:
                 top = max(top, int(m.group(1)))
-        return cls(p, meta, header, rows, top + 1)
+        session = cls(p, meta, header, rows, top + 1)
+        session.repairs = repairs
+        return session
 
     @classmethod
     def find(cls, data_dir: str | Path, name: str) -> Path | None:
@@ -333,8 +291,12 @@ class Session:
         with self._lock:
             if any(r.get("trial") == trial for r in self._rows):
                 raise ValueError(f"trial {trial} is already recorded in {self.path / TRIALS_FILE}")
-            line = _row_line(self._header, row)
-            append_durable(self.path / TRIALS_FILE, line)
+            line = row_line(self._header, row)
+            try:
+                append_durable(self.path / TRIALS_FILE, line)
+            except OSError as exc:   # nothing half-written is left (append_durable rolls back)
+                raise OSError(exc.errno, f"trial {trial}'s row could not be written to {self.path / TRIALS_FILE}: "
+                                         f"{write_error_text(exc)}; the file holds the earlier rows unchanged") from exc
             stored = {c: parse_cell(c, v) for c, v in zip(self._header, next(csv.reader([line])))}
             self._rows.append(stored)
             self._next = max(self._next, trial + 1)
@@ -352,10 +314,6 @@ class Session:
                 raise ValueError(f"trial {trial} is not recorded in this session")
             new_rows = [dict(x, response=response) if x.get("trial") == trial else x for x in self._rows]
             atomic_write_text(self.path / TRIALS_FILE,
-                              _header_line(self._header) + "".join(_row_line(self._header, x) for x in new_rows))
+                              header_line(self._header) + "".join(row_line(self._header, x) for x in new_rows))
             self._rows = new_rows
             return dict(next(x for x in new_rows if x.get("trial") == trial))
-
-
-def _header_line(header: Iterable[str]) -> str:
-    return ",".join(header) + "\n"

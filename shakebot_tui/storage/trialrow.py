@@ -67,6 +67,7 @@ class TrialRow:
     min_queued_s: float | None = None
     timeseries: str | None = None         # trial-NNNN.csv, when it was saved
     drive: str | None = None              # drive-NNNN.csv: an iterated drive played as given
+    lost: str | None = None               # files of this trial that could not be written, and why
 
     @classmethod
     def from_mapping(cls, row: Mapping[str, Any]) -> TrialRow:
