@@ -42,9 +42,9 @@ def test_trial_row_is_kept_when_the_time_series_cannot_be_written(engine, monkey
     rows = read_trials(engine._worker.session.path)
     assert [r["trial"] for r in rows] == [1]
     assert rows[0]["outcome"] == "completed" and rows[0]["pga_g"] == 0.2
-    assert not rows[0]["timeseries"]
+    assert not rows[0]["timeseries"] and rows[0]["lost"] == "trial-0001.csv: the disk is full"
     # the operator is told what was not saved
-    assert any(isinstance(e, Message) and "No space left" in e.text for e in evs)
+    assert any(isinstance(e, Message) and "trial-0001.csv NOT saved: the disk is full" in e.text for e in evs)
     assert done[0].report is not None and done[0].report["achieved"]["pga_g"] > 0.1
     # the motion itself was fine: the next trial can run
     assert engine.state is State.READY
