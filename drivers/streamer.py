@@ -21,6 +21,7 @@ from drivers.base import Clock, StepOutput
 LEAD_S = 0.05              # s: a stream's first step comes this long after it starts (never already due)
 STALL_TOLERANCE_S = 0.002  # s: a step may reach the output at most this late; later is a stall
 DRAIN_LIMIT_S = 2.0        # s: the most a stream waits for an earlier stream's queue to run out
+RAMP_LEAD_S = 0.001        # s: a ramp's first step comes at least this long after the stop
 
 
 class StreamStall(RuntimeError):
@@ -46,6 +47,18 @@ class StreamStats:
     t_stop: float | None = None          # when an interruption stopped the output
     t_start: float | None = None         # clock time of the schedule's t = 0
     ended_early: bool = False            # on_chunk() asked to end (the output was stopped)
+    ramp_steps: int = 0                  # steps of the ramp to rest a soft stop played
+    ramp_s: float = 0.0                  # how long that ramp took, s
+
+
+@dataclass(frozen=True)
+class SoftStop:
+    """How a stream is brought to rest instead of cut: the deceleration, steps/s^2, and the step
+    positions (rig.steps.position_steps() units) the ramp must stay within."""
+
+    decel_sps2: float
+    lo_steps: float
+    hi_steps: float
 
 
 @dataclass(frozen=True)
@@ -124,7 +137,8 @@ class StepStreamer:
                check: Callable[[], None] | None = None,
                on_chunk: Callable[[StreamTick], bool | None] | None = None,
                tripped: Callable[[], bool] | None = None, chunk_s: float | None = None,
-               t0: float | None = None) -> StreamStats:
+               t0: float | None = None,
+               soft: Callable[[BaseException], SoftStop | None] | None = None) -> StreamStats:
         """Play `times_s` (relative to the schedule start, s; strictly increasing) with `dirs` (+1/-1).
 
         The schedule starts at t0 (default `earliest_start()` right after the first check(); read it
@@ -133,7 +147,10 @@ class StepStreamer:
         before every refill (raise to stop); tripped() right after every queue() (True: a fault
         landed while queuing, the chunk is discarded and check() raises); on_chunk(tick) after
         every refill (True: end now, the output is stopped). On any exception the output is stopped
-        first. Raises StreamStall (output stopped) when a refill comes too late."""
+        first, unless soft(exception) gives a SoftStop: then the bed is brought to rest along a
+        ramp at its deceleration from the schedule's speed (an operator abort; an e-stop
+        still cuts at once, since the interlocks stop the output themselves). Raises StreamStall
+        (output stopped) when a refill comes too late."""
         clock = self.clock
         chunk = self.chunk_s if chunk_s is None else max(1e-4, min(float(chunk_s), self.lookahead_s / 3.0))
         if check is not None:
@@ -158,13 +175,48 @@ class StepStreamer:
                 if run.idx >= run.n and now >= end_t and self.steps.queued_until() <= clock.now():
                     break
                 clock.sleep_until(now + chunk)   # one chunk after this refill began
-        except BaseException:
-            self.steps.stop()
+        except BaseException as exc:
+            how = soft(exc) if soft is not None else None
+            if how is not None and not (tripped is not None and tripped()):
+                self._ramp_down(run, how, tripped)
+            else:
+                self.steps.stop()
             run.stats.t_stop = clock.now()
             raise
         finally:
             run.stats.underruns = self.steps.underruns() - u0
         return run.stats
+
+    def _ramp_down(self, run: _Run, how: SoftStop, tripped: Callable[[], bool] | None) -> None:
+        """Replace what is queued by a constant-deceleration ramp to rest from the speed the
+        schedule has now (harder if needed to end within how's bounds and the lookahead), and let
+        it play. Any failure, or a fault while it plays, stops the output at once."""
+        try:
+            now = self.clock.now()
+            self.steps.stop()
+            # the schedule's steps up to RAMP_LEAD_S from now are played again as planned (the stop
+            # dropped them): the ramp then starts from the schedule's own speed, with no gap
+            k0 = int(np.searchsorted(run.times, now, side="right"))
+            k = max(k0, min(int(np.searchsorted(run.times, now + RAMP_LEAD_S, side="left")), run.idx))
+            if k0 == 0 or k >= run.n or run.dirs[k] != run.dirs[k - 1] or k < 2:
+                return                                     # not moving yet, done, or at a reversal
+            v0 = 1.0 / max(float(run.times[k - 1] - run.times[k - 2]), 1e-9)
+            here = float(self.steps.position_steps()) + float(np.sum(run.dirs[k0:k]))
+            room = how.hi_steps - here if run.dirs[k] > 0 else here - how.lo_steps
+            if room < 1.0:
+                return                                     # at the travel's end already: cut
+            rel = ramp_to_rest(v0, max(how.decel_sps2, v0 / self.lookahead_s, v0 * v0 / (2.0 * room)))
+            times = np.concatenate([run.times[k0:k], float(run.times[k - 1]) + rel])
+            if times.size == 0:
+                return
+            times += max(0.0, now + 1e-6 - float(times[0]))   # after a stall: from now, not in the past
+            self.steps.queue(times, np.full(times.size, run.dirs[k], dtype=np.int8))
+            run.stats.ramp_steps, run.stats.ramp_s = int(rel.size), float(times[-1] - now)
+            while self.clock.now() < times[-1] and not (tripped is not None and tripped()):
+                self.clock.sleep(min(self.chunk_s, float(times[-1]) - self.clock.now() + 1e-6))
+        except BaseException:
+            self.steps.stop()
+            raise
 
     def _refill(self, run: _Run, now: float, check: Callable[[], None] | None,
                 tripped: Callable[[], bool] | None) -> None:
@@ -191,3 +243,16 @@ class StepStreamer:
             st.steps_queued += j - run.idx
             run.idx = j
         run.handed = now + self.lookahead_s
+
+
+def ramp_to_rest(v0_sps: float, decel_sps2: float) -> np.ndarray:
+    """Step times (s, from the last step played) that bring a motor turning at v0 steps/s to rest
+    at a constant deceleration a (steps/s^2): step j when v0 t - a t^2 / 2 = j, that is
+    t_j = (v0 - sqrt(v0^2 - 2 a j)) / a for j = 1 .. floor(v0^2 / 2a). Empty below one step."""
+    v0, a = float(v0_sps), float(decel_sps2)
+    if not (v0 > 0 and a > 0):
+        return np.empty(0)
+    n = int(np.floor(v0 * v0 / (2.0 * a) + 1e-9))
+    j = np.arange(1, n + 1, dtype=float)
+    out: np.ndarray = (v0 - np.sqrt(np.maximum(v0 * v0 - 2.0 * a * j, 0.0))) / a
+    return out

@@ -179,10 +179,12 @@ def test_operator_abort_records_and_keeps_ready(rig, engine):
     engine.add_chunk_hook(hook)
     evs = _do(engine, PULSE)
     row = _completed(evs).row
-    assert row["outcome"] == "aborted" and row["reason"] == "operator abort"
+    assert row["outcome"] == "aborted" and row["reason"].startswith("operator abort (brought to rest over ")
     assert (State.RUNNING, State.STOPPING) in [(e.old, e.new) for e in evs if isinstance(e, StateChanged)]
     assert engine.state is State.READY
-    assert rig.steps.steps_emitted() == fired[0]
+    # the planned steps up to the abort (at most one chunk after the hook), then the ramp: no more
+    st = engine._worker.mover.motion_stats
+    assert 0 < rig.steps.steps_emitted() - fired[0] <= st.steps_queued and st.ramp_steps > 0
 
 
 def test_move_to_reaches_the_true_position(rig, engine):

@@ -10,7 +10,7 @@ import pytest
 
 from drivers.base import StepOutput
 from drivers.clock import ManualClock
-from drivers.streamer import STALL_TOLERANCE_S, StepStreamer, StreamStall
+from drivers.streamer import STALL_TOLERANCE_S, SoftStop, StepStreamer, StreamStall, ramp_to_rest
 
 
 class _Recorder(StepOutput):
@@ -134,3 +134,82 @@ def test_a_chunk_queued_under_a_fault_is_discarded_before_it_plays():
     assert not set(second.tolist()) & set(out.played)               # none of that chunk played
     assert out.pending.size == 0
 
+
+
+# ---- soft stop: an operator abort ramps to rest, anything else cuts ----------------------------
+
+def test_ramp_to_rest_is_exact_constant_deceleration():
+    v0, a = 4000.0, 50_000.0                          # steps/s, steps/s^2
+    t = ramp_to_rest(v0, a)
+    assert t.size == int(v0 * v0 / (2 * a))           # 160 steps: the distance v0^2 / 2a
+    s = v0 * t - 0.5 * a * t * t                       # s(t) of the constant deceleration
+    np.testing.assert_allclose(s, np.arange(1, t.size + 1), atol=1e-6)
+    assert np.all(np.diff(t) > 0) and t[-1] <= v0 / a + 1e-12
+    assert np.all(np.diff(np.diff(t)) > 0)             # every interval longer than the one before
+    assert ramp_to_rest(0.0, a).size == 0 and ramp_to_rest(v0, 0.0).size == 0
+
+
+class _Abort(Exception):
+    pass
+
+
+def _aborting(clock, at_s):
+    t_abort = {"t": None}
+
+    def check():
+        if t_abort["t"] is None and clock.now() >= at_s:
+            t_abort["t"] = clock.now()
+        if t_abort["t"] is not None:
+            raise _Abort()
+    return check, t_abort
+
+
+def test_a_soft_stop_follows_the_schedule_then_decelerates_to_rest():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(4000, 2.5e-4))           # 4 kHz steps for 1 s
+    check, when = _aborting(clock, 10.4)
+    decel = 40_000.0                                    # steps/s^2: 4000 steps/s stop in 0.1 s, 200 steps
+    with pytest.raises(_Abort):
+        streamer.stream(times, np.ones(4000, dtype=np.int8), check=check,
+                        soft=lambda exc: SoftStop(decel, -1e9, 1e9) if isinstance(exc, _Abort) else None)
+    clock.sleep(1.0)
+    out._play()
+    played = np.asarray(out.played)
+    st = streamer.last
+    t_abort = when["t"]
+    before = played[played <= t_abort]
+    np.testing.assert_allclose(before, st.t_start + times[: before.size])   # the plan up to the abort
+    gaps = np.diff(played)
+    n = before.size
+    assert gaps[n - 2: n + 10].max() < 2.5e-4 * 1.05       # no hole in the train where the ramp takes over
+    assert np.all(gaps[before.size:] >= 2.5e-4 - 1e-12)  # never faster than the schedule's speed
+    assert st.ramp_steps == pytest.approx(200, abs=2) and len(played) - before.size == pytest.approx(200 + 4, abs=6)
+    assert played[-1] - t_abort == pytest.approx(st.ramp_s, abs=1e-9) and st.ramp_s <= 0.1 + 0.002
+    # the speed falls at the given rate: v = 1 / gap against time is a line of slope -decel
+    ramp_t, v = played[-200:-1], 1.0 / gaps[-199:]
+    slope = np.polyfit(ramp_t, v, 1)[0]
+    assert slope == pytest.approx(-decel, rel=0.03)
+
+
+def test_a_soft_stop_is_harder_near_the_travel_end_and_cuts_at_it():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(4000, 2.5e-4))
+    check, when = _aborting(clock, 10.4)
+    with pytest.raises(_Abort):                         # 50 steps of room left: v0^2 / 2 x 50 = 160,000 steps/s^2
+        streamer.stream(times, np.ones(4000, dtype=np.int8), check=check,
+                        soft=lambda exc: SoftStop(40_000.0, -1e9, 1430.0 + 50.0))
+    clock.sleep(1.0)
+    out._play()
+    assert len(out.played) <= 1430 + 50 + 1
+    assert streamer.last.ramp_steps > 0
+
+
+def test_anything_but_a_soft_stop_cuts_at_once():
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(4000, 2.5e-4))
+    check, when = _aborting(clock, 10.4)
+    with pytest.raises(_Abort):
+        streamer.stream(times, np.ones(4000, dtype=np.int8), check=check, soft=lambda exc: None)
+    clock.sleep(1.0)
+    out._play()
+    assert max(out.played) <= when["t"] and streamer.last.ramp_steps == 0

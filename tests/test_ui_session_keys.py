@@ -59,7 +59,7 @@ def test_abort_and_report_keys_work_from_the_trial_form_on_a_big_terminal(tmp_pa
                                                and len(read_trials(app.engine.session.path)) == 1, 40)
                 app.rig.clock.free()
                 row = read_trials(app.engine.session.path)[0]
-                assert row["outcome"] == "aborted" and row["reason"] == "operator abort"
+                assert row["outcome"] == "aborted" and row["reason"].startswith("operator abort")
                 assert scr.query_one("#pga").value == "0.015"  # 'a' was not typed into the field
                 table = scr.query_one("#trial-table")
                 assert await wait_for(pilot, lambda: table.row_count == 1, 5)

@@ -120,9 +120,12 @@ class RunTrial:
 
 @dataclass(frozen=True)
 class Abort:
-    """Stop what is running now (motor stopped at once). A trial is recorded as aborted with
-    reason "operator abort". No fault, no Acknowledge needed: HOMING/POSITIONING/RUNNING ->
-    STOPPING -> READY (or IDLE if not homed). Ignored when nothing is moving."""
+    """Stop what is running now. A streamed motion (a trial, a positioning move) is brought to
+    rest along a ramp at half the envelope's acceleration within one chunk, so no step is lost and
+    the rig stays homed; homing and calibration moves (slow) stop at once. A trial is recorded as
+    aborted with reason "operator abort (brought to rest over X mm in Y ms)". No fault, no
+    Acknowledge needed: HOMING/POSITIONING/RUNNING -> STOPPING -> READY (or IDLE if not homed).
+    Ignored when nothing is moving. The e-stop, limits and alarms still cut at once."""
 
 
 @dataclass(frozen=True)

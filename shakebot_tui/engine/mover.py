@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Callable
 
-from drivers.streamer import StepStreamer, StreamStall, StreamStats, StreamTick
+from drivers.streamer import SoftStop, StepStreamer, StreamStall, StreamStats, StreamTick
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.sensors import MotionCommand, Recorder, Sensors
 from shakebot_tui.motion.plan import merge_window_s
@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
 MOVE_SPEED_MPS = 0.1       # positioning moves (jog, move-to, to/from a trial's start)
 MOVE_ACCEL_MPS2 = 1.0
+RAMP_FRACTION = 0.5        # an abort's ramp to rest: this fraction of the envelope's acceleration
 
 
 class Interrupted(Exception):
@@ -76,16 +77,34 @@ class Mover:
 
         try:
             return self.streamer.stream(schedule.times_s, schedule.dirs, duration_s=traj.duration_s,
-                                        check=self.check, on_chunk=on_chunk, tripped=self.interlocks.event.is_set)
+                                        check=self.check, on_chunk=on_chunk, tripped=self.interlocks.event.is_set,
+                                        soft=self._soft_stop)
         except StreamStall as exc:
             f = self.interlocks.trip("step_stall", f"{phase}: {exc}")
             raise Interrupted("fault", f.describe()) from None
+        except Interrupted as it:
+            st = self.streamer.last
+            if it.kind == "abort" and st is not None and st.ramp_steps:
+                it.reason = (f"{it.reason} (brought to rest over {st.ramp_steps * self.step_m * 1e3:.1f} mm "
+                             f"in {st.ramp_s * 1e3:.0f} ms)")
+            raise
         finally:
             self.last_stream = self.streamer.last
             if motion:
                 self.motion_stats = self.streamer.last
                 self._motion_underruns += self.streamer.last.underruns if self.streamer.last else 0
                 self._u0 = None
+
+    def _soft_stop(self, exc: BaseException) -> SoftStop | None:
+        """An operator abort ramps the bed to rest at half the envelope's acceleration (for the
+        heaviest specimen the rig takes), harder only if the usable travel needs it; faults,
+        limits and shutdowns cut at once (None)."""
+        if not (isinstance(exc, Interrupted) and exc.kind == "abort"):
+            return None
+        m = self.rig.config.mechanics
+        lo, hi = m.travel_margin_m, m.travel_between_switches_m - m.travel_margin_m
+        return SoftStop(RAMP_FRACTION * m.max_acceleration_for(m.max_specimen_mass_kg) / self.step_m,
+                        lo / self.step_m, hi / self.step_m)
 
     def still(self, duration_s: float, *, phase: str, rec: Recorder | None) -> None:
         """Hold the bed still for duration_s, sampling (and checking) every chunk."""

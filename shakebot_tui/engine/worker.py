@@ -119,8 +119,8 @@ class Worker:
     def submit(self, cmd: Command) -> None:
         if isinstance(cmd, Abort):
             self.abort.set()
-            self.halt.set()
-            if self._state in MOVING:
+            self.halt.set()   # a streamed motion ramps to rest at its next check (Mover._soft_stop)
+            if self._state in MOVING and self._state not in (State.RUNNING, State.POSITIONING):
                 self.rig.steps.stop()
         if isinstance(cmd, Shutdown):
             self.shutting_down.set()
