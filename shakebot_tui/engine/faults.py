@@ -46,13 +46,15 @@ class InterlockPolicy:
     """Configurable interlock thresholds (SI).
 
     sensor_lost_s: a trial faults when the accelerometer (or camera, when used) delivered nothing
-    for longer than this. position_tolerance_m: |measured - commanded| beyond this faults (only
-    checked when a measurement exists). require_accelerometer / require_camera: whether losing that
+    for longer than this. position_tolerance_m: |measured - expected| beyond this faults (only
+    checked when a measurement exists), the expected bed position delayed by the lag in
+    [0, camera_lag_max_s] that fits the recent frames best (engine.deviation). require_accelerometer / require_camera: whether losing that
     sensor faults a trial (a rig without the device never requires it).
     """
 
     sensor_lost_s: float = 0.2
     position_tolerance_m: float = 0.01
+    camera_lag_max_s: float = 0.1   # the most a frame may trail the command (camera latency + table lag), s
     require_accelerometer: bool = True
     require_camera: bool = True
     chunk_s: float = 0.05        # how much motion each streamed chunk covers, s
@@ -62,6 +64,7 @@ class InterlockPolicy:
     def __post_init__(self) -> None:
         _finite("sensor_lost_s", self.sensor_lost_s, 0.0, 10.0, lo_open=True, unit="s")
         _finite("position_tolerance_m", self.position_tolerance_m, 0.0, 1.0, lo_open=True, unit="m")
+        _finite("camera_lag_max_s", self.camera_lag_max_s, 0.0, 1.0, unit="s")
         _finite("chunk_s", self.chunk_s, 0.0, 1.0, lo_open=True, unit="s")
         _finite("baseline_s", self.baseline_s, 0.0, 10.0, unit="s")
         _finite("settle_s", self.settle_s, 0.0, 10.0, unit="s")

@@ -54,9 +54,12 @@ class Mover:
         return self._motion_underruns + live
 
     def stream(self, schedule: StepSchedule, traj: Trajectory, *, x0: float | None, phase: str,
-               rec: Recorder | None = None, gamma: float = 1.0) -> StreamStats:
+               rec: Recorder | None = None, gamma: float = 1.0, bed: Trajectory | None = None,
+               bed_lead_s: float = 0.0) -> StreamStats:
         """Stream `schedule` (times relative to the trajectory start): interlocks checked before
-        every refill, sensors sampled after it. A stall is a fault: nothing late plays."""
+        every refill, sensors sampled after it. A stall is a fault: nothing late plays. bed: the
+        motion the bed itself should follow when it is not `traj` (a compensated drive's target,
+        starting bed_lead_s after the drive), for the camera's deviation check."""
         motion = phase == "motion"
         if motion:
             self._u0 = self.rig.steps.underruns()
@@ -68,7 +71,8 @@ class Mover:
             if command is None and x0 is not None:
                 command = MotionCommand(traj, tick.t0, x0, gamma)
                 if motion:
-                    self.sensors.expect = command.position
+                    self.sensors.expect = (command if bed is None else
+                                           MotionCommand(bed, tick.t0 + bed_lead_s, x0, gamma)).position
             self.sensors.sample(phase=phase, rec=rec, command=command, progress=tick.elapsed_s / dur,
                                 queued_s=tick.queued_s, min_queued=tick.min_queued_s)
             if self.on_progress is not None:

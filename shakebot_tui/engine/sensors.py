@@ -61,6 +61,9 @@ class Recorder:
             self.bias = np.array([np.mean(self.acc_x), np.mean(self.acc_y), np.mean(self.acc_z)])
 
 
+_DEVIATION_FRAMES = 400   # the most recent frames the deviation check looks at (4 s at 100 fps)
+
+
 class Monitored(Protocol):
     """A device that reports its health (drivers.base.Camera, Accelerometer)."""
 
@@ -221,16 +224,19 @@ class Sensors:
         xm = np.fromiter((d.x_m for d in ds), float, len(ds))
         rec.cam_t.extend(tm.tolist())
         rec.cam_x.extend(xm.tolist())
-        # compare each frame with what was commanded AT ITS TIMESTAMP (the reader may lag behind)
+        # each new frame against the expected bed position, the camera's latency and the table's
+        # lag removed (engine.deviation): only what no common lag explains is a deviation
         if self.expect is not None:
-            want = self.expect(tm)
-            dev = np.abs(xm - want)
-            k = int(np.argmax(dev))
+            from shakebot_tui.engine.deviation import worst_deviation
+
+            d = worst_deviation(np.asarray(rec.cam_t[-_DEVIATION_FRAMES:]), np.asarray(rec.cam_x[-_DEVIATION_FRAMES:]),
+                                self.expect, new=min(len(ds), _DEVIATION_FRAMES), max_lag_s=self.policy.camera_lag_max_s)
             tol = self.policy.position_tolerance_m
-            if dev[k] > tol:
+            if d is not None and d.error_m > tol:
                 self.interlocks.trip("position_deviation",
-                                     f"camera measured x = {xm[k] * 1e3:.1f} mm, commanded {want[k] * 1e3:.1f} mm "
-                                     f"at t = {tm[k]:.3f} s (|error| {dev[k] * 1e3:.1f} mm > {tol * 1e3:.1f} mm)")
+                                     f"camera measured x = {d.measured_m * 1e3:.1f} mm, expected {d.expected_m * 1e3:.1f} mm "
+                                     f"at t = {d.t:.3f} s with the best lag {d.lag_s * 1e3:.0f} ms "
+                                     f"(|error| {d.error_m * 1e3:.1f} mm > {tol * 1e3:.1f} mm)")
         return tm, xm
 
     def _check_lost(self, now: float, rec: Recorder) -> None:

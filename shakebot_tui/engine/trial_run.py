@@ -173,7 +173,8 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         # the plan's own schedule (the one `plan --steps-out` writes and the preflight judged)
         out.sched = plan.plan.schedule if plan.plan is not None and plan.plan.schedule is not None else \
             generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
-        mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma)
+        mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma,
+                     bed=plan.desired if plan.compensated else None, bed_lead_s=plan.lead_s)
         mover.still(w.policy.settle_s, phase="settle", rec=rec)
         w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
         if w.rig.specimen is not None:
