@@ -39,6 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run on nominal calibration values if the rig was never calibrated")
     parser.add_argument("--realtime", action="store_true", help="simulated rig: run in real time")
     parser.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="the session already holds trials of this profile: play only the rest")
+    again.add_argument("--new-session", action="store_true",
+                       help="start a new session even if one of this name holds trials")
 
 
 def _err(msg: str) -> int:
@@ -77,6 +82,7 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
     from shakebot_tui.calibration.record import load_latest
     from shakebot_tui.engine import signals
     from shakebot_tui.engine.api import Engine
+    from shakebot_tui.experiments.resume import ResumeError
     from shakebot_tui.experiments.runner import RunError, file_responder, run_profile, simulated_responder
     from shakebot_tui.storage.paths import default_data_dir
 
@@ -101,8 +107,12 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
         if (cal is None or cal.nominal) and not args.accept_nominal:
             return _err(f"the rig {cfg.name!r} has no calibration in {data}: run `shakebot calibrate` first, "
                         f"or pass --accept-nominal to run on nominal values (recorded in every trial row)")
+        name = args.session or profile.name
+        refusal = _session_in_use(data, name, args)
+        if refusal:
+            return _err(refusal)
         try:
-            engine = Engine(rig, data_dir=data, session_name=args.session or profile.name, calibration=cal,
+            engine = Engine(rig, data_dir=data, session_name=name, calibration=cal, new_session=args.new_session,
                             profile={"name": profile.name, "source": profile.source, "kind": profile.kind})
         except (OSError, ValueError) as exc:   # the session cannot be created or opened
             return _err(f"cannot open the session: {exc}")
@@ -114,16 +124,33 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             try:
                 result = run_profile(engine, cfg, profile, responder=responder,
                                      accept_nominal=args.accept_nominal, log=say, pause=pause,
-                                     **_calibration_kw(cal))
+                                     resume=args.resume, **_calibration_kw(cal))
             except RunError as exc:  # homing failed, the engine stopped: a fault, not bad input
                 _err(str(exc))
                 return 2
+            except ResumeError as exc:   # nothing moved: the session holds another experiment
+                return _err(str(exc))
         finally:
             engine.shutdown()
             restore()
     finally:
         rig.close()
     return _report(args, responder, result, say)
+
+
+def _session_in_use(data: Path, name: str, args: argparse.Namespace) -> str | None:
+    """Why the run may not go into the session called `name` (None: it may): one that already
+    holds trials is resumed only with --resume, or left alone with --new-session."""
+    from shakebot_tui.storage.session import Session, read_trials
+
+    found = Session.find(data, name)
+    if found is None or args.resume or args.new_session:
+        return None
+    n = len(read_trials(found))
+    if not n:
+        return None
+    return (f"the session {name!r} ({found}) already holds {n} trial(s): pass --resume to play only the "
+            f"profile's motions it does not hold yet, or --new-session to start again in a new session")
 
 
 def _report(args: argparse.Namespace, responder: Any, result: Any, say: Callable[[str], None]) -> int:

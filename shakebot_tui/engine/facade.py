@@ -38,7 +38,7 @@ class Engine:
                  calibration: CalibrationRecord | None = None, clock: Clock | None = None,
                  policy: InterlockPolicy | None = None, session_dir: str | Path | None = None,
                  profile: Mapping[str, Any] | None = None,  # Any: session.toml [profile] values
-                 use_camera: bool | None = None, homed: bool = False) -> None:
+                 use_camera: bool | None = None, homed: bool = False, new_session: bool = False) -> None:
         # imported here, not at the top: the console imports engine.api at start-up for the value
         # types, and the worker's numpy / perception stack should load with the first Engine
         from shakebot_tui.engine.worker import Worker
@@ -46,7 +46,8 @@ class Engine:
         self._worker = Worker(rig, data_dir=Path(data_dir), session_name=session_name,
                               calibration=calibration, clock=clock or rig.clock,
                               policy=policy or InterlockPolicy(), session_dir=session_dir,
-                              profile=dict(profile or {}), use_camera=use_camera, homed=homed)
+                              profile=dict(profile or {}), use_camera=use_camera, homed=homed,
+                              new_session=new_session)
         self.telemetry = self._worker.telemetry  # .snapshot() -> TelemetrySnapshot, .traces() -> dict
 
     # lifecycle -----------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from shakebot_tui.calibration.record import CalibrationRecord
     from shakebot_tui.motion.stepgen import StepSchedule
     from shakebot_tui.perception.report import AchievedReport
+    from shakebot_tui.storage.session import Session
 
 TIMESERIES_DT = 0.005      # trial-NNNN.csv grid, s
 PEAK_KEYS = ("pga_g", "pgv_mps", "pgd_m")
@@ -150,3 +151,19 @@ def calibration_section(cal: CalibrationRecord) -> dict[str, Any]:
         return cal.to_toml_dict()
     return {"id": cal.id, "nominal": True, "step_m": float(cal.step_m), "sigma": float(cal.sigma),
             "gamma": float(cal.gamma)}
+
+
+def open_session(data_dir: Path, rig: Rig, cal: CalibrationRecord, name: str | None, folder: str | Path | None,
+                 profile: dict[str, Any], *, new: bool) -> Session:
+    """The session an engine serves: the folder given, else a new one (new=True) or the newest
+    called `name` (created when there is none), with the rig, calibration and profile sections.
+    (Any: session.toml values.)"""
+    from shakebot_tui.storage.session import Session
+
+    if folder is not None:
+        return Session.open(folder)
+    sections: dict[str, Any] = dict(rig=rig_section(rig), calibration=calibration_section(cal),
+                                    profile=profile or None)
+    if new:
+        return Session.create(data_dir, name or "session", **sections)
+    return Session.open_or_create(data_dir, name, **sections)

@@ -27,7 +27,7 @@ from shakebot_tui.engine.events import CommandFailed, Event, Faulted, Message, R
 from shakebot_tui.engine.faults import Fault, InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.mover import Interrupted, Mover, jog_steps
-from shakebot_tui.engine.results import calibration_section, exc_text, rig_section
+from shakebot_tui.engine.results import exc_text, open_session
 from shakebot_tui.engine.sensors import ChunkInfo, Sensors
 from shakebot_tui.engine.states import ACCEPTS, MOVING, State, check_transition
 from shakebot_tui.engine.telemetry import Telemetry
@@ -45,7 +45,7 @@ class Worker:
     def __init__(self, rig: Rig, *, data_dir: Path, session_name: str | None,
                  calibration: CalibrationRecord | None, clock: Clock, policy: InterlockPolicy,
                  session_dir: str | Path | None, profile: dict[str, Any],  # Any: session.toml [profile]
-                 use_camera: bool | None = None, homed: bool = False) -> None:
+                 use_camera: bool | None = None, homed: bool = False, new_session: bool = False) -> None:
         from shakebot_tui.calibration.record import CalibrationRecord
 
         self.rig, self.clock, self.policy = rig, clock, policy
@@ -79,18 +79,15 @@ class Worker:
         self.sensors = Sensors(rig, clock, policy, self.telemetry, self.interlocks, self, use_camera=cam)
         self.mover = Mover(rig, StepStreamer.for_rig(rig, chunk_s=policy.chunk_s), self.sensors, self.interlocks,
                            self._check, step_m=self.step_m, chunk_s=policy.chunk_s)
-        self.session = self._open_session(session_name, session_dir, profile)
+        self.session = self._open_session(session_name, session_dir, profile, new_session)
         self.telemetry.update(session_dir=str(self.session.path), calibration_id=self.calibration_record.id,
                               calibration_nominal=bool(self.calibration_record.nominal),
                               trial_number=self.session.next_trial - 1, state=self._state,
                               homed=self.homed, position_m=self.position_m())
 
-    def _open_session(self, name: str | None, folder: str | Path | None, profile: dict[str, Any]) -> Session:
-        from shakebot_tui.storage.session import Session
-
-        s = Session.open(folder) if folder is not None else Session.open_or_create(
-            self.data_dir, name, rig=rig_section(self.rig), calibration=calibration_section(self.calibration_record),
-            profile=profile or None)
+    def _open_session(self, name: str | None, folder: str | Path | None, profile: dict[str, Any],
+                      new: bool) -> Session:
+        s = open_session(self.data_dir, self.rig, self.calibration_record, name, folder, profile, new=new)
         for text in s.repairs:   # what reopening mended (a torn line, an interrupted trial)
             self.emit(Message(f"session {s.path.name}: {text}", "warning"))
         return s

@@ -69,6 +69,11 @@ class ProfilePlan:
         """Trials known in advance (adaptive ones add up to their max_trials)."""
         return len(self._fixed) + self.played + sum(a.max_trials for a in self.profile.adaptive)
 
+    @property
+    def fixed_pending(self) -> int:
+        """Fixed (listed) motions not played yet."""
+        return len(self._fixed)
+
     def next_motion(self) -> MotionRequest | None:
         if self._fixed:
             return self._fixed[0]

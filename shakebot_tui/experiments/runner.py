@@ -112,24 +112,22 @@ def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Cal
 def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, responder: Responder,
                 accept_nominal: bool = False, log: Callable[[str], None] = lambda s: None,
                 trial_timeout_s: float = 600.0, pause: Callable[[float], None] | None = None,
-                gamma: float = 1.0, dynamics: Any = None, calibration: Any = None) -> RunResult:
+                gamma: float = 1.0, dynamics: Any = None, calibration: Any = None,
+                resume: bool = False) -> RunResult:
     """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma and
     dynamics: the velocity factor and identified plant of the engine's calibration (adaptive lines
     are planned for the compensated, gamma x drive, as the engine plays them). calibration: the
     engine's CalibrationRecord, which a profile's `iterate = N` needs (its identified plant): each
     motion is then iterated with a dummy specimen first and played once from the final drive.
 
-    A motion the rig (or the classroom envelope) refuses is skipped and noted; the run stops at the
-    first fault or aborted trial, leaving every earlier row on disk."""
+    A refused motion is skipped and noted; the run stops at the first fault or aborted trial, every
+    earlier row on disk. resume: the session's trials of this profile (experiments.resume) are not
+    played again; profile.toml lists them with the new ones (ResumeError if they are another's)."""
     plan = ProfilePlan(profile, rig_cfg.mechanics, gamma=gamma, dynamics=dynamics)
     result = RunResult(session_dir=Path(engine.session.path))
-    log("homing ...")
-    engine.submit(Home())
-    done = _wait_for(engine, (HomingDone,), trial_timeout_s, log)
-    if not done.ok:
-        raise RunError(f"homing failed: {done.message}")
-    played: list[MotionRequest] = []
-    n = 0
+    played: list[MotionRequest] = _resumed(plan, engine, result.session_dir, log) if resume else []
+    _home(engine, trial_timeout_s, log)
+    n = len(played)
     while (planned := plan.next_motion()) is not None:
         n += 1
         motion, n = (_iterated(engine, rig_cfg, profile, planned, calibration, accept_nominal, trial_timeout_s,
@@ -168,6 +166,25 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     if played:
         result.saved_profile = _save_replay(profile, played, result.session_dir)
     return result
+
+
+def _home(engine: Engine, timeout_s: float, log: Callable[[str], None]) -> None:
+    log("homing ...")
+    engine.submit(Home())
+    done = _wait_for(engine, (HomingDone,), timeout_s, log)
+    if not done.ok:
+        raise RunError(f"homing failed: {done.message}")
+
+
+def _resumed(plan: ProfilePlan, engine: Engine, session_dir: Path, log: Callable[[str], None]) -> list[MotionRequest]:
+    """The motions the session already played of this profile (fed to the plan), said in the log."""
+    from shakebot_tui.experiments.resume import resume_plan
+
+    done = resume_plan(plan, engine.session.rows(), session_dir)
+    nxt = plan.next_motion()
+    log(f"resuming: {len(done)} trial(s) of this profile are already in the session; "
+        + ("the plan is complete" if nxt is None else f"next: {nxt.describe()}"))
+    return done
 
 
 def _stop_reason(row: dict) -> str | None:
