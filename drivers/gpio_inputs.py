@@ -10,6 +10,8 @@ gpiozero pin factory (MockFactory).
 from __future__ import annotations
 
 import logging
+import contextlib
+import sys
 import threading
 from typing import Any, Callable
 
@@ -52,7 +54,10 @@ class GpioInputs(Inputs):
                 if pin_factory is not None:
                     kwargs["pin_factory"] = pin_factory
                 try:
-                    dev = make(pin, **kwargs)
+                    # gpiozero's pin-factory fallback lets pigpio print a banner when pigpiod is not
+                    # running: keep stdout for the command's own output (doctor --json)
+                    with contextlib.redirect_stdout(sys.stderr):
+                        dev = make(pin, **kwargs)
                 except DriverError:
                     raise
                 except Exception as exc:  # noqa: BLE001 - gpiozero raises many kinds

@@ -101,9 +101,14 @@ class PigpioStepOutput(WaveStepOutput):
         mk = self._pulse
         pulses = [mk(int(on), int(off), int(dl))
                   for on, off, dl in zip(train.set_masks, train.clear_masks, train.delays_us)]
-        self.pi.wave_add_new()
-        self.pi.wave_add_generic(pulses)
-        wid = self.pi.wave_create_and_pad(PAD_PERCENT) if self._padded else self.pi.wave_create()
+        try:
+            self.pi.wave_add_new()
+            self.pi.wave_add_generic(pulses)
+            wid = self.pi.wave_create_and_pad(PAD_PERCENT) if self._padded else self.pi.wave_create()
+        except Exception as exc:  # noqa: BLE001 - pigpio.error: the daemon's own error text
+            raise DriverError(f"pigpio step output: pigpiod could not make a wave of {len(pulses)} pulses "
+                              f"({type(exc).__name__}: {exc}); fix: check that pigpiod runs, restart it "
+                              "(sudo systemctl restart pigpiod), or lower stepper.lookahead_s in the rig TOML") from exc
         if wid < 0:
             raise DriverError(f"pigpio step output: wave_create failed ({wid}); "
                               "fix: restart pigpiod (sudo systemctl restart pigpiod)")

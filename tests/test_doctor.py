@@ -4,6 +4,7 @@ Pi rig whose devices are all missing (clear failures with fixes, exit 1, no trac
 from __future__ import annotations
 
 import json
+import sys
 
 from drivers.rig import build_rig
 from drivers.rigconfig import PROFILES_DIR, load_rig
@@ -98,6 +99,7 @@ def test_pi_rig_with_everything_missing_fails_clearly(tmp_path, capsys):
 
 def test_table_output_and_configure_on_the_pi_rig(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "300")  # one row per line
+    monkeypatch.setitem(sys.modules, "pigpio", None)   # the library missing: its fix holds [brackets]
     rc = main(["doctor", "--rig", str(_missing_pi_rig(tmp_path)), "--configure-accelerometer",
                "--seconds", "0.2"])
     text = capsys.readouterr().out

@@ -491,7 +491,7 @@ def test_a_feeder_that_dies_stops_the_motor_and_refuses_more_steps():
     n = 2000
     out.queue(clock.now() + 0.01 + np.arange(n) * 1e-3, np.ones(n, np.int8))
     out._run()                         # the feeder thread's loop, in this thread: returns on death
-    assert isinstance(out.error, ConnectionResetError)
+    assert isinstance(out.error, DriverError) and isinstance(out.error.__cause__, ConnectionResetError)
     assert not pi.wave_tx_busy() and pi.levels[STEP] == 0
     assert not out.busy()
     with pytest.raises(DriverError, match="feeder stopped.*pigpiod went away"):
