@@ -94,3 +94,34 @@ def test_a_weak_motor_losing_steps_is_flagged_without_a_camera(tmp_path):
     assert lost > 0 and rows
     q = rows[0]["run_quality"]
     assert q.startswith("flagged: PGA ratio") and "TRAC" in q and rows[0]["run_pga_ratio"] > 1.5
+
+
+def test_a_step_output_underrun_flags_the_trial(tmp_path):
+    """Issue 13 items 1-2: a refill that comes back a hair after the queued horizon (inside the
+    stall tolerance, so the trial goes on) queues steps a little late; the simulated output counts
+    the underrun, and the row's run quality says the motion was not played as planned."""
+    from shakebot_tui.engine.api import Engine, Home, MotionRequest, RunTrial, TrialCompleted
+    from simrig import sim_rig
+
+    rig = sim_rig(0.03)
+    eng = Engine(rig, data_dir=tmp_path, session_name="late", use_camera=False)
+    late = []
+
+    def hook(info):
+        if info.phase == "motion" and info.progress > 0.3 and not late:
+            late.append(rig.steps.underruns())
+            rig.clock.sleep(rig.config.stepper.lookahead_s + 0.0015)
+    try:
+        eng.start()
+        eng.submit(Home())
+        assert eng.wait_idle(60)
+        eng.add_chunk_hook(hook)
+        eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1), accept_nominal=True))
+        assert eng.wait_idle(120)
+        row = [e.row for e in eng.poll_events() if isinstance(e, TrialCompleted)][0]
+        counted = rig.steps.underruns() - late[0]
+    finally:
+        eng.shutdown()
+        rig.close()
+    assert counted >= 1 and row["outcome"] == "completed" and row["underruns"] >= 1
+    assert "the step output underran" in row["run_quality"] and row["run_quality"].startswith("flagged")

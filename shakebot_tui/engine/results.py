@@ -73,6 +73,17 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
     return rep, None
 
 
+def flag_step_output(row: dict[str, Any]) -> None:
+    """A completed trial whose step output underran (the driver dropped steps it could no longer
+    play on time) had its motion changed: its run quality says so, whatever the sensors saw."""
+    n = row.get("underruns")
+    if row.get("outcome") != "completed" or not isinstance(n, int) or n <= 0:
+        return
+    note = f"the step output underran {n} time(s), steps were dropped"
+    q = row.get("run_quality")
+    row["run_quality"] = f"flagged: {note}" if not q or q == "ok" else f"{q}; {note}"
+
+
 def _pgv_pga(row: dict[str, Any]) -> None:
     """achieved_pgv_pga_s from the row's achieved PGV and PGA (None unless both are positive)."""
     a, v = row.get("achieved_pga_g"), row.get("achieved_pgv_mps")

@@ -17,7 +17,7 @@ from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.states import State
 from shakebot_tui.engine.mover import Interrupted, Mover
-from shakebot_tui.engine.results import achieved_into_row, exc_text, timeseries, trial_report
+from shakebot_tui.engine.results import achieved_into_row, exc_text, flag_step_output, timeseries, trial_report
 from shakebot_tui.engine.sensors import Recorder, Sensors
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
@@ -235,6 +235,7 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
         _save(w, n, row, "drive", f"drive-{n:04d}.csv", lambda: _save_drive(w, n, plan))
         _save(w, n, row, "timeseries", timeseries_name(n), lambda: w.session.write_timeseries(
             n, timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())).name)
+    flag_step_output(row)
     return w.session.append_trial(row), report
 
 
