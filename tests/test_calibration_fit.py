@@ -80,3 +80,21 @@ def test_intercept_fit_recovers_slope_and_offset():
     assert abs(fit_scale(x, y).value - 0.994) > 1e-3
     with pytest.raises(CalibrationError, match="undetermined"):
         fit_scale(np.full(6, 0.1), np.arange(6.0), intercept=True)
+
+
+def test_a_reading_whose_frames_disagree_is_retaken():
+    """Issue 13 item 14: a sample taken while the bed still moves (frames spread over 0.2 mm) is
+    retaken after a longer settle, not handed to the fit as an outlier."""
+    from shakebot_tui.calibration.sigma import STILL_SPREAD_M, steady_reading
+    from shakebot_tui.calibration.tagview import TagReading
+
+    moving = TagReading(value=0.1003, spread=2e-4, frames=4, tags=4.0)
+    still = TagReading(value=0.1000, spread=3e-6, frames=4, tags=4.0)
+    readings, waits = [moving, moving, still], []
+    got, tries = steady_reading(lambda: readings.pop(0), lambda: waits.append(1))
+    assert got is still and tries == 2 and len(waits) == 2
+    # never settles: the last reading after the allowed retakes; no tag: None at once
+    got, tries = steady_reading(lambda: moving, lambda: None, retakes=3)
+    assert got is moving and tries == 3
+    assert steady_reading(lambda: None, lambda: None) == (None, 0)
+    assert still.spread < STILL_SPREAD_M < moving.spread

@@ -217,3 +217,35 @@ def test_partial_calibrations_chain_through_saved_records(tmp_path):
     assert rec.intrinsics == first.record.intrinsics
     assert rec.measured == ("step_m", "sigma", "intrinsics") and rec.sigma == third.sigma.sigma
     assert record_paths(tmp_path, cfg.name) == [first.record.path, second.record.path, rec.path]
+
+
+def _spin(seconds: float) -> None:
+    import time
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pass
+
+
+def test_sigma_on_the_real_time_sim_under_load():
+    """Issue 13 item 14: sigma on the REAL-TIME sim with the machine busy (two processes spinning
+    beside it, on top of the suite running in parallel). Every sample survives (a reading whose
+    frames disagree is retaken, frames stamped before the bed was still are dropped) and sigma is
+    the independent truth of the pipeline."""
+    import multiprocessing as mp
+
+    cfg = make_cfg(61)
+    rig = build_sim_rig(cfg, realtime=True)
+    hogs = [mp.get_context("spawn").Process(target=_spin, args=(120.0,), daemon=True) for _ in range(2)]
+    for h in hogs:
+        h.start()
+    try:
+        w = rig.sim
+        res = calibrate_sigma(rig, step_m=w.true_step_m, samples=6, intrinsics=true_intrinsics(cfg), seed=61,
+                              frames=3)
+    finally:
+        for h in hogs:
+            h.terminate()
+        rig.close()
+    assert res.samples == 6 and res.rejected == 0, (res.residuals_m, res.kept)
+    assert abs(res.sigma / pipeline_sigma(w, res) - 1) < 0.002

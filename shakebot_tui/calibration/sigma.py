@@ -24,13 +24,16 @@ from shakebot_tui.calibration.fit import fit_scale
 from shakebot_tui.calibration.homing import home
 from shakebot_tui.calibration.moves import move_to, settle
 from shakebot_tui.calibration.record import SIGMA_TOLERANCE_M, Fit, IntrinsicsFit
-from shakebot_tui.calibration.tagview import TagView
+from shakebot_tui.calibration.tagview import TagReading, TagView
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 
 Progress = Callable[[float, str], None]
 
 MIN_SAMPLES = 6
 APPROACH_M = 0.003       # every position is reached by a final +x move of this length
+STILL_SPREAD_M = 5e-5    # a still bed's frames agree within this (std of the raw tag displacement)
+RETAKES = 3              # readings retaken at one position while its frames disagree
+RETAKE_WAIT_S = 0.15     # settle this much longer before a retake
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +49,7 @@ class SigmaResult:
     tolerance_m: float = SIGMA_TOLERANCE_M
     times_s: np.ndarray | None = field(default=None, repr=False)  # clock time of each reading
     ref_time_s: float | None = None     # clock time of the reference reading
+    retakes: int = 0                    # readings retaken because their frames disagreed
 
     @property
     def samples(self) -> int:
@@ -64,6 +68,7 @@ class SigmaResult:
         return Fit(value=self.sigma, residuals=tuple(float(r) for r in self.residuals_m[self.kept]),
                    samples=self.samples, tolerance_m=self.tolerance_m, rejected=self.rejected,
                    inputs={"step_m": self.step_m, "positions_m": [float(p) for p in self.positions_m],
+                           "retakes": self.retakes,
                            "method": "D = sigma d, least squares with offset, MAD outlier rejection"})
 
 
@@ -82,6 +87,21 @@ def sigma_from_measurements(steps_disp_m: np.ndarray, tag_disp_m: np.ndarray, *,
                       kept=f.kept, offset_m=f.offset, tolerance_m=tolerance_m,
                       positions_m=np.asarray(positions_m if positions_m is not None else d, float))
     return res
+
+
+def steady_reading(read: Callable[[], TagReading | None], wait: Callable[[], None], *,
+                   spread_m: float = STILL_SPREAD_M, retakes: int = RETAKES) -> tuple[TagReading | None, int]:
+    """A reading of a still bed: read() again (after wait()) while its frames disagree by more than
+    spread_m (the bed still rings or creeps: a busy host can leave the settle short), at most
+    `retakes` times. Returns (the reading, how many retakes it took); the last one when none
+    agreed (the outlier rejection then judges it), None when no tag was seen."""
+    reading = read()
+    tries = 0
+    while reading is not None and reading.spread > spread_m and tries < retakes:
+        wait()
+        tries += 1
+        reading = read()
+    return reading, tries
 
 
 def random_positions(n: int, lo_m: float, hi_m: float, rng: np.random.Generator) -> np.ndarray:
@@ -154,15 +174,18 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
         t_ref = rig.clock.now()
         view.set_reference()
         d, r, ts = [], [], []
+        retakes = 0
         for i, x in enumerate(targets):
             n = _approach(rig, float(x), step_m, settle_s, stop_event)
             ts.append(rig.clock.now())
-            reading = view.read()
+            reading, tries = steady_reading(view.read, lambda: settle(rig, RETAKE_WAIT_S, stop_event))
+            retakes += tries
             d.append((n - n_ref) * step_m)
             r.append(np.nan if reading is None else reading.value)
             progress(0.1 + 0.85 * (i + 1) / samples,
                      f"sigma: position {i + 1}/{samples} at {x * 1e3:.1f} mm"
-                     + ("" if reading is not None else " (no tag seen)"))
+                     + ("" if reading is not None else " (no tag seen)")
+                     + (f" (retaken {tries}x: the frames disagreed, the bed was not yet still)" if tries else ""))
         rig.steps.stop()
     except BaseException:
         rig.steps.stop()
@@ -174,7 +197,7 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
                                       min_samples=min_samples, tolerance_m=tolerance_m)
     except CalibrationError as exc:
         raise _hinted(exc, intrinsics is not None) from None
-    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref)
+    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref, retakes=retakes)
     _check_sigma(res, intrinsics is not None)
     progress(1.0, f"sigma = {res.sigma:.5f} (RMS {res.rms_m * 1e6:.1f} um over {res.samples} positions)")
     return res

@@ -56,6 +56,7 @@ class TagView:
         assert camera is not None  # __init__ refused a rig without one
         fps = max(1.0, float(getattr(camera, "fps", rig.config.camera.fps)))
         camera.read()                           # drop frames taken while the bed moved
+        t_still = rig.clock.now()               # and any that arrive late but were taken before now
         self.tracker.reset()
         out: list[dict[int, np.ndarray]] = []
         deadline = rig.clock.now() + 1.0 + 3.0 * self.frames / fps
@@ -65,6 +66,8 @@ class TagView:
                 raise CalibrationStopped("stopped by the operator; nothing saved")
             rig.clock.sleep(1.0 / fps)
             for f in camera.read():
+                if f.t < t_still:               # a USB burst or a busy host delivering old frames
+                    continue
                 seen += 1
                 out.append(self.tracker.detect(f.image, f.t))
         if seen == 0:
