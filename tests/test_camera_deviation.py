@@ -76,3 +76,18 @@ def test_a_bed_that_cannot_follow_still_trips_with_a_slow_camera(tmp_path):
     row = _trial(0.05, tmp_path, payload_kg=200.0)            # the motor loses steps from 20 % on
     assert row["outcome"] == "aborted" and row["reason"].startswith("position_deviation"), row["reason"]
     assert "best lag" in row["reason"]
+
+
+def test_the_tolerance_grows_by_what_the_identified_plant_explains():
+    """An uncompensated fast pulse on a lightly damped belt: the model says the bed overshoots the
+    command by about a millimetre beyond any common lag; a well damped belt adds next to nothing,
+    and no model adds nothing."""
+    from shakebot_tui.engine.deviation import tracking_allowance
+    from shakebot_tui.motion.dynamics import PlantModel
+    from shakebot_tui.motion.pulses import cosine_pulse
+
+    pulse = cosine_pulse(0.5, 0.05)                             # 0.5 g, PGV/PGA 0.05 s: ~3 Hz
+    light = tracking_allowance(pulse, pulse, PlantModel(15.0, 0.03, 0.004))
+    damped = tracking_allowance(pulse, pulse, PlantModel(60.0, 0.7, 0.002))
+    assert tracking_allowance(pulse, pulse, None) == 0.0
+    assert damped < 0.2e-3 < light < 0.5 * float(np.max(np.abs(pulse.x)))

@@ -9,9 +9,13 @@ slipping bed, lost steps) counts as a deviation."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from shakebot_tui.motion.dynamics import PlantModel
+    from shakebot_tui.motion.trajectory import Trajectory
 
 LAG_STEP_S = 0.002        # lag grid, s
 FIT_WINDOW_S = 1.0        # the frames the common lag is fitted on (the most recent), s
@@ -50,3 +54,21 @@ def worst_deviation(t: np.ndarray, x: np.ndarray, expect: Callable[[np.ndarray],
     k = int(np.argmax(last))
     i = tw.size - new + k
     return Deviation(float(tw[i]), float(xw[i]), float(want[i, j]), float(last[k]), float(lags[j]))
+
+
+def tracking_allowance(expected: Trajectory, drive: Trajectory, model: PlantModel | None, *,
+                       gamma: float = 1.0, max_lag_s: float = 0.05) -> float:
+    """How far the identified plant says the bed itself strays from `expected` (m) when `drive` is
+    stepped, its best common lag removed as the check removes it: the peak of
+    |model(drive)(t) - expected(t - lag)| over the motion. It widens the deviation tolerance by what
+    the belt's own dynamics explain (a lightly damped uncompensated plant rings past the command);
+    0 without a model."""
+    if model is None:
+        return 0.0
+    from shakebot_tui.motion.dynamics import predict
+
+    p = predict(drive, model)
+    lags = np.arange(0.0, max_lag_s + 1e-12, LAG_STEP_S)
+    grid = np.clip(p.t[:, None] - lags[None, :], 0.0, expected.duration_s)
+    err = np.abs(p.x[:, None] - np.asarray(expected.position(grid.ravel())).reshape(grid.shape))
+    return float(gamma * np.min(np.max(err, axis=0)))

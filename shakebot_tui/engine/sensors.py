@@ -140,6 +140,7 @@ class Sensors:
         self.use_camera = use_camera
         self.reader: PerceptionReader | None = None   # on rig.camera, built by start_perception()
         self.expect: Callable[[np.ndarray], np.ndarray] | None = None   # commanded x at frame times
+        self.tracking_allowance_m = 0.0   # what the identified plant explains (deviation.tracking_allowance)
         self._monitor: HealthMonitor | None = None
         self._accel_health: SensorHealth | None = None
         self._n = 0
@@ -231,7 +232,7 @@ class Sensors:
 
             d = worst_deviation(np.asarray(rec.cam_t[-_DEVIATION_FRAMES:]), np.asarray(rec.cam_x[-_DEVIATION_FRAMES:]),
                                 self.expect, new=min(len(ds), _DEVIATION_FRAMES), max_lag_s=self.policy.camera_lag_max_s)
-            tol = self.policy.position_tolerance_m
+            tol = self.policy.position_tolerance_m + self.tracking_allowance_m
             if d is not None and d.error_m > tol:
                 self.interlocks.trip("position_deviation",
                                      f"camera measured x = {d.measured_m * 1e3:.1f} mm, expected {d.expected_m * 1e3:.1f} mm "

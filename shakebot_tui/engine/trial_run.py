@@ -12,6 +12,7 @@ import numpy as np
 
 from drivers.base import Specimen
 from shakebot_tui.engine.commands import Command, RunTrial
+from shakebot_tui.engine.deviation import tracking_allowance
 from shakebot_tui.engine.events import Event, Message, TrialCompleted, TrialStarted
 from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
@@ -173,8 +174,13 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         # the plan's own schedule (the one `plan --steps-out` writes and the preflight judged)
         out.sched = plan.plan.schedule if plan.plan is not None and plan.plan.schedule is not None else \
             generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
-        mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma,
-                     bed=plan.desired if plan.compensated else None, bed_lead_s=plan.lead_s)
+        w.sensors.tracking_allowance_m = tracking_allowance(
+            plan.desired if plan.compensated else plan.drive, plan.drive, w.calibration_record.dynamics, gamma=w.gamma)
+        try:
+            mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma,
+                         bed=plan.desired if plan.compensated else None, bed_lead_s=plan.lead_s)
+        finally:
+            w.sensors.tracking_allowance_m = 0.0
         mover.still(w.policy.settle_s, phase="settle", rec=rec)
         w.sensors.await_perception(rec, w.clock.now() - 0.05, mover.check)
         if w.rig.specimen is not None:
