@@ -30,6 +30,11 @@ pgv_pga_s = 0.12
 """
 
 
+def _info(scr) -> str:
+    """The profile pane's text, unwrapped."""
+    return str(scr.query_one("#profile-info").render()).replace("\n", " ")
+
+
 def test_profile_replay_plays_every_trial_and_records_answers(tmp_path):
     (tmp_path / "profiles").mkdir()
     (tmp_path / "profiles" / "ui-three.toml").write_text(PROFILE)
@@ -51,7 +56,7 @@ def test_profile_replay_plays_every_trial_and_records_answers(tmp_path):
                     assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
                     await pilot.press(key)
                 assert await wait_for(pilot, lambda: scr.finished, 10)
-                assert "finished after 3 trial(s)" in screen_text(app).replace("\n", " ")
+                assert "finished: 3 trial(s) in the session" in _info(scr)
                 folder = app.engine.session.path
                 assert await wait_for(pilot, lambda: app.engine.wait_idle(0.01))
         finally:
@@ -59,6 +64,62 @@ def test_profile_replay_plays_every_trial_and_records_answers(tmp_path):
         rows = read_trials(folder)
         assert [(r["pga_g"], r["pgv_pga_s"]) for r in rows] == [(0.2, 0.1), (0.3, 0.1), (0.25, 0.12)]
         assert [r["response"] for r in rows] == ["balanced", "toppled", "unknown"]
+
+    asyncio.run(go())
+
+
+def test_a_profile_paused_and_started_again_goes_on_and_keeps_its_files(tmp_path):
+    """Issue 14 item 6: 'n' at a trial pauses the run (it does not end it); Start goes on from that
+    motion, never from trial 1; starting the finished profile again plays nothing more; the session
+    keeps a profile.toml listing every trial and a [profile] section, and the summary counts the
+    session's trials."""
+    import tomllib
+
+    from shakebot_tui.experiments.profile import load_profile
+
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "ui-three.toml").write_text(PROFILE)
+
+    async def shake(pilot, app, key="b"):
+        assert await on_screen(pilot, ConfirmScreen, 30)
+        await pilot.press("y")
+        assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
+        await pilot.press(key)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(100, 30)) as pilot:
+                await pilot.press("f")
+                scr = await on_screen(pilot, ProfileScreen)
+                scr.choose(scr.files[[p.name for p in scr.files].index("ui-three.toml")])
+                scr.start()
+                await shake(pilot, app)
+                assert await on_screen(pilot, ConfirmScreen, 30)
+                await pilot.press("n")                        # not now
+                assert await wait_for(pilot, lambda: "paused before pulse PGA 0.3 g" in _info(scr), 10)
+                assert not scr.finished
+                scr.start()                                   # goes on with trial 2, not trial 1
+                await shake(pilot, app, "t")
+                await shake(pilot, app, "b")
+                assert await wait_for(pilot, lambda: scr.finished, 10)
+                assert "finished: 3 trial(s) in the session" in _info(scr)
+                folder = app.engine.session.path
+                assert await wait_for(pilot, lambda: app.engine.wait_idle(0.01))
+                scr.start()                                   # all done: nothing is shaken again
+                assert await wait_for(pilot, lambda: scr.finished, 10)
+                await pilot.pause(0.3)
+                assert not isinstance(app.screen, ConfirmScreen)
+                assert app.engine.session.path == folder
+        finally:
+            close_sim_app(app)
+        rows = read_trials(folder)
+        assert [(r["pga_g"], r["pgv_pga_s"]) for r in rows] == [(0.2, 0.1), (0.3, 0.1), (0.25, 0.12)]
+        assert [r["response"] for r in rows] == ["balanced", "toppled", "balanced"]
+        saved = load_profile(folder / "profile.toml").planned_trials()
+        assert [(m.pga_g, m.pgv_pga_s) for m in saved] == [(0.2, 0.1), (0.3, 0.1), (0.25, 0.12)]
+        with open(folder / "session.toml", "rb") as fh:
+            assert tomllib.load(fh)["profile"]["name"] == "ui three pulses"
 
     asyncio.run(go())
 

@@ -164,7 +164,7 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
     engine.wait_idle(30.0)
     result.lines = plan.lines()
     if played:
-        result.saved_profile = _save_replay(profile, played, result.session_dir)
+        result.saved_profile = save_replay(profile, played, result.session_dir)
     return result
 
 
@@ -234,7 +234,7 @@ def replay_name(name: str, session_folder: str) -> str:
     return f"{base} (replay of {session_folder})"
 
 
-def _save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:
+def save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:
     """profile.toml in the session folder: replays the played motions (and drives) in order."""
     doc = profile_document(replay_name(profile.name, session_dir.name), profile.specimen,
                            played, notes=profile.notes, pause_s=profile.pause_s, base=session_dir)

@@ -58,6 +58,7 @@ class ProfileScreen(ConsoleScreen):
         self.plan: Any = None
         self.motion: Any = None
         self.rows: list[dict] = []
+        self.played: list[Any] = []       # motions of this profile the session holds (profile.toml)
         self.runner: TrialRunner | None = None
         self.finished = False
 
@@ -135,31 +136,61 @@ class ProfileScreen(ConsoleScreen):
             self.start()
 
     def start(self) -> None:
-        from shakebot_tui.experiments.plan import ProfilePlan
-
+        """Start the profile, or go on with it: in the session named after it, the motions that
+        session already holds are not played again (experiments.resume); a session that holds
+        another experiment's trials is left alone and a new one is started."""
         if self.profile is None or self.app.moving():
             return
+        if self.plan is not None:                    # paused before a trial: go on from there
+            self.query_one("#profile-start", Button).disabled = True
+            self.next_trial()
+            return
         try:
-            self.app.replace_engine(session_name=self.profile.name)
+            self.plan, self.played = self._resumed()
         except Exception as exc:  # noqa: BLE001
             self.notify(f"cannot start: {exc}", severity="error")
             return
-        self.plan = ProfilePlan(self.profile, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
-        self.rows = []
+        self.rows = [r for r in self.app.engine.session.rows() if r.get("outcome") == "completed"]
+        self._refresh()
+        self.finished = False
         self.query_one("#profile-start", Button).disabled = True
         self.next_trial()
+
+    def _resumed(self) -> tuple[Any, list[Any]]:
+        """(the plan, the motions already played) in the profile's session."""
+        from shakebot_tui.experiments.plan import ProfilePlan
+        from shakebot_tui.experiments.resume import ResumeError, resume_plan
+
+        prof = self.profile
+        section = {"name": prof.name, "source": prof.source, "kind": prof.kind}
+        eng = self.app.replace_engine(session_name=prof.name, profile=section)
+        plan = ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
+        rows = eng.session.rows()
+        if not rows:
+            return plan, []
+        try:
+            played = resume_plan(plan, rows, Path(eng.session.path))
+        except ResumeError:
+            self.app.replace_engine(session_name=prof.name, profile=section, new_session=True)
+            self.notify(f"The session '{prof.name}' holds other trials: this run goes into a new session.",
+                        severity="warning", timeout=8)
+            return ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics), []
+        if played:
+            self.notify(f"Going on with '{prof.name}': {len(played)} trial(s) already in its session are "
+                        "not played again.", timeout=8)
+        return plan, played
 
     def next_trial(self) -> None:
         self.motion = self.plan.next_motion() if self.plan else None
         if self.motion is None:
             self._finish()
             return
-        n = len(self.rows) + 1
+        n = len(self.played) + 1
         sp = self.profile.specimen
 
         def go(yes: bool | None) -> None:
             if not yes:
-                self._finish(stopped=True)
+                self._pause()
                 return
             self.query_one(ContentSwitcher).current = "run"
             assert self.runner is not None  # made in on_mount
@@ -169,6 +200,15 @@ class ProfileScreen(ConsoleScreen):
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
             "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
+
+    def _pause(self) -> None:
+        """Not now: the plan waits at this motion; Start goes on from it."""
+        self._save()
+        self.query_one("#profile-info", Static).update(
+            f"{self.profile.name}: paused before {self.motion.describe()} ({self._counts()}).\n"
+            "Start (Enter) goes on from there.")
+        btn = self.query_one("#profile-start", Button)
+        btn.label, btn.disabled = "Go on (Enter)", False
 
     def _trial_done(self, row: dict, report: Any) -> None:
         self.query_one(ContentSwitcher).current = "pick"
@@ -188,7 +228,9 @@ class ProfileScreen(ConsoleScreen):
             self.app.engine.submit(api.SetResponse(int(row["trial"]), resp))
             row["response"] = resp
             self.rows.append(row)
+            self.played.append(self.motion)
             self.plan.observe(self.motion, resp)
+            self._save()
             self._refresh()
             self.next_trial()
 
@@ -207,18 +249,38 @@ class ProfileScreen(ConsoleScreen):
     def _refresh(self) -> None:
         pts = diagram_points(self.rows)
         self.query_one("#profile-diagram", ResponseDiagram).set_data(pts, boundary=fit_boundary(pts))
-        n_t = sum(p.response == "toppled" for p in pts)
-        self.query_one("#profile-info", Static).update(
-            f"{self.profile.name}: {len(self.rows)} trial(s) played, {n_t} toppled")
+        if self.profile is not None:
+            self.query_one("#profile-info", Static).update(f"{self.profile.name}: {self._counts()}")
+
+    def _counts(self) -> str:
+        """What the session holds (all its trials, not only this run's)."""
+        rows = self.app.engine.session.rows()
+        done = sum(r.get("outcome") == "completed" for r in rows)
+        toppled = sum(r.get("response") == "toppled" for r in rows)
+        aborted = len(rows) - done
+        return (f"{len(rows)} trial(s) in the session, {done} completed ({toppled} toppled)"
+                + (f", {aborted} aborted" if aborted else ""))
+
+    def _save(self) -> None:
+        """profile.toml in the session folder: every trial of this profile it holds, in order."""
+        from shakebot_tui.experiments.runner import save_replay
+
+        if self.played:
+            try:
+                save_replay(self.profile, self.played, Path(self.app.engine.session.path))
+            except OSError as exc:
+                self.notify(f"profile.toml not saved: {exc}", severity="error")
 
     def _finish(self, stopped: bool = False) -> None:
         self.finished = True
         self.plan = None
+        self._save()
         folder = getattr(self.app.engine.session, "path", "")
         self.query_one("#profile-info", Static).update(
-            f"{self.profile.name}: {'stopped' if stopped else 'finished'} after {len(self.rows)} "
-            f"trial(s).\nSaved in {folder}")
-        self.query_one("#profile-start", Button).disabled = False
+            f"{self.profile.name}: {'stopped' if stopped else 'finished'}: {self._counts()}.\nSaved in {folder}"
+            + ("\nStart goes on with the motions not played yet." if stopped else ""))
+        btn = self.query_one("#profile-start", Button)
+        btn.label, btn.disabled = "Start (Enter)", False
 
     def _on_event(self, ev: Any) -> None:
         if self.runner is not None:
