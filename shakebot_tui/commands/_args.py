@@ -19,6 +19,20 @@ def one_line_errors(parser: argparse.ArgumentParser) -> None:
     parser.error = error  # type: ignore[method-assign]
 
 
+CLOCK_RULE = ("the simulated rig runs in real time in the console (someone watches the bed) and on the fast "
+              "virtual clock in headless commands (nobody does)")
+
+
+def add_clock_flags(parser: argparse.ArgumentParser, *, console: bool) -> None:
+    """--fast / --realtime on every command that opens a rig: one rule (CLOCK_RULE), the flag that
+    is the command's default accepted too, so the same words work everywhere."""
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--fast", action="store_true",
+                   help=f"simulated rig: the fast virtual clock{'' if console else ' (the default here)'}; {CLOCK_RULE}")
+    g.add_argument("--realtime", action="store_true",
+                   help=f"simulated rig: real time{' (the default here)' if console else ''}")
+
+
 def check_data_dir(path: Path, option: str = "--data", *, need_bytes: int = 0) -> Path:
     """`path` if it is (or can be created as) a writable folder with room for `need_bytes`, else
     ValueError naming it (storage.space). Checked before a command does any work."""

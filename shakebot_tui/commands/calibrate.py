@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from shakebot_tui.commands._args import check_data_dir, one_line_errors
+from shakebot_tui.commands._args import add_clock_flags, check_data_dir, one_line_errors
 
 NAME = "calibrate"
 HELP = ("Calibrate the rig: camera intrinsics, step size (homing, switch to switch), perception scale "
@@ -42,8 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-nominal", action="store_true",
                    help="let sigma run on the nominal step size and gamma on the nominal sigma")
     p.add_argument("--seed", type=int, default=None, help="seed of the random positions and moves")
-    p.add_argument("--realtime", action="store_true",
-                   help="simulated rig: follow the wall clock (default: fast virtual time)")
+    add_clock_flags(p, console=False)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

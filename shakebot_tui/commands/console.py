@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
+from shakebot_tui.commands._args import add_clock_flags
+
 NAME = "console"
 HELP = "open the operator console (default when no command is given)"
 
@@ -20,8 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "~/.local/share/shakebot)")
     parser.add_argument("--profile", metavar="FILE", default=None,
                         help="open on this experiment profile (replay) or lesson (classroom)")
-    parser.add_argument("--fast", action="store_true",
-                        help="simulated rig only: run the simulation faster than real time")
+    add_clock_flags(parser, console=True)
 
 
 def _load_calibration(data_dir: Path, rig_name: str):

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from shakebot_tui.commands._args import check_data_dir, one_line_errors
+from shakebot_tui.commands._args import add_clock_flags, check_data_dir, one_line_errors
 
 NAME = "run"
 HELP = "replay an experiment or lesson profile (TOML) on the rig"
@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="responses in trial order, one per line (toppled/balanced, 1/0, yes/no)")
     parser.add_argument("--accept-nominal", action="store_true",
                         help="run on nominal calibration values if the rig was never calibrated")
-    parser.add_argument("--realtime", action="store_true", help="simulated rig: run in real time")
+    add_clock_flags(parser, console=False)
     parser.add_argument("--json", action="store_true", help="print the run summary as JSON")
     again = parser.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         from shakebot_tui.commands import console
 
         # the console plays the profile screen by screen and asks the operator after every trial
-        ns = argparse.Namespace(rig=args.rig, data=args.data, fast=False, profile=args.profile)
+        ns = argparse.Namespace(rig=args.rig, data=args.data, fast=bool(args.fast), profile=args.profile)
         return console.run(ns)
     if not cfg.simulated and not args.responses:
         return _err("a real rig cannot see the specimen: give --responses FILE or run without --headless")

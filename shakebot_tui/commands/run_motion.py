@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from shakebot_tui.commands._args import add_excitation_parsers, check_data_dir, excitation_fields, excitation_flags
+from shakebot_tui.commands._args import (add_clock_flags, add_excitation_parsers, check_data_dir, excitation_fields,
+                                         excitation_flags)
 
 NAME = "run-motion"
 HELP = "run one ground motion (cosine pulse, record, sine, sweep or noise) and print the trial row"
@@ -40,7 +41,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the trial row as JSON")
     p.add_argument("--accept-nominal", action="store_true",
                    help="run on nominal calibration values if the rig was never calibrated")
-    p.add_argument("--realtime", action="store_true", help="simulated rig: run in real time")
+    add_clock_flags(p, console=False)
     p.add_argument("--no-camera", action="store_true",
                    help="do not run the tag perception (no measured position / deviation interlock)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after S wall seconds")

@@ -28,6 +28,17 @@ STATE_HINT = {
 }
 
 
+NOMINAL_NOTE = ("No calibration is saved for this rig: the nominal values are used, and the trial's row "
+                "records it (nominal_calibration = true). Press c to calibrate.")
+
+
+def before_shaking(*, homed: bool, nominal: bool) -> str:
+    """What every dialog that shakes the bed says first (the same words on every screen): that the
+    bed homes first, and that the rig runs on nominal calibration values. '' when neither applies."""
+    lines = (["The bed is not homed: it will home first."] if not homed else []) + ([NOMINAL_NOTE] if nominal else [])
+    return "\n".join(lines)
+
+
 def age_text(age_s: float | None, nominal: bool) -> str:
     """'nominal' / '5 min ago' / '3 h ago' / '12 d ago'."""
     if nominal or age_s is None:

@@ -14,6 +14,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Button, ContentSwitcher, Markdown, OptionList, Static
 from textual.widgets.option_list import Option
 
+from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.screens.base import ConsoleScreen
@@ -177,10 +178,12 @@ class ClassroomScreen(ConsoleScreen):
             self.runner.start(st.motion, sp, caps=self.lesson.classroom)
 
         said = f"You predicted: {self.prediction}.\n\n" if self.prediction else ""
+        snap = self.app.snapshot
+        first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
         self.app.push_screen(ConfirmNoDefaultScreen(
             "Ready to shake", f"{said}Stand the block '{sp.name}' upright on the bed.\n"
-            f"Motion: {st.motion.describe()} (classroom limits apply).\n\n"
-            "Everybody stand back. F1 stops the table at once.", go="Shake"), go)
+            f"Motion: {st.motion.describe()} (classroom limits apply)." + (f"\n{first}" if first else "")
+            + "\n\nEverybody stand back. F1 stops the table at once.", go="Shake"), go)
 
     def _shaken(self, row: dict, report: Any) -> None:
         self.query_one(ContentSwitcher).current = "lesson"

@@ -16,6 +16,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, Checkbox, ContentSwitcher, DirectoryTree, Input, Label, Static
 
 from drivers.rigconfig import G
+from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.experiments.iterate import IterationError, IterationResult
@@ -255,8 +256,8 @@ class PlaybackScreen(ConsoleScreen):
             return
         snap = self.app.snapshot
         nominal = snap.calibration_nominal
-        body = (f"Play {req.describe()} ({self.traj.duration_s:.1f} s)."
-                + ("\nThe bed is not homed: it will home first." if not snap.homed else "")
+        first = before_shaking(homed=snap.homed, nominal=nominal)
+        body = (f"Play {req.describe()} ({self.traj.duration_s:.1f} s)." + (f"\n{first}" if first else "")
                 + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.")
         cmd = api.RunTrial(req, api.SpecimenInfo(), accept_nominal=nominal)
 

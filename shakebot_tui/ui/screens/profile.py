@@ -21,6 +21,7 @@ from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.trials import TrialRunner
+from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine.api import MOVING
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 from shakebot_tui.ui.widgets.runpanel import RunPanel
@@ -196,10 +197,13 @@ class ProfileScreen(ConsoleScreen):
             assert self.runner is not None  # made in on_mount
             self.runner.start(self.motion, sp, caps=self.profile.classroom)
 
+        snap = self.app.snapshot
+        first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
         self.app.push_screen(ConfirmNoDefaultScreen(
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
-            "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
+            + (f"\n{first}" if first else "")
+            + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
 
     def _pause(self) -> None:
         """Not now: the plan waits at this motion; Start goes on from it."""

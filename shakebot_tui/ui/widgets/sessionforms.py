@@ -9,6 +9,7 @@ from rich.text import Text
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Button, DataTable, Input, Label, Static
 
+from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine import api
 from shakebot_tui.ui.preview import Preview, parse_number
 from shakebot_tui.ui.widgets.number import NumberInput
@@ -123,11 +124,8 @@ def placement_message(specimen_name: str, pga_g: float, pgv_pga_s: float, p: Pre
     body = (f"Place the PBR '{specimen_name}' on the bed, upright, "
             f"then confirm.\n\nMotion: pulse PGA {pga_g:g} g, PGV/PGA {pgv_pga_s:g} s "
             f"(A {p.amplitude_m * 1000:.1f} mm, {p.duration_s:.2f} s).")
-    if not homed:
-        body += "\nThe bed is not homed: it will home first."
-    if nominal:
-        body += "\nNo calibration saved: the nominal calibration will be used."
-    return body + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once."
+    first = before_shaking(homed=homed, nominal=nominal)
+    return body + (f"\n{first}" if first else "") + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once."
 
 
 def trial_table_row(r: dict[str, Any]) -> tuple[str, str, str, Text]:
