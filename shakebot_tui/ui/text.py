@@ -39,6 +39,28 @@ def before_shaking(*, homed: bool, nominal: bool) -> str:
     return "\n".join(lines)
 
 
+PHASE_WORDS = {
+    "moving to start": "moving to the start position",
+    "baseline": "recording the still bed (baseline)",
+    "motion": "SHAKING",
+    "settle": "letting the bed settle",
+    "returning": "returning to the start",
+}
+
+
+def phase_text(state: State, message: str, progress: float) -> str:
+    """What the bed is doing now, in words, with how far into it (the progress bar's meaning):
+    e.g. 'moving to the start position - 40 %', 'homing: ... - 20 %'."""
+    pct = f" - {100.0 * min(max(progress, 0.0), 1.0):.0f} %"
+    if state == State.RUNNING:
+        return PHASE_WORDS.get(message, message or "preparing the trial") + pct
+    if state in (State.HOMING, State.CALIBRATING):
+        return (message or STATE_HINT[state]) + pct
+    if state == State.STOPPING:
+        return "stopping: bringing the bed to rest"
+    return STATE_HINT.get(state, state.value)
+
+
 def age_text(age_s: float | None, nominal: bool) -> str:
     """'nominal' / '5 min ago' / '3 h ago' / '12 d ago'."""
     if nominal or age_s is None:

@@ -11,6 +11,7 @@ from textual.containers import Vertical
 from textual.widgets import Label, ProgressBar
 
 from drivers.rigconfig import G, Mechanics
+from shakebot_tui.ui.text import phase_text
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.widgets.gauge import Gauge
 from shakebot_tui.ui.widgets.position import PositionBar
@@ -49,6 +50,7 @@ class RunPanel(Vertical):
     def compose(self) -> ComposeResult:
         m = self.mechanics
         yield Label("", classes="run-title")
+        yield Label("", classes="run-phase")
         yield PositionBar(m.travel_between_switches_m, m.travel_margin_m)
         yield Gauge("vel", "m/s", m.max_velocity_mps, id="gauge-v")
         yield Gauge("acc", "g", m.max_acceleration_for(self.mass_kg), scale=1.0 / G, id="gauge-a")
@@ -77,5 +79,6 @@ class RunPanel(Vertical):
         self.query_one("#gauge-v", Gauge).set_value(snap.velocity_mps)
         self.query_one("#gauge-a", Gauge).set_value(snap.acceleration_mps2)
         self.query_one("#run-progress", ProgressBar).update(progress=100.0 * snap.trial_progress)
+        self.query_one(".run-phase", Label).update(phase_text(snap.state, snap.message or "", snap.trial_progress))
         if traces is not None:
             self.query_one("#run-trace", TracePlot).set_series(trace_series(traces, self.since))
