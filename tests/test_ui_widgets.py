@@ -135,3 +135,28 @@ def test_diagram_shows_both_where_toppled_and_balanced_share_a_cell():
     body = "\n".join(lines[1:-1])
     assert body.count(BOTH[0]) == 1 and body.count("✕") == 1 and "●" not in body
     assert BOTH[0] in lines[0]   # and the legend says what it means
+
+
+def test_the_live_trace_is_scaled_to_the_motion_and_tells_command_from_measurement_by_shape():
+    """Issue 14 item 10: a 58.8 mm pulse fills the plot (labels near +-60 mm, not the +-194 mm of the
+    travel); the axes carry their units; the measurement is dots, the command a line."""
+    import numpy as np
+
+    from shakebot_tui.ui.widgets.runpanel import trace_series
+    from shakebot_tui.ui.widgets.trace import trace_lines
+
+    t = np.arange(0.0, 0.63, 0.001)
+    x = 0.0294 * (1 - np.cos(2 * np.pi * t / 0.628))             # 58.8 mm peak to peak
+    traces = {"t": 10.0 + t, "commanded": 0.1 + x, "measured": np.where(np.arange(t.size) % 10 == 0, 0.1 + x, np.nan)}
+    series = trace_series(traces)
+    lines = [ln.plain for ln in trace_lines(series, 70, 12, unit="mm", title="displacement")]
+    top = float(lines[1].split("▕")[0])
+    assert 58.8 <= top <= 80.0                                    # scaled to the motion
+    assert lines[0].startswith("displacement (mm):") and "── commanded" in lines[0] and "·· measured" in lines[0]
+    assert "time (s)" in lines[-1] and lines[-1].rstrip().endswith("s")
+    meas_only = [ln.plain for ln in trace_lines(series[1:], 70, 12)]
+    cmd_only = [ln.plain for ln in trace_lines(series[:1], 70, 12)]
+    def pixels(rows):   # braille dots set in the plot area
+        return sum(bin(ord(ch) - 0x2800).count("1") for ln in rows[1:-1] for ch in ln.split("▕", 1)[1]
+                   if 0x2800 <= ord(ch) <= 0x28FF)
+    assert pixels(meas_only) < 0.7 * pixels(cmd_only)            # sparse dots against a joined line

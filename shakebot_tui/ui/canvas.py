@@ -96,6 +96,13 @@ class Canvas:
                 self._line(prev, p, style)
             prev = p
 
+    def points(self, xs: Iterable[float], ys: Iterable[float], style: str = "") -> None:
+        """Draw each point alone (no joining line): a sampled measurement reads as dots."""
+        for xv, yv in zip(xs, ys):
+            p = self._pixel(float(xv), float(yv))
+            if p is not None:
+                self._set(*p, style)
+
     def _line(self, a: tuple[int, int], b: tuple[int, int], style: str) -> None:
         (x0, y0), (x1, y1) = a, b
         n = max(abs(x1 - x0), abs(y1 - y0), 1)

@@ -29,12 +29,12 @@ def trace_series(traces: dict[str, np.ndarray], since: float | None = None) -> l
     ok_c = np.isfinite(cmd)
     if t.size < 2 or not ok_c.any():
         e = np.zeros(0)
-        return [Series("commanded", e, e, "cyan"), Series("measured", e, e, "yellow")]
+        return [Series("commanded", e, e, "cyan"), Series("measured", e, e, "yellow", dots=True)]
     x0 = cmd[ok_c][0]
     t = t - t[0]
     ok_m = np.isfinite(meas)
     return [Series("commanded", t[ok_c], (cmd[ok_c] - x0) * 1000.0, "cyan"),
-            Series("measured", t[ok_m], (meas[ok_m] - x0) * 1000.0, "yellow")]
+            Series("measured", t[ok_m], (meas[ok_m] - x0) * 1000.0, "yellow", dots=True)]
 
 
 class RunPanel(Vertical):

@@ -15,10 +15,18 @@ from shakebot_tui.ui.canvas import Axis, Canvas, fmt_num, nice_range
 
 @dataclass(frozen=True)
 class Series:
+    """One trace: a line (a command), or dots (samples of a measurement), so the two differ by
+    shape as well as by colour."""
+
     name: str
     t: np.ndarray
     y: np.ndarray
     style: str = "cyan"
+    dots: bool = False
+
+    @property
+    def glyph(self) -> str:
+        return "──" if not self.dots else "··"
 
 
 def _decimate(t: np.ndarray, y: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -56,13 +64,15 @@ def trace_lines(series: Sequence[Series], width: int, height: int, *, unit: str 
         cv.hline(0.0, "grey30")
     for s in live:
         ts, ys = _decimate(np.asarray(s.t, float), np.asarray(s.y, float) * scale, plot_w * 2)
-        cv.plot(ts, ys, s.style)
-    head = Text(f"{title} " if title else "", "bold")
+        if s.dots:
+            step = max(1, len(ts) // max(1, plot_w // 2))  # a dot every other column: visibly sampled
+            cv.points(ts[::step], ys[::step], s.style)
+        else:
+            cv.plot(ts, ys, s.style)
+    head = Text(f"{title}{f' ({unit})' if unit else ''}: " if title or unit else "", "bold")
     for s in series:
-        head.append("━ ", s.style)
+        head.append(f"{s.glyph} ", s.style)
         head.append(f"{s.name}  ")
-    if unit:
-        head.append(f"[{unit}]", "dim")
     rows = cv.lines()
     out = [head]
     for i, row in enumerate(rows):
@@ -78,7 +88,9 @@ def trace_lines(series: Sequence[Series], width: int, height: int, *, unit: str 
     foot = Text(" " * label_w, "dim")
     span = f"{fmt_num(t_lo)} s" if live else ""
     end = f"{fmt_num(t_hi)} s" if live else "no data yet"
-    foot.append(span + " " * max(1, plot_w - len(span) - len(end)) + end, "dim")
+    mid = "time (s)" if live else ""
+    gap = max(2, plot_w - len(span) - len(end) - len(mid))
+    foot.append(span + " " * (gap // 2) + mid + " " * (gap - gap // 2) + end, "dim")
     out.append(foot)
     return out
 
