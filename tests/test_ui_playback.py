@@ -138,3 +138,51 @@ def test_a_record_played_after_a_pbr_session_does_not_land_in_it(tmp_path):
         assert read_trials(played)[-1]["record"].endswith("tiny.csv")
 
     asyncio.run(go())
+
+
+def test_the_picker_leaves_its_folder_and_the_specimen_mass_is_the_trials(tmp_path):
+    """Issue 14 item 12: Backspace on the tree goes up a folder, ctrl+o cycles to the shipped PEER
+    records (profiles/records); the specimen mass field is checked (named, with its range) and is
+    the mass the trial runs and records with."""
+    from drivers.rigconfig import PROFILES_DIR
+
+    root = tmp_path / "records"
+    (root / "sub").mkdir(parents=True)
+    shutil.copy(DATA / RECORD, root / "sub" / RECORD)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(100, 30)) as pilot:
+                await pilot.press("r")
+                scr = await on_screen(pilot, PlaybackScreen)
+                tree = scr.query_one(RecordTree)
+                scr.go_to(root / "sub")
+                tree.focus()
+                await pilot.press("backspace")
+                assert Path(tree.path).resolve() == root.resolve()
+                assert scr.query_one("#record-dir").value == str(root.resolve())
+                shipped = (PROFILES_DIR / "records").resolve()
+                for _ in range(4):
+                    if Path(tree.path).resolve() == shipped:
+                        break
+                    await pilot.press("ctrl+o")
+                assert Path(tree.path).resolve() == shipped
+                await pick_record(pilot, scr, root / "sub", RECORD)
+                scr.query_one("#rec-fit").toggle()
+                mass = scr.query_one("#rec-mass")
+                mass.value = "3"
+                assert await wait_for(pilot, lambda: "specimen mass must be >= 0 and <= 2 kg"
+                                      in str(scr.query_one("#record-verdict").render()), 10)
+                mass.value = "1.5"
+                assert await wait_for(pilot, lambda: scr.ok, 20)
+                await pilot.press("ctrl+r")
+                assert await on_screen(pilot, ConfirmScreen)
+                await pilot.press("y")
+                assert await wait_for(pilot, lambda: app.last_row is not None, 60)
+                row = app.last_row
+        finally:
+            close_sim_app(app)
+        assert row["specimen_mass_kg"] == 1.5 and row["outcome"] == "completed"
+
+    asyncio.run(go())

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from rich.text import Text
 from textual import work
@@ -24,30 +24,14 @@ from shakebot_tui.ui.iteration import DEFAULT_PASSES, ConsoleIteration, summary
 from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen
+from shakebot_tui.ui.widgets.records import RecordTree, default_record_dir, record_places
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
-
-RECORD_SUFFIXES = (".at2", ".csv", ".txt")
-
-
-class RecordTree(DirectoryTree):
-    """A DirectoryTree that shows folders and record files only (no hidden entries)."""
-
-    def filter_paths(self, paths: Iterable[Path]) -> Iterable[Path]:
-        return [p for p in paths if not p.name.startswith(".")
-                and (p.is_dir() or p.suffix.lower() in RECORD_SUFFIXES)]
-
-
-def default_record_dir(data_dir: Path) -> Path:
-    for cand in (data_dir / "records", Path.cwd() / "records", Path.cwd()):
-        if cand.is_dir():
-            return cand
-    return Path.cwd()
-
 
 class PlaybackScreen(ConsoleScreen):
     TITLE_TEXT = "Play record"
     BINDINGS = [Binding("ctrl+r", "run_record", "Run"), Binding("ctrl+t", "iterate_record", "Iterate drive"),
+                Binding("backspace", "folder_up", "Up a folder"), Binding("ctrl+o", "next_place", "Other folder"),
                 Binding("m", "app.report", "Last report"), Binding("a", "app.abort", "Abort", show=False)]
 
     def __init__(self, root: str | Path | None = None) -> None:
@@ -60,6 +44,7 @@ class PlaybackScreen(ConsoleScreen):
         self.plans = 0
         self.iteration: ConsoleIteration | None = None
         self.iteration_result: IterationResult | None = None
+        self.mass_kg = 0.0                 # the specimen's mass field, kg
 
     def body(self) -> ComposeResult:
         root = self.root or default_record_dir(self.app.data_dir)
@@ -77,6 +62,8 @@ class PlaybackScreen(ConsoleScreen):
                         yield Checkbox("fit: off", id="rec-fit", compact=True)
                         yield Label(" time scale λ", classes="short")
                         yield Input("1", id="rec-lambda", compact=True, classes="short-input")
+                        yield Label(" specimen kg", classes="short")
+                        yield Input("0", id="rec-mass", compact=True, classes="short-input")
                     yield TracePlot(unit="g", title="source", id="record-trace")
                     yield TracePlot(unit="mm", title="table", id="command-trace")
                     yield Static("", id="record-verdict")
@@ -108,9 +95,29 @@ class PlaybackScreen(ConsoleScreen):
             if not p.is_dir():
                 self.notify(f"{p} is not a folder", severity="warning")
                 return
-            self.query_one(RecordTree).path = p
+            self.go_to(p)
         else:
             self.action_run_record()
+
+    def go_to(self, folder: Path) -> None:
+        """Show `folder` in the picker (and its path in the folder field)."""
+        self.query_one(RecordTree).path = folder
+        self.query_one("#record-dir", Input).value = str(folder)
+
+    def action_folder_up(self) -> None:
+        """Backspace on the picker: the folder above (the tree alone cannot leave its root)."""
+        if not isinstance(self.app.focused, RecordTree):
+            return
+        here = Path(self.query_one(RecordTree).path).resolve()
+        if here.parent != here:
+            self.go_to(here.parent)
+
+    def action_next_place(self) -> None:
+        """ctrl+o: the next of the usual record folders (record_places), the shipped ones included."""
+        places = record_places(self.app.data_dir)
+        here = Path(self.query_one(RecordTree).path).resolve()
+        idx = next((i for i, p in enumerate(places) if p.resolve() == here), -1)
+        self.go_to(places[(idx + 1) % len(places)])
 
     def on_directory_tree_file_selected(self, event: DirectoryTree.FileSelected) -> None:
         event.stop()
@@ -156,7 +163,7 @@ class PlaybackScreen(ConsoleScreen):
 
     # ------------------------------------------------------------------------------- settings
     def on_input_changed(self, event: Input.Changed) -> None:
-        if event.input.id in ("rec-scale", "rec-lambda"):
+        if event.input.id in ("rec-scale", "rec-lambda", "rec-mass"):
             self.replan()
 
     def on_checkbox_changed(self, event: Checkbox.Changed) -> None:
@@ -176,6 +183,11 @@ class PlaybackScreen(ConsoleScreen):
                               hi=1000.0)
         if e:
             errs.append(e)
+        mass, e = parse_number(self.query_one("#rec-mass", Input).value, "specimen mass", "kg", lo=0.0,
+                               hi=self.app.mechanics.max_specimen_mass_kg, lo_open=False)
+        if e:
+            errs.append(e)
+        self.mass_kg = mass if mass is not None else 0.0
         return scale, fit, lam, errs
 
     def replan(self) -> None:
@@ -191,12 +203,14 @@ class PlaybackScreen(ConsoleScreen):
             self._verdict(Text(f"✗ {exc}", "bold red"), False)
             return
         if req is not None:
-            self._plan(req, self.app.gamma)
+            self._plan(req, self.app.gamma, self.mass_kg)
 
     @work(thread=True, exclusive=True, group="plan")
-    def _plan(self, req: api.MotionRequest, gamma: float) -> None:
-        """The engine's plan of `req` (motion.plan), for the calibration's gamma and no specimen."""
-        p = motion_preview(req, self.app.config, gamma=gamma, dynamics=self.app.dynamics, step_m=self.app.step_m)
+    def _plan(self, req: api.MotionRequest, gamma: float, mass_kg: float) -> None:
+        """The engine's plan of `req` (motion.plan), for the calibration's gamma and the specimen's
+        mass (the motor's torque limit depends on it)."""
+        p = motion_preview(req, self.app.config, gamma=gamma, mass_kg=mass_kg, dynamics=self.app.dynamics,
+                           step_m=self.app.step_m)
         self.app.call_from_thread(self._planned, p)
 
     def _planned(self, p: Preview) -> None:
@@ -259,7 +273,7 @@ class PlaybackScreen(ConsoleScreen):
         first = before_shaking(homed=snap.homed, nominal=nominal)
         body = (f"Play {req.describe()} ({self.traj.duration_s:.1f} s)." + (f"\n{first}" if first else "")
                 + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.")
-        cmd = api.RunTrial(req, api.SpecimenInfo(), accept_nominal=nominal)
+        cmd = api.RunTrial(req, api.SpecimenInfo(mass_kg=self.mass_kg), accept_nominal=nominal)
 
         def go(yes: bool | None) -> None:
             if yes:
