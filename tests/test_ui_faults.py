@@ -57,7 +57,8 @@ def test_every_action_is_in_the_command_palette(tmp_path):
     wanted = {"E-stop", "Abort motion", "Home the bed", "Jog left 5 mm", "Jog right 5 mm", "Home screen",
               "Calibrate", "PBR session", "Play record", "Replay profile", "Classroom", "Results",
               "Last trial report", "Acknowledge fault", "Quit"}
-    assert wanted <= titles
+    names = {t.split("  [")[0] for t in titles}    # a title is the action, then its key: "Calibrate  [c]"
+    assert wanted <= names
     for name in ("calibrate", "session", "playback", "profile", "classroom", "results"):
         assert name in ShakebotApp.SCREENS_BY_NAME
 

@@ -269,6 +269,9 @@ class ShakebotApp(App):
                 self.action_estop()
                 return
             self._last_escape = event.time
+            if self.screen.query("HelpPanel"):   # Esc closes the Keys panel (the second Esc still e-stops)
+                self.action_hide_help_panel()
+                return
         await super().on_event(event)
 
     def moving(self) -> bool:
@@ -344,28 +347,28 @@ class ShakebotApp(App):
 
     # ---------------------------------------------------------------------------------- palette
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
-        yield SystemCommand("E-stop", "Emergency stop: stop the motor now (F1/F12, Esc Esc)",
+        yield SystemCommand("E-stop  [F1 / F12 / Esc Esc]", "Emergency stop: stop the motor now",
                             self.action_estop)
-        yield SystemCommand("Abort motion", "Bring the bed to rest (no fault)", self.action_abort)
-        yield SystemCommand("Home the bed", "Seek the left limit switch, x = 0 there", self.action_home)
-        yield SystemCommand("Jog left 5 mm", "Move the bed 5 mm towards the left switch",
+        yield SystemCommand("Abort motion  [a]", "Bring the bed to rest along a ramp (no fault)", self.action_abort)
+        yield SystemCommand("Home the bed  [h]", "Seek the left limit switch, x = 0 there", self.action_home)
+        yield SystemCommand("Jog left 5 mm  [←, home screen]", "Move the bed 5 mm towards the left switch",
                             lambda: self.action_jog(-5.0))
-        yield SystemCommand("Jog right 5 mm", "Move the bed 5 mm towards the right switch",
+        yield SystemCommand("Jog right 5 mm  [→, home screen]", "Move the bed 5 mm towards the right switch",
                             lambda: self.action_jog(5.0))
         yield SystemCommand("Home screen", "Rig status and the main menu", lambda: self.open_screen("home"))
-        yield SystemCommand("Calibrate", "Step resolution, perception scale and velocity factor",
+        yield SystemCommand("Calibrate  [c]", "Step resolution, perception scale and velocity factor",
                             lambda: self.open_screen("calibrate"))
-        yield SystemCommand("PBR session", "Specimen, trials, responses and the response diagram",
+        yield SystemCommand("PBR session  [p]", "Specimen, trials, responses and the response diagram",
                             lambda: self.open_screen("session"))
-        yield SystemCommand("Play record", "Play a recorded accelerogram (.AT2, .csv, .txt)",
+        yield SystemCommand("Play record  [r]", "Play a recorded accelerogram (.AT2, .csv, .txt)",
                             lambda: self.open_screen("playback"))
-        yield SystemCommand("Replay profile", "Replay an experiment profile (TOML)",
+        yield SystemCommand("Replay profile  [f]", "Replay an experiment profile (TOML)",
                             lambda: self.open_screen("profile"))
-        yield SystemCommand("Classroom", "A lesson: predict, shake, compare",
+        yield SystemCommand("Classroom  [l]", "A lesson: predict, shake, compare",
                             lambda: self.open_screen("classroom"))
-        yield SystemCommand("Results", "Browse saved sessions and their response diagrams",
+        yield SystemCommand("Results  [s]", "Browse saved sessions and their response diagrams",
                             lambda: self.open_screen("results"))
-        yield SystemCommand("Last trial report", "Achieved vs desired motion of the last trial",
+        yield SystemCommand("Last trial report  [m]", "Achieved vs desired motion of the last trial",
                             self.action_report)
         yield SystemCommand("Acknowledge fault", "Clear the current fault once its cause is gone",
                             lambda: self.submit(api.Acknowledge()))

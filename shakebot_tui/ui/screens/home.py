@@ -10,7 +10,7 @@ from textual.containers import Grid, Vertical
 from textual.widgets import Button, Static
 
 from drivers.rigconfig import G
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.text import STATE_HINT
 from shakebot_tui.ui.widgets.position import PositionBar
@@ -39,9 +39,14 @@ def status_table(snap: TelemetrySnapshot, rig) -> Table:
         on = name in snap.inputs
         return Text(on_text, "bold white on red") if on else Text(off_text, "green")
 
+    # the fast virtual clock stands still while nothing moves: no samples arrive, and that is no fault
+    still = getattr(rig, "simulated", False) and not getattr(rig.clock, "realtime", True) and snap.state not in MOVING
+
     def rate(v: float, want: float, unit: str, present: bool) -> Text:
         if not present:
             return Text("not fitted", "dim")
+        if v <= 0 and still:
+            return Text(f"  -- {unit} (fast clock idle)", "dim")
         style = "green" if v >= 0.8 * want else "yellow" if v > 0 else "red"
         return Text(f"{v:6.1f} {unit}", style)
 
