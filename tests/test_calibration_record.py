@@ -75,6 +75,10 @@ def test_partial_record_carries_over_previous_values(cfg, tmp_path):
     assert len(record_paths(tmp_path, cfg.name)) == 2
     latest = load_latest(tmp_path, cfg.name)
     assert latest.sigma == 1.02 and latest.path == second.path
+    # the wizard accepts step after step before Save: the saved record names the one on disk
+    third = save(second.updated(step=_fit(80.6e-6)).updated(gamma=_fit(1.01)), tmp_path)
+    assert third.based_on == second.id and any(p.stem.endswith(second.id) or second.id in p.name
+                                               for p in record_paths(tmp_path, cfg.name))
 
 
 @pytest.mark.parametrize("which", ["step", "sigma", "gamma"])

@@ -1,6 +1,6 @@
-"""The fault matrix (issue 13, Done when): every fault the engine knows, injected a third of the way
-into a trial's motion on the simulated rig (virtual clock), after a first trial completed. Each
-row checks the same four things against the simulator:
+"""The fault matrix (issue 13, Done when), with test_engine_faults.test_fault_matrix: every fault
+the engine knows, injected a third of the way into a trial's motion on the simulated rig (virtual
+clock), after a first trial completed. Each row checks the same four things against the simulator:
 
 - the step output stopped within one lookahead of the fault (its detection delay added where the
   fault is a silence, such as a lost sensor), counted from the sim's emitted steps;
@@ -39,24 +39,13 @@ class Case:
     camera: bool = False
 
 
-def _raise(eng, rig):
-    raise RuntimeError("injected worker failure")
-
-
+# test_engine_faults.test_fault_matrix covers the input and sensor faults (e-stop, software
+# e-stop, alarm, limit switch, accelerometer lost or garbage, camera lost, worker and driver
+# exceptions) with their acknowledge and recovery; these are the faults issue 13 added or changed.
 CASES = {
-    "estop": Case(lambda e, r: r.sim.faults.press_estop(), "estop", State.FAULTED),
-    "driver alarm": Case(lambda e, r: r.sim.faults.set_alarm(True), "driver_alarm", State.FAULTED),
-    "limit switch": Case(lambda e, r: r.sim.faults.trip_limit("right"), "limit_switch", State.FAULTED),
-    "accelerometer lost": Case(lambda e, r: r.sim.faults.unplug_accelerometer(), "accelerometer_lost",
-                               State.FAULTED, delay_s=0.2 + 0.1),
-    "accelerometer garbage": Case(lambda e, r: r.sim.faults.accelerometer_garbage(True), "accelerometer_lost",
-                                  State.FAULTED, delay_s=0.2 + 0.1),
-    "camera lost": Case(lambda e, r: r.sim.faults.camera_lost(True), "camera_lost", State.FAULTED,
-                        delay_s=0.2 + 0.1, camera=True),
     "position deviation": Case(lambda e, r: r.sim.set_payload_mass(200.0), "position_deviation",
                                State.FAULTED, delay_s=0.2, camera=True),
     "stall (frozen host)": Case(lambda e, r: r.clock.sleep(2.0), "step_stall", State.FAULTED),
-    "worker exception": Case(_raise, "worker_exception", State.FAULTED),
     "signal (SIGTERM/SIGINT)": Case(lambda e, r: e.trip("signal", "SIGTERM"), "signal", State.FAULTED),
     "operator abort (ramped)": Case(lambda e, r: e.submit(Abort()), "operator abort", State.READY),
 }

@@ -153,3 +153,18 @@ def test_sigterm_of_the_cli_in_real_time_stops_and_records(rig_file, tmp_path):
     rows = read_trials(sdir)
     assert len(rows) == 1 and rows[0]["outcome"] == "aborted"
     assert rows[0]["reason"].startswith("signal: SIGTERM")
+
+
+def test_the_row_keeps_the_specimen_geometry_and_the_simulated_specimens_own_answer(rig_file, tmp_path, capsys):
+    """Issue 14 item 15: b and h go into trials.csv (what rocking theory needs), and so does what the
+    simulated specimen itself did, beside the operator's response."""
+    rig, spec = rig_file
+    b, h = spec.get("half_width_m", 0.02), spec.get("half_height_m", 0.08)
+    rc, out, err = _run(capsys, "pulse", "--pga", "0.45", "--pgv-pga", "0.1", "--half-width", str(b),
+                        "--half-height", str(h), "--rig", str(rig), "--data", str(tmp_path), "--json",
+                        "--accept-nominal", "--no-camera")
+    assert rc == 0, err
+    row = json.loads(out)
+    assert row["half_width_m"] == b and row["half_height_m"] == h
+    assert row["sim_response"] == "toppled" == row["response"]
+    assert read_trials(next((tmp_path / "sessions").iterdir()))[0]["sim_response"] == "toppled"

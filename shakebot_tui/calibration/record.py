@@ -197,8 +197,11 @@ class CalibrationRecord:
             kw.update(intrinsics=intrinsics)
         if dynamics is not None:
             kw.update(dynamics=dynamics)
+        # carried over from the last SAVED record: an update of an update never saved (the wizard
+        # accepting step after step) still names the record on disk, not one that never existed
+        based = self.based_on if self.path is None else self.id
         return replace(self, id=now.strftime(_STAMP), created_at=now, software_version=__version__,
-                       nominal=False, based_on=None if self.nominal else self.id, path=None, **kw)
+                       nominal=False, based_on=None if self.nominal else based, path=None, **kw)
 
     @property
     def measured(self) -> tuple[str, ...]:

@@ -101,6 +101,8 @@ def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: Speci
         "specimen": specimen.name,
         "specimen_mass_kg": specimen.mass_kg,
         "yaw_deg": specimen.yaw_deg,
+        "half_width_m": specimen.half_width_m,
+        "half_height_m": specimen.half_height_m,
         "start_m": plan.start_m if plan else None,
         "response": "unknown",
         "calibration_id": getattr(calibration, "id", None),

@@ -242,6 +242,7 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
         _save(w, n, row, "timeseries", timeseries_name(n), lambda: w.session.write_timeseries(
             n, timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())).name)
     flag_step_output(row)
+    row["sim_response"] = shake.specimen_response
     return w.session.append_trial(row), report
 
 

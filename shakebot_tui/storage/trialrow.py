@@ -42,8 +42,11 @@ class TrialRow:
     specimen: str | None = None
     specimen_mass_kg: float | None = None
     yaw_deg: float | None = None
+    half_width_m: float | None = None     # specimen half-width b (rocking theory), when given
+    half_height_m: float | None = None    # specimen half-height h
     start_m: float | None = None          # bed x the motion started from
     response: str = Response.UNKNOWN.value
+    sim_response: str | None = None       # the simulated specimen's own outcome (simulated rig only)
     desired_pga_g: float | None = None
     desired_pgv_mps: float | None = None
     desired_pgd_m: float | None = None
