@@ -28,6 +28,7 @@ def test_idle_rates_on_the_fast_clock_are_not_a_failure():
     fast = _cells(status_table(snap, _rig(False)))
     real = _cells(status_table(snap, _rig(True)))
     assert any("fast clock idle" in c for c in fast) and not any("0.0 Hz" in c for c in fast)
+    assert any(c.strip() == "-- Hz" for c in fast)
     assert any("0.0 Hz" in c for c in real)            # in real time no samples is a real problem
 
 

@@ -46,7 +46,7 @@ def status_table(snap: TelemetrySnapshot, rig) -> Table:
         if not present:
             return Text("not fitted", "dim")
         if v <= 0 and still:
-            return Text(f"  -- {unit} (fast clock idle)", "dim")
+            return Text(f"{'--':>6} {unit}", "dim")
         style = "green" if v >= 0.8 * want else "yellow" if v > 0 else "red"
         return Text(f"{v:6.1f} {unit}", style)
 
@@ -55,8 +55,9 @@ def status_table(snap: TelemetrySnapshot, rig) -> Table:
     cam_ok = rig.camera is not None and cfg.camera.enabled
     acc_hz = snap.accel_rate_hz or _health_rate(rig.accel if acc_ok else None)
     cam_fps = snap.camera_fps or _health_rate(rig.camera if cam_ok else None)
+    idle = Text("fast clock idle", "dim") if still and not (acc_hz or cam_fps) else Text("")
     t.add_row("Accelerometer", rate(acc_hz, cfg.accelerometer.rate_hz, "Hz", acc_ok),
-              Text(""), "Left switch", flag("left_limit", "TRIPPED", "open"))
+              idle, "Left switch", flag("left_limit", "TRIPPED", "open"))
     t.add_row("Camera", rate(cam_fps, cfg.camera.fps, "fps", cam_ok), Text(""),
               "Right switch", flag("right_limit", "TRIPPED", "open"))
     q = Text(f"{snap.queued_s * 1000:5.0f} ms", "")
