@@ -4,34 +4,22 @@ after the stop, the steps the motor lost, and whether the engine still knows whe
 
 from __future__ import annotations
 
-import tomllib
-
 import numpy as np
 import pytest
 
-from drivers.rig import build_rig
-from drivers.rigconfig import DEFAULT_RIG, parse_rig
 from shakebot_tui.engine.api import Abort, Acknowledge, Engine, Home, MotionRequest, RunTrial, TrialCompleted
 from shakebot_tui.engine.mover import RAMP_FRACTION
 from shakebot_tui.engine.states import State
+from simrig import sim_rig
 
 G = 9.80665
 PULSE = RunTrial(MotionRequest("pulse", pga_g=0.5, pgv_pga_s=0.1), accept_nominal=True)   # 0.49 m/s peak
 
 
-def _rig(truth: dict):
-    with open(DEFAULT_RIG, "rb") as fh:
-        data = tomllib.load(fh)
-    data["sim"]["start_position_m"] = 0.03
-    data["sim"]["truth"].update(truth)
-    data["camera"]["enabled"] = False
-    return build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
-
-
 def _stop_at(truth: dict, progress: float, how: str, tmp_path):
     """Play PULSE and stop it `how` (abort | estop) at the first chunk past `progress`; returns
     (row, true peak |a| before and after the stop in g, lost steps, position error m, stats)."""
-    rig = _rig(truth)
+    rig = sim_rig(0.03, truth=truth, camera=False)
     eng = Engine(rig, data_dir=tmp_path / how, session_name="r", use_camera=False)
     eng.start()
     try:

@@ -4,16 +4,13 @@ still does. Judged against the simulator with its hidden camera latency varied."
 
 from __future__ import annotations
 
-import tomllib
-
 import numpy as np
 import pytest
 
-from drivers.rig import build_rig
-from drivers.rigconfig import DEFAULT_RIG, parse_rig
 from shakebot_tui.engine.api import Engine, Home, MotionRequest, RunTrial, TrialCompleted
 from shakebot_tui.engine.deviation import worst_deviation
 from shakebot_tui.engine.states import State
+from simrig import sim_rig
 
 
 def _sine(t):
@@ -37,16 +34,8 @@ def test_a_bed_that_stops_following_is_a_deviation_whatever_the_lag():
     assert d is not None and d.error_m > 0.01
 
 
-def _rig(latency_s: float):
-    with open(DEFAULT_RIG, "rb") as fh:
-        data = tomllib.load(fh)
-    data["sim"]["start_position_m"] = 0.03
-    data["sim"]["truth"]["camera"]["latency_s"] = latency_s
-    return build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
-
-
 def _trial(latency_s: float, tmp_path, payload_kg: float | None = None) -> dict:
-    rig = _rig(latency_s)
+    rig = sim_rig(0.03, camera_truth={"latency_s": latency_s})
     eng = Engine(rig, data_dir=tmp_path, session_name="cam", use_camera=True)
     eng.start()
     try:

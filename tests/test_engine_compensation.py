@@ -2,13 +2,9 @@
 with 30 um of backlash): the engine plays the compensated drive, the true bed (rig.sim) follows
 the target, the row says so, and what the rig cannot resolve is refused before anything moves."""
 
-import tomllib
-
 import numpy as np
 import pytest
 
-from drivers.rig import build_rig
-from drivers.rigconfig import DEFAULT_RIG, parse_rig
 from shakebot_tui.calibration.procedures import run_calibration
 from shakebot_tui.engine.api import (
     Engine, Home, HomingDone, MotionRequest, Refused, RunTrial, SpecimenInfo, TrialCompleted,
@@ -16,17 +12,13 @@ from shakebot_tui.engine.api import (
 from shakebot_tui.motion.dynamics import COMPARE_LOWPASS_HZ, target_acceleration_on, zero_phase_lowpass
 from shakebot_tui.motion.pulses import cosine_pulse
 from shakebot_tui.storage.session import read_trials
+from simrig import sim_rig
 
 TRUTH = dict(natural_freq_hz=24.0, damping_ratio=0.06, driver_lag_s=0.005, belt_factor=1.0, backlash_m=3e-5)
 
 
 def _rig():
-    with open(DEFAULT_RIG, "rb") as fh:
-        data = tomllib.load(fh)
-    data["sim"]["start_position_m"] = 0.03
-    data["sim"]["truth"].update(TRUTH)
-    data["camera"]["enabled"] = False
-    return build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
+    return sim_rig(0.03, truth=TRUTH, camera=False)
 
 
 @pytest.fixture(scope="module")

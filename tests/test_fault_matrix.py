@@ -14,17 +14,16 @@ test_disk_faults, kill -9 (the in-flight record) in test_engine_signals."""
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from typing import Callable
 
 import pytest
 
 from drivers.rig import build_rig
-from drivers.rigconfig import DEFAULT_RIG, parse_rig
 from shakebot_tui.engine.api import Abort, Engine, Home, MotionRequest, RunTrial, TrialCompleted
 from shakebot_tui.engine.states import State
 from shakebot_tui.motion.pulses import cosine_parameters
+from simrig import sim_rig
 
 PGA, KAPPA = 0.3, 0.1
 TRIAL = RunTrial(MotionRequest("pulse", pga_g=PGA, pgv_pga_s=KAPPA), accept_nominal=True)
@@ -51,18 +50,10 @@ CASES = {
 }
 
 
-def _rig(camera: bool):
-    with open(DEFAULT_RIG, "rb") as fh:
-        data = tomllib.load(fh)
-    data["sim"]["start_position_m"] = 0.03
-    data["camera"]["enabled"] = camera
-    return build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
-
-
 @pytest.mark.parametrize("name", list(CASES))
 def test_fault_matrix(name, tmp_path):
     case = CASES[name]
-    rig = _rig(case.camera)
+    rig = sim_rig(0.03, camera=case.camera)
     eng = Engine(rig, data_dir=tmp_path, session_name="matrix", use_camera=case.camera)
     eng.start()
     shot: dict[str, float] = {}
