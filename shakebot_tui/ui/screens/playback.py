@@ -30,9 +30,10 @@ from shakebot_tui.ui.widgets.trace import Series, TracePlot
 
 class PlaybackScreen(ConsoleScreen):
     TITLE_TEXT = "Play record"
-    BINDINGS = [Binding("ctrl+r", "run_record", "Run"), Binding("ctrl+t", "iterate_record", "Iterate drive"),
-                Binding("backspace", "folder_up", "Up a folder"), Binding("ctrl+o", "next_place", "Other folder"),
-                Binding("m", "app.report", "Last report"), Binding("a", "app.abort", "Abort", show=False)]
+    BINDINGS = [Binding("ctrl+r", "run_record", "Run"), Binding("ctrl+t", "iterate_record", "Iterate"),
+                Binding("backspace", "folder_up", "Up a folder", show=False),
+                Binding("ctrl+o", "next_place", "Other folder", show=False),
+                Binding("m", "app.report", "Report"), Binding("a", "app.abort", "Abort", show=False)]
 
     def __init__(self, root: str | Path | None = None) -> None:
         super().__init__()
@@ -53,6 +54,7 @@ class PlaybackScreen(ConsoleScreen):
                 with Vertical(id="record-tree-pane"):
                     yield Input(str(root), placeholder="folder with records", id="record-dir",
                                 compact=True)
+                    yield Label("⌫ up a folder  ^o other folders", classes="hint")
                     yield RecordTree(root, id="record-tree")
                 with Vertical(id="record-pane"):
                     yield Static("Choose a record (.AT2, .csv, .txt) on the left.", id="record-info")

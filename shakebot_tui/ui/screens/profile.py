@@ -49,7 +49,7 @@ def profile_files(data_dir: Path, kind: str | None = None) -> list[Path]:
 
 class ProfileScreen(ConsoleScreen):
     TITLE_TEXT = "Replay profile"
-    BINDINGS = [Binding("a", "app.abort", "Abort", show=False), Binding("m", "app.report", "Last report")]
+    BINDINGS = [Binding("a", "app.abort", "Abort", show=False), Binding("m", "app.report", "Report")]
 
     def __init__(self, path: str | Path | None = None) -> None:
         super().__init__()

@@ -28,8 +28,8 @@ from shakebot_tui.ui.widgets.sessionforms import (SPECIMEN_FIELDS, parse_specime
 class SessionScreen(ConsoleScreen):
     TITLE_TEXT = "PBR session"
     BINDINGS = [
-        Binding("ctrl+r", "run_trial", "Run trial"),
-        Binding("m", "app.report", "Last report"),
+        Binding("ctrl+r", "run_trial", "Run"),
+        Binding("m", "app.report", "Report"),
         Binding("ctrl+f", "finish", "Finish"),
         Binding("h", "app.home", "Home bed", show=False),
         Binding("a", "app.abort", "Abort", show=False),
