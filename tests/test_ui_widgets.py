@@ -160,3 +160,33 @@ def test_the_live_trace_is_scaled_to_the_motion_and_tells_command_from_measureme
         return sum(bin(ord(ch) - 0x2800).count("1") for ln in rows[1:-1] for ch in ln.split("▕", 1)[1]
                    if 0x2800 <= ord(ch) <= 0x28FF)
     assert pixels(meas_only) < 0.7 * pixels(cmd_only)            # sparse dots against a joined line
+
+
+def test_the_trial_report_is_a_readable_card_not_a_key_dump():
+    """Issue 14 item 14: target vs achieved with the ratio, the run quality in words, the step
+    stream, the specimen; no raw keys (pgv_paper_mps, steps_queued) at its end."""
+    from rich.console import Console
+
+    from shakebot_tui.ui.screens.report import report_extra, report_table
+
+    row = {"trial": 4, "motion_kind": "pulse", "outcome": "completed", "desired_pga_g": 0.3, "achieved_pga_g": 0.33,
+           "desired_pgv_mps": 0.294, "achieved_pgv_mps": 0.29, "desired_pgd_m": 0.0588, "achieved_pgd_m": 0.0591,
+           "run_quality": "flagged: PGA ratio 1.100 (allowed 1 +/- 0.10)", "run_pga_ratio": 1.1, "run_rms_error": 0.08,
+           "steps_emitted": 2965, "underruns": 0, "min_queued_s": 0.25, "compensation": "none (no identified plant)",
+           "calibration_id": "20261221-120000", "nominal_calibration": False, "response": "balanced",
+           "sim_response": "balanced"}
+
+    class Perc:
+        def as_dict(self):
+            return {"n_camera": 180, "n_accel": 400, "camera_latency_s": 0.006, "pgv_paper_mps": 0.3,
+                    "steps_queued": 1, "notes": ""}
+
+    console = Console(width=80, record=True)
+    console.print(report_table(row))
+    table = console.export_text()
+    assert "ratio" in table and "1.100" in table and "+10.0 %" in table
+    text = report_extra(row, {"perception": Perc(), "stream": {"steps_queued": 2965}})
+    assert "Run quality (accelerometer): flagged: PGA ratio 1.100" in text and "RMS error 8.0%" in text
+    assert "Steps: 2965 emitted, 0 underrun(s)" in text and "the simulated specimen balanced" in text
+    assert "180 camera frames, 400 accelerometer samples" in text
+    assert "pgv_paper_mps" not in text and "steps_queued" not in text

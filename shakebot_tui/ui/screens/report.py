@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -30,11 +29,21 @@ def _err(d: Any, a: Any) -> str:
     return f"{(a - d) / abs(d) * 100:+.1f} %"
 
 
+def _ratio(d: Any, a: Any) -> str:
+    try:
+        d, a = float(d), float(a)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{a / d:.3f}" if math.isfinite(d) and math.isfinite(a) and d != 0 else "-"
+
+
 def report_table(row: dict) -> Table:
-    t = Table(title=f"Trial {row.get('trial', '?')}: desired vs achieved", expand=True)
+    """Target against achieved: each peak, the ratio and the error."""
+    t = Table(title=f"Trial {row.get('trial', '?')}: target vs achieved", expand=True)
     t.add_column("peak")
-    t.add_column("desired", justify="right")
+    t.add_column("target", justify="right")
     t.add_column("achieved", justify="right")
+    t.add_column("ratio", justify="right")
     t.add_column("error", justify="right")
     for label, key, scale, fmt in (("PGA (g)", "pga_g", 1.0, ".3f"),
                                    ("PGV (m/s)", "pgv_mps", 1.0, ".3f"),
@@ -42,42 +51,41 @@ def report_table(row: dict) -> Table:
         d, a = row.get(f"desired_{key}"), row.get(f"achieved_{key}")
         ds = d * scale if isinstance(d, (int, float)) else d
         as_ = a * scale if isinstance(a, (int, float)) else a
-        t.add_row(label, _f(ds, fmt), _f(as_, fmt), _err(d, a))
+        t.add_row(label, _f(ds, fmt), _f(as_, fmt), _ratio(d, a), _err(d, a))
     return t
 
 
 def report_extra(row: dict, report: Any) -> str:
-    lines = [f"motion: {row.get('motion_kind', '')}  outcome: {row.get('outcome', '')}"
+    """The rest of the trial in sentences: how it ended, the run quality, the step stream, the
+    specimen, the sensors (curated and labelled, not a dump of keys)."""
+    lines = [f"Motion: {row.get('motion_kind', '')}, {row.get('outcome', '')}"
              + (f" ({row.get('reason')})" if row.get("reason") else ""),
-             f"steps emitted {row.get('steps_emitted', '-')}, step-queue underruns "
-             f"{row.get('underruns', '-')}, smallest lookahead {_f(row.get('min_queued_s'))} s",
-             f"response: {row.get('response') or 'not entered'}"]
-    if isinstance(report, dict):
-        if report.get("specimen_response"):
-            lines.append(f"simulated specimen: {report['specimen_response']}")
-        st = report.get("stream")
-        if isinstance(st, dict):
-            lines.append("stream: " + ", ".join(f"{k} {_f(v, '.4g')}" for k, v in st.items()
-                                                if isinstance(v, (int, float))))
-        perc = report.get("perception")
-        if perc is not None and hasattr(perc, "as_dict"):
-            try:
-                d = perc.as_dict()
-                lines.append("perception: " + ", ".join(f"{k} {_f(v, '.4g')}" for k, v in d.items()
-                                                        if isinstance(v, (int, float))))
-            except Exception:  # noqa: BLE001
-                pass
-    elif report is not None:
-        if hasattr(report, "summary"):
-            try:
-                lines.append(str(report.summary()))
-            except Exception:  # noqa: BLE001
-                pass
-        elif dataclasses.is_dataclass(report):
-            for f in dataclasses.fields(report):
-                v = getattr(report, f.name)
-                if isinstance(v, (int, float, str)):
-                    lines.append(f"{f.name}: {_f(v, '.4g')}")
+             "Run quality (accelerometer): " + (row.get("run_quality") or "not computed")]
+    figures = [(k, lab, fmt) for k, lab, fmt in (("run_pga_ratio", "PGA ratio", ".3f"),
+               ("run_rms_error", "RMS error", ".1%"), ("run_trac", "TRAC", ".3f"),
+               ("run_sa_outside", "spectrum outside the band", ".0%"), ("run_lag_s", "lag (s)", ".4f"))
+               if isinstance(row.get(k), (int, float))]
+    if figures:
+        lines.append("  " + ", ".join(f"{lab} {format(row[k], fmt)}" for k, lab, fmt in figures))
+    lines.append(f"Steps: {row.get('steps_emitted', '-')} emitted, {row.get('underruns', 0) or 0} underrun(s), "
+                 f"smallest lookahead left {_f(row.get('min_queued_s'))} s; drive: {row.get('compensation') or '-'}")
+    lines.append(f"Calibration: {row.get('calibration_id') or '-'}"
+                 + (" (nominal values)" if row.get("nominal_calibration") else ""))
+    sim = row.get("sim_response") or (report.get("specimen_response") if isinstance(report, dict) else None)
+    lines.append(f"Response: {row.get('response') or 'not entered'}"
+                 + (f" (the simulated specimen {sim})" if sim else ""))
+    perc = report.get("perception") if isinstance(report, dict) else None
+    if perc is not None and hasattr(perc, "as_dict"):
+        try:
+            d = perc.as_dict()
+            lines.append(f"Sensors: {d.get('n_camera', 0)} camera frames, {d.get('n_accel', 0)} accelerometer "
+                         f"samples, camera latency {_f(d.get('camera_latency_s'), '.3f')} s")
+            if d.get("notes"):
+                lines.append(f"  notes: {d['notes']}")
+        except Exception:  # noqa: BLE001 - a report that cannot be read is left out, not shown raw
+            pass
+    if row.get("lost"):
+        lines.append(f"NOT SAVED: {row['lost']}")
     return "\n".join(lines)
 
 
