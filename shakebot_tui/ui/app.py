@@ -312,7 +312,14 @@ class ShakebotApp(App):
         if self.last_row is None:
             self.notify("No trial has finished yet.", severity="warning")
             return
-        self.push_screen(ReportScreen(self.last_row, self.last_report))
+        row = self.last_row
+        try:   # the row as stored now: the response may have been entered since the trial ended
+            stored = [r for r in self.engine.session.rows()
+                      if r.get("trial") == row.get("trial") and r.get("started_at") == row.get("started_at")]
+            row = stored[-1] if stored else row
+        except Exception:  # noqa: BLE001 - the report still shows the row the trial ended with
+            pass
+        self.push_screen(ReportScreen(row, self.last_report))
 
     SCREENS_BY_NAME = {
         "calibrate": ("shakebot_tui.ui.screens.calibrate", "CalibrationScreen"),
