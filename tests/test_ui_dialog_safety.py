@@ -56,6 +56,9 @@ def test_enter_neither_shakes_nor_records_an_answer(tmp_path):
                 folder = app.engine.session.path
                 assert await wait_for(pilot, lambda: read_trials(folder)
                                       and read_trials(folder)[0]["response"] == "balanced", 10)
+                app.action_report()                      # the report shows the answer just entered
+                assert await wait_for(pilot, lambda: type(app.screen).__name__ == "ReportScreen", 5)
+                assert app.screen.row["response"] == "balanced"
         finally:
             close_sim_app(app)
 
