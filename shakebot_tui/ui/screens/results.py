@@ -16,8 +16,21 @@ from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 
 TABLE_COLUMNS = (("trial", "#"), ("motion_kind", "motion"), ("pga_g", "PGA g"),
-                 ("pgv_pga_s", "PGV/PGA s"), ("achieved_pga_g", "ach. PGA g"), ("response", "response"),
-                 ("outcome", "outcome"))
+                 ("pgv_pga_s", "PGV/PGA s"), ("achieved_pga_g", "ach. PGA g"), ("result", "result"))
+
+
+def result_of(row: dict) -> str:
+    """One word for a trial: its response, or 'aborted' (an aborted trial has no answer)."""
+    if row.get("outcome") == "aborted":
+        return "aborted"
+    return str(row.get("response") or "unknown")
+
+
+def counts_text(rows: list[dict]) -> str:
+    """Every trial counted, the aborted and unanswered ones too."""
+    words = [result_of(r) for r in rows]
+    parts = [f"{words.count(w)} {w}" for w in ("toppled", "balanced", "aborted", "unknown") if words.count(w)]
+    return f"{len(rows)} trial(s)" + (": " + ", ".join(parts).replace("unknown", "unanswered") if parts else "")
 
 
 def list_sessions(data_dir: Path) -> list[Path]:
@@ -95,10 +108,16 @@ class ResultsScreen(ConsoleScreen):
         table.clear(columns=True)
         table.add_columns(*(label for _, label in TABLE_COLUMNS))
         for r in self.rows:
-            table.add_row(*(cell(r.get(k)) for k, _ in TABLE_COLUMNS))
+            table.add_row(*(result_of(r) if k == "result" else cell(r.get(k)) for k, _ in TABLE_COLUMNS))
         pts = diagram_points(self.rows)
         self.query_one(ResponseDiagram).set_data(pts, boundary=fit_boundary(pts))
-        n_t = sum(p.response == "toppled" for p in pts)
-        n_b = sum(p.response == "balanced" for p in pts)
         self.query_one("#results-info", Static).update(
-            f"{path.name}: {len(self.rows)} trial(s), {n_t} toppled, {n_b} balanced\n{path}")
+            f"{path.name}: {counts_text(self.rows)}\n{path}  (Enter on a trial: its report)")
+
+    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
+        """Drill down: the selected trial's report (target vs achieved, run quality, ...)."""
+        from shakebot_tui.ui.screens.report import ReportScreen
+
+        event.stop()
+        if 0 <= event.cursor_row < len(self.rows):
+            self.app.push_screen(ReportScreen(self.rows[event.cursor_row]))

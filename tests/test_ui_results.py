@@ -1,0 +1,55 @@
+"""Results (issue 14 item 15, in part): every trial is counted (aborted and unanswered too), the
+result column is one whole word at 80 columns, and Enter on a trial opens its report."""
+
+from __future__ import annotations
+
+import asyncio
+
+from shakebot_tui.storage.session import Session
+from shakebot_tui.ui.screens.report import ReportScreen
+from shakebot_tui.ui.screens.results import ResultsScreen, counts_text, result_of
+from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+
+ROWS = [dict(trial=1, outcome="completed", response="toppled", motion_kind="pulse", pga_g=0.3, pgv_pga_s=0.1,
+             desired_pga_g=0.3, achieved_pga_g=0.31),
+        dict(trial=2, outcome="completed", response="balanced", motion_kind="pulse", pga_g=0.2, pgv_pga_s=0.1),
+        dict(trial=3, outcome="aborted", response="unknown", motion_kind="pulse", pga_g=0.25, pgv_pga_s=0.1,
+             reason="estop: pressed in the console (F1 / Esc Esc)"),
+        dict(trial=4, outcome="completed", response="unknown", motion_kind="pulse", pga_g=0.22, pgv_pga_s=0.1)]
+
+
+def test_counts_and_result_words():
+    assert [result_of(r) for r in ROWS] == ["toppled", "balanced", "aborted", "unknown"]
+    assert counts_text(ROWS) == "4 trial(s): 1 toppled, 1 balanced, 1 aborted, 1 unanswered"
+    assert counts_text([]) == "0 trial(s)"
+
+
+def test_results_count_every_trial_and_open_a_trials_report(tmp_path):
+    s = Session.create(tmp_path, "results test")
+    for r in ROWS:
+        s.append_trial(r)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.press("s")
+                res = await on_screen(pilot, ResultsScreen)
+                assert await wait_for(pilot, lambda: res.opened is not None, 10)
+                res.open_session(s.path)                 # (the console's own session is newer)
+                await pilot.pause(0.2)
+                info = str(res.query_one("#results-info").render()).replace("\n", " ")
+                assert "4 trial(s): 1 toppled, 1 balanced, 1 aborted, 1 unanswered" in info
+                text = screen_text(app)
+                assert "toppled" in text and "aborted" in text and "toppl " not in text
+                table = res.query_one("#results-table")
+                table.focus()
+                table.move_cursor(row=2)
+                await pilot.press("enter")
+                report = await on_screen(pilot, ReportScreen, 10)
+                assert report is not None and report.row["trial"] == 3
+                assert "estop" in screen_text(app)
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())
