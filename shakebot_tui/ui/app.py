@@ -274,6 +274,19 @@ class ShakebotApp(App):
                 return
         await super().on_event(event)
 
+    def notify(self, message: str, **kw: Any) -> None:  # type: ignore[override]
+        """A toast, except while the fault dialog is up: there the notice goes into the dialog, so
+        nothing ever covers its Acknowledge button (at 80x24 toasts did)."""
+        try:
+            scr: Any = self.screen
+        except Exception:  # noqa: BLE001 - no screen yet (start-up): a plain toast
+            scr = None
+        notice = getattr(scr, "notice", None) if getattr(scr, "shows_notices", False) else None
+        if notice is not None:
+            notice(str(message))
+            return
+        super().notify(message, **kw)
+
     def moving(self) -> bool:
         if self.engine is None:
             return False

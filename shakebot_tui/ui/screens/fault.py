@@ -43,8 +43,15 @@ class FaultScreen(ModalScreen):
             with Horizontal(classes="modal-buttons"):
                 yield Button("Acknowledge (Enter)", id="ack", variant="error")
 
+    shows_notices = True   # the app puts notices in this dialog, never as toasts over its button
+
     def on_mount(self) -> None:
         self.app.add_listener(self._on_event)
+        self.app.clear_notifications()
+
+    def notice(self, text: str) -> None:
+        """A notice that came while the fault is up, shown in the dialog's status line."""
+        self.query_one("#fault-status", Static).update(text)
 
     def on_unmount(self) -> None:
         self.app.remove_listener(self._on_event)
