@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -276,7 +277,11 @@ class ShakebotApp(App):
 
     def notify(self, message: str, **kw: Any) -> None:  # type: ignore[override]
         """A toast, except while the fault dialog is up: there the notice goes into the dialog, so
-        nothing ever covers its Acknowledge button (at 80x24 toasts did)."""
+        nothing ever covers its Acknowledge button (at 80x24 toasts did). Textual's notify may be
+        called from any thread; a widget may not, so a notice from another thread stays a toast."""
+        if threading.get_ident() != getattr(self, "_thread_id", None):
+            super().notify(message, **kw)
+            return
         try:
             scr: Any = self.screen
         except Exception:  # noqa: BLE001 - no screen yet (start-up): a plain toast
