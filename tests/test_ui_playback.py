@@ -25,6 +25,20 @@ def _at2_pga_g(path: Path) -> float:
     return max(abs(v) for v in values)
 
 
+async def _open_playback(pilot) -> PlaybackScreen:
+    await pilot.press("r")
+    return await on_screen(pilot, PlaybackScreen)
+
+
+async def _play(pilot, app, until=lambda row: True) -> dict:
+    """ctrl+r, confirm with y, wait for the trial's row (one that until(row) accepts)."""
+    await pilot.press("ctrl+r")
+    assert await on_screen(pilot, ConfirmScreen)
+    await pilot.press("y")
+    assert await wait_for(pilot, lambda: app.last_row is not None and until(app.last_row), 60)
+    return app.last_row
+
+
 def _tree_labels(tree: RecordTree) -> set[str]:
     return {str(n.label) for n in tree.root.children}
 
@@ -41,8 +55,7 @@ def test_record_playback(tmp_path):
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(100, 30)) as pilot:
-                await pilot.press("r")
-                scr = await on_screen(pilot, PlaybackScreen)
+                scr = await _open_playback(pilot)
                 await pick_record(pilot, scr, root, RECORD)
                 # the picker lists only folders and record types
                 assert _tree_labels(scr.query_one(RecordTree)) == {"more", RECORD, "two-column.csv"}
@@ -59,11 +72,7 @@ def test_record_playback(tmp_path):
                 dur = scr.traj.duration_s
                 src = scr.acc.duration_s
                 assert 0.09 * src < dur < 0.1 * src + 5.0   # time x sqrt(0.01), plus the rest tail
-                await pilot.press("ctrl+r")
-                assert await on_screen(pilot, ConfirmScreen)
-                await pilot.press("y")
-                assert await wait_for(pilot, lambda: app.last_row is not None, 60)
-                row = app.last_row
+                row = await _play(pilot, app)
                 folder = Path(app.engine.session.path)
         finally:
             close_sim_app(app)
@@ -122,11 +131,7 @@ def test_a_record_played_after_a_pbr_session_does_not_land_in_it(tmp_path):
                 tree.move_cursor(tree.root.children[0])
                 await pilot.press("enter")
                 assert await wait_for(pilot, lambda: scr.ok, 20)
-                await pilot.press("ctrl+r")
-                assert await on_screen(pilot, ConfirmScreen)
-                await pilot.press("y")
-                assert await wait_for(pilot, lambda: app.last_row is not None
-                                      and app.last_row["motion_kind"] == "record", 60)
+                await _play(pilot, app, lambda row: row["motion_kind"] == "record")
                 played = Path(app.engine.session.path)
         finally:
             close_sim_app(app)
@@ -154,8 +159,7 @@ def test_the_picker_leaves_its_folder_and_the_specimen_mass_is_the_trials(tmp_pa
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(100, 30)) as pilot:
-                await pilot.press("r")
-                scr = await on_screen(pilot, PlaybackScreen)
+                scr = await _open_playback(pilot)
                 tree = scr.query_one(RecordTree)
                 scr.go_to(root / "sub")
                 tree.focus()
@@ -176,11 +180,7 @@ def test_the_picker_leaves_its_folder_and_the_specimen_mass_is_the_trials(tmp_pa
                                       in str(scr.query_one("#record-verdict").render()), 10)
                 mass.value = "1.5"
                 assert await wait_for(pilot, lambda: scr.ok, 20)
-                await pilot.press("ctrl+r")
-                assert await on_screen(pilot, ConfirmScreen)
-                await pilot.press("y")
-                assert await wait_for(pilot, lambda: app.last_row is not None, 60)
-                row = app.last_row
+                row = await _play(pilot, app)
         finally:
             close_sim_app(app)
         assert row["specimen_mass_kg"] == 1.5 and row["outcome"] == "completed"
