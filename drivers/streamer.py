@@ -192,8 +192,8 @@ class StepStreamer:
         schedule has now (harder if needed to end within how's bounds and the lookahead), and let
         it play. Any failure, or a fault while it plays, stops the output at once."""
         try:
-            now = self.clock.now()
             self.steps.stop()
+            now = self.clock.now()        # after the stop: what is due before it was emitted
             # the schedule's steps up to RAMP_LEAD_S from now are played again as planned (the stop
             # dropped them): the ramp then starts from the schedule's own speed, with no gap
             k0 = int(np.searchsorted(run.times, now, side="right"))
@@ -210,10 +210,13 @@ class StepStreamer:
             if times.size == 0:
                 return
             times += max(0.0, now + 1e-6 - float(times[0]))   # after a stall: from now, not in the past
-            self.steps.queue(times, np.full(times.size, run.dirs[k], dtype=np.int8))
-            run.stats.ramp_steps, run.stats.ramp_s = int(rel.size), float(times[-1] - now)
-            while self.clock.now() < times[-1] and not (tripped is not None and tripped()):
+            self.steps.queue(times, np.concatenate([run.dirs[k0:k], np.full(rel.size, run.dirs[k], dtype=np.int8)]))
+            while self.clock.now() < times[-1]:
+                if tripped is not None and tripped():   # a fault (even one that came before the
+                    self.steps.stop()                   # queue() above) cuts the ramp at once
+                    return
                 self.clock.sleep(min(self.chunk_s, float(times[-1]) - self.clock.now() + 1e-6))
+            run.stats.ramp_steps, run.stats.ramp_s = int(rel.size), float(times[-1] - now)
         except BaseException:
             self.steps.stop()
             raise

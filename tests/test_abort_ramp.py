@@ -64,7 +64,10 @@ PLANTS = [dict(), dict(natural_freq_hz=18.0, damping_ratio=0.03, driver_lag_s=0.
 def test_an_abort_ramps_to_rest_and_an_estop_cuts(truth, progress, tmp_path):
     row, before, after, lost, err, st = _stop_at(truth, progress, "abort", tmp_path)
     e_row, e_before, e_after, _, e_err, _ = _stop_at(truth, progress, "estop", tmp_path)
-    ramp_g = RAMP_FRACTION * 11.8 / G
+    from drivers.rigconfig import load_rig
+
+    m = load_rig().mechanics
+    ramp_g = RAMP_FRACTION * m.max_acceleration_for(m.max_specimen_mass_kg) / G
     print(f"\n{truth or 'shipped'} at {progress}: abort {after:.2f} g after ({before:.2f} g before, "
           f"{row['reason']}); e-stop {e_after:.2f} g after")
     assert row["outcome"] == "aborted" and "brought to rest over" in row["reason"]

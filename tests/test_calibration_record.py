@@ -75,10 +75,29 @@ def test_partial_record_carries_over_previous_values(cfg, tmp_path):
     assert len(record_paths(tmp_path, cfg.name)) == 2
     latest = load_latest(tmp_path, cfg.name)
     assert latest.sigma == 1.02 and latest.path == second.path
-    # the wizard accepts step after step before Save: the saved record names the one on disk
-    third = save(second.updated(step=_fit(80.6e-6)).updated(gamma=_fit(1.01)), tmp_path)
-    assert third.based_on == second.id and any(p.stem.endswith(second.id) or second.id in p.name
-                                               for p in record_paths(tmp_path, cfg.name))
+
+
+
+def test_a_record_updated_twice_before_saving_names_the_saved_one(cfg, tmp_path, monkeypatch):
+    """The wizard accepts step after step before Save: based_on names the record on disk, not the
+    unsaved intermediate (each update one minute later, so the ids differ)."""
+    import datetime as dt
+
+    from shakebot_tui.calibration import record as rec_mod
+
+    ticks = iter(range(100))
+
+    class Clock(dt.datetime):
+        @classmethod
+        def now(cls, tz=None):
+            return dt.datetime(2026, 12, 21, 12, next(ticks), 0, tzinfo=dt.timezone.utc)
+
+    monkeypatch.setattr(rec_mod, "datetime", Clock)
+    first = save(CalibrationRecord.nominal_for(cfg).updated(step=_fit(80.5e-6)), tmp_path)
+    middle = first.updated(step=_fit(80.6e-6))                 # accepted, never saved
+    third = save(middle.updated(gamma=_fit(1.01)), tmp_path)
+    assert len({first.id, middle.id, third.id}) == 3
+    assert third.based_on == first.id != middle.id
 
 
 @pytest.mark.parametrize("which", ["step", "sigma", "gamma"])

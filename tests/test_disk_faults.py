@@ -62,11 +62,15 @@ def test_a_cut_short_append_is_rolled_back_and_the_next_row_starts_clean(tmp_pat
     assert not (s.path / DAMAGED_FILE).exists()
 
 
-def test_a_fragment_left_at_the_end_is_cut_before_the_next_append(tmp_path):
+def test_a_fragment_left_at_the_end_is_kept_on_its_own_line_before_the_next_append(tmp_path):
+    from shakebot_tui.storage.trialcsv import read_trials_text
+
     p = tmp_path / "t.csv"
-    p.write_text("a,b\n1,2\n3,")                                   # a crash mid-line
-    atomic.append_durable(p, "4,5\n")
-    assert p.read_text() == "a,b\n1,2\n4,5\n"
+    p.write_text("a,b,c\n1,2,3\n4,")                               # a crash mid-line
+    atomic.append_durable(p, "5,6,7\n")
+    assert p.read_text() == "a,b,c\n1,2,3\n4,\n5,6,7\n"           # not glued, not deleted
+    header, rows, damaged = read_trials_text(p.read_text())
+    assert [r["a"] for r in rows] == ["1", "5"] and damaged == ["4,"]
 
 
 def test_a_session_glued_by_an_earlier_torn_append_still_opens(tmp_path):

@@ -182,9 +182,12 @@ def test_operator_abort_records_and_keeps_ready(rig, engine):
     assert row["outcome"] == "aborted" and row["reason"].startswith("operator abort (brought to rest over ")
     assert (State.RUNNING, State.STOPPING) in [(e.old, e.new) for e in evs if isinstance(e, StateChanged)]
     assert engine.state is State.READY
-    # the planned steps up to the abort (at most one chunk after the hook), then the ramp: no more
+    # the planned steps up to the abort (at most one chunk after the hook, at the pulse's peak
+    # step rate), then the ramp's own steps: no more
     st = engine._worker.mover.motion_stats
-    assert 0 < rig.steps.steps_emitted() - fired[0] <= st.steps_queued and st.ramp_steps > 0
+    peak_rate = cosine_parameters(PGA, KAPPA)["pgv_mps"] / rig.config.mechanics.step_m
+    after = rig.steps.steps_emitted() - fired[0]
+    assert st.ramp_steps > 0 and st.ramp_steps < after <= st.ramp_steps + peak_rate * (engine._worker.policy.chunk_s + 0.002)
 
 
 def test_move_to_reaches_the_true_position(rig, engine):

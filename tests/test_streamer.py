@@ -213,3 +213,27 @@ def test_anything_but_a_soft_stop_cuts_at_once():
     clock.sleep(1.0)
     out._play()
     assert max(out.played) <= when["t"] and streamer.last.ramp_steps == 0
+
+
+def test_a_fault_during_the_ramp_cuts_it():
+    """An e-stop 20 ms into an abort's ramp: nothing of the ramp plays after it (the interlocks
+    stop the output; the ramp must not be queued again or waited out)."""
+    clock, out, streamer = _setup()
+    times = np.cumsum(np.full(4000, 2.5e-4))
+    check, when = _aborting(clock, 10.4)
+    trip = {"at": None}
+
+    def tripped():
+        if when["t"] is not None and clock.now() >= when["t"] + 0.02:
+            if trip["at"] is None:
+                trip["at"] = clock.now()
+                out.stop()                                # what Interlocks.trip() does
+            return True
+        return False
+    with pytest.raises(_Abort):
+        streamer.stream(times, np.ones(4000, dtype=np.int8), check=check, tripped=tripped,
+                        soft=lambda exc: SoftStop(40_000.0, -1e9, 1e9))
+    clock.sleep(1.0)
+    out._play()
+    assert trip["at"] is not None and max(out.played) <= trip["at"] + 1e-9
+    assert streamer.last.ramp_steps == 0                  # the row does not claim a ramp to rest

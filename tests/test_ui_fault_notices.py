@@ -24,7 +24,7 @@ def test_notices_never_cover_the_fault_dialog(tmp_path):
                 app.notify("The bed is moving: stop it first", severity="warning")
                 await pilot.pause(0.2)
                 assert len(app._notifications) == 0
-                assert "The bed is moving" in str(fault.query_one("#fault-status").render())
+                assert "The bed is moving" in str(fault.query_one("#fault-notice").render())
         finally:
             close_sim_app(app)
 

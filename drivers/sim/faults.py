@@ -37,10 +37,6 @@ class SimFaults:
     def press_estop(self) -> None:
         self._world.set_fault(lambda: setattr(self, "estop", True))
 
-    def press_estop_at(self, t_s: float) -> None:
-        """Press the e-stop when the clock reaches t_s (a fault at a known point of a fast run)."""
-        self._world.schedule_fault(t_s, lambda: setattr(self, "estop", True))
-
     def release_estop(self) -> None:
         self._world.set_fault(lambda: setattr(self, "estop", False))
 

@@ -177,8 +177,13 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
         retakes = 0
         for i, x in enumerate(targets):
             n = _approach(rig, float(x), step_m, settle_s, stop_event)
-            ts.append(rig.clock.now())
-            reading, tries = steady_reading(view.read, lambda: settle(rig, RETAKE_WAIT_S, stop_event))
+            starts: list[float] = []            # when each reading began (the kept one is the last)
+
+            def read() -> TagReading | None:
+                starts.append(rig.clock.now())
+                return view.read()
+            reading, tries = steady_reading(read, lambda: settle(rig, RETAKE_WAIT_S, stop_event))
+            ts.append(starts[-1])
             retakes += tries
             d.append((n - n_ref) * step_m)
             r.append(np.nan if reading is None else reading.value)

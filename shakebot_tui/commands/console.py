@@ -51,8 +51,9 @@ def _rig_and_data(args: argparse.Namespace) -> tuple[Any, Path]:
         raise _SetupError(str(exc)) from exc
     from shakebot_tui.storage.space import DataFolderError, check_data_folder, write_error_text
 
+    data_dir = Path(args.data).expanduser() if args.data else default_data_dir()
     try:
-        data_dir = check_data_folder(Path(args.data) if args.data else default_data_dir())
+        data_dir = check_data_folder(data_dir)
         data_dir.mkdir(parents=True, exist_ok=True)
     except DataFolderError as exc:
         raise _SetupError(str(exc)) from exc

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Callable
 from drivers.streamer import SoftStop, StepStreamer, StreamStall, StreamStats, StreamTick
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.sensors import MotionCommand, Recorder, Sensors
+from shakebot_tui.motion.envelope import usable_travel
 from shakebot_tui.motion.plan import merge_window_s
 from shakebot_tui.motion.stepgen import StepSchedule
 from shakebot_tui.motion.trajectory import Trajectory
@@ -106,7 +107,7 @@ class Mover:
         if not (isinstance(exc, Interrupted) and exc.kind == "abort"):
             return None
         m = self.rig.config.mechanics
-        lo, hi = m.travel_margin_m, m.travel_between_switches_m - m.travel_margin_m
+        lo, hi = usable_travel(m)
         return SoftStop(RAMP_FRACTION * m.max_acceleration_for(m.max_specimen_mass_kg) / self.step_m,
                         lo / self.step_m, hi / self.step_m)
 

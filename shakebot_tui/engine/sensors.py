@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Callable, Protocol
 import numpy as np
 
 from drivers.base import SensorHealth
+from shakebot_tui.engine.deviation import worst_deviation
 from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
@@ -228,8 +229,6 @@ class Sensors:
         # each new frame against the expected bed position, the camera's latency and the table's
         # lag removed (engine.deviation): only what no common lag explains is a deviation
         if self.expect is not None:
-            from shakebot_tui.engine.deviation import worst_deviation
-
             d = worst_deviation(np.asarray(rec.cam_t[-_DEVIATION_FRAMES:]), np.asarray(rec.cam_x[-_DEVIATION_FRAMES:]),
                                 self.expect, new=min(len(ds), _DEVIATION_FRAMES), max_lag_s=self.policy.camera_lag_max_s)
             tol = self.policy.position_tolerance_m + self.tracking_allowance_m

@@ -23,7 +23,7 @@ from shakebot_tui.engine.sensors import Recorder, Sensors
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
 from shakebot_tui.motion.stepgen import StepSchedule
-from shakebot_tui.storage.session import timeseries_name
+from shakebot_tui.storage.session import drive_name, timeseries_name
 from shakebot_tui.storage.space import write_error_text
 
 if TYPE_CHECKING:
@@ -174,11 +174,13 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         # the plan's own schedule (the one `plan --steps-out` writes and the preflight judged)
         out.sched = plan.plan.schedule if plan.plan is not None and plan.plan.schedule is not None else \
             generate_steps(plan.drive, w.step_m, gamma=w.gamma, merge_s=mover.merge_s)
+        bed = plan.desired if plan.compensated else None     # what the bed should follow, if not the drive
         w.sensors.tracking_allowance_m = tracking_allowance(
-            plan.desired if plan.compensated else plan.drive, plan.drive, w.calibration_record.dynamics, gamma=w.gamma)
+            bed or plan.drive, plan.drive, w.calibration_record.dynamics, gamma=w.gamma,
+            max_lag_s=w.policy.camera_lag_max_s)
         try:
             mover.stream(out.sched, plan.drive, x0=plan.start_m, phase="motion", rec=rec, gamma=w.gamma,
-                         bed=plan.desired if plan.compensated else None, bed_lead_s=plan.lead_s)
+                         bed=bed, bed_lead_s=plan.lead_s)
         finally:
             w.sensors.tracking_allowance_m = 0.0
         mover.still(w.policy.settle_s, phase="settle", rec=rec)
@@ -237,10 +239,10 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
         except Exception as exc:  # noqa: BLE001 - reported; the row is still written
             w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
         report = trial_report(row, perception, stats, shake.specimen_response)
-        sched = shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None
-        _save(w, n, row, "drive", f"drive-{n:04d}.csv", lambda: _save_drive(w, n, plan))
+        _save(w, n, row, "drive", drive_name(n), lambda: _save_drive(w, n, plan))
         _save(w, n, row, "timeseries", timeseries_name(n), lambda: w.session.write_timeseries(
-            n, timeseries(rec, plan, sched, t0, stats, gamma=w.gamma, t_end=w.clock.now())).name)
+            n, timeseries(rec, plan, shake.sched.shifted(-plan.lead_s) if shake.sched is not None else None, t0,
+                          stats, gamma=w.gamma, t_end=w.clock.now())).name)
     flag_step_output(row)
     row["sim_response"] = shake.specimen_response
     return w.session.append_trial(row), report
@@ -267,7 +269,7 @@ def _save_drive(w: Host, n: int, plan: TrialPlan) -> str | None:
     if not d.meta.get("iterated"):
         return None
     cols = {"t_s": d.t - plan.lead_s, "x_m": d.x, "v_mps": d.v, "a_mps2": d.a}
-    return w.session.write_timeseries(n, cols, name=f"drive-{n:04d}.csv").name
+    return w.session.write_timeseries(n, cols, name=drive_name(n)).name
 
 
 def _reset_specimen(specimen: Specimen | None, cmd: RunTrial) -> None:

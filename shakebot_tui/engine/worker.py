@@ -31,6 +31,7 @@ from shakebot_tui.engine.results import exc_text, open_session
 from shakebot_tui.engine.sensors import ChunkInfo, Sensors
 from shakebot_tui.engine.states import ACCEPTS, MOVING, State, check_transition
 from shakebot_tui.engine.telemetry import Telemetry
+from shakebot_tui.motion.envelope import usable_travel
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -348,8 +349,7 @@ class Worker:
 
     # ================================================================ worker thread: positioning
     def _travel_limits(self) -> tuple[float, float]:
-        m = self.rig.config.mechanics
-        return m.travel_margin_m, m.travel_between_switches_m - m.travel_margin_m
+        return usable_travel(self.rig.config.mechanics)
 
     def _jog(self, cmd: Jog) -> None:
         here = self.position_m()

@@ -27,6 +27,9 @@ RMS_TOLERANCE = 0.10     # RMS acceleration error / target RMS
 PRE_S = 0.1              # the evidence of a pass: from this long before its first step ...
 SETTLE_S = 0.4           # ... to this long after the target ends (the table rings out), s
 
+
+ITERATION_SPECIMEN = "dummy (iteration)"   # the specimen of a drive iteration's passes (glued or dummy)
+
 class IterationError(RuntimeError):
     """Iteration cannot start or go on (no identified plant, a pass without measurement)."""
 

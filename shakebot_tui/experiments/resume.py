@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from shakebot_tui.engine.api import MotionRequest
+from shakebot_tui.experiments.iterate import ITERATION_SPECIMEN
 from shakebot_tui.experiments.plan import ProfilePlan
 
-ITERATION_SPECIMEN = "dummy (iteration)"   # the specimen of a drive iteration's passes (not the profile's)
 
 
 class ResumeError(ValueError):
@@ -48,7 +48,7 @@ def resume_plan(plan: ProfilePlan, rows: list[dict[str, Any]], session_dir: Path
         if row.get("specimen") == ITERATION_SPECIMEN:
             continue
         nxt = plan.next_motion()
-        while nxt is not None and not same_motion(row, nxt) and plan.fixed_pending > 1:
+        while nxt is not None and not same_motion(row, nxt) and plan.fixed_pending > 0:
             plan.skip()                                  # refused by the rig last time (no row)
             nxt = plan.next_motion()
         if nxt is None or not same_motion(row, nxt):

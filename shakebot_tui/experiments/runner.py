@@ -202,14 +202,14 @@ def _iterated(engine: Engine, rig_cfg: RigConfig, profile: Profile, motion: Moti
     """`iterate = N`: the motion's drive iterated with a dummy specimen (experiments.iterate);
     returns the motion to play for the record (from the final drive, when one was made). A motion
     that already names a drive is played from it as is."""
-    from shakebot_tui.experiments.iterate import iterate
+    from shakebot_tui.experiments.iterate import ITERATION_SPECIMEN, iterate
 
     if motion.drive_path:
         return motion
     log(f"iterating {motion.describe()}: use a glued or dummy specimen for these passes")
 
     def one(drive: Any) -> dict | None:
-        engine.submit(RunTrial(motion, SpecimenInfo("dummy (iteration)", profile.specimen.mass_kg),
+        engine.submit(RunTrial(motion, SpecimenInfo(ITERATION_SPECIMEN, profile.specimen.mass_kg),
                                accept_nominal=accept_nominal, caps=profile.classroom, drive=drive))
         ev = _wait_for(engine, (TrialCompleted, Refused), timeout_s, log)
         if isinstance(ev, Refused):

@@ -61,15 +61,15 @@ def append_durable(path: str | Path, text: str) -> None:
     All or nothing: if the write or fsync fails (a full disk, a size limit) the file is cut back
     to its old length and the error raised, so a half-written line is never left for the next
     append to be glued onto. A fragment an earlier crash left at the end (no closing newline) is
-    cut off first for the same reason."""
+    closed with a newline first: it stays, on its own line, for the reader to set aside (kept,
+    never deleted: storage.session moves such lines to trials-damaged.txt)."""
     p = Path(path)
     new = not p.exists()
-    data = text.encode("utf-8")
     fd = os.open(p, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
     try:
         size = os.lseek(fd, 0, os.SEEK_END)
-        if size and os.pread(fd, 1, size - 1) != b"\n":
-            size = _cut_to_last_newline(fd, size)
+        torn = bool(size) and os.pread(fd, 1, size - 1) != b"\n"
+        data = (b"\n" if torn else b"") + text.encode("utf-8")
         try:
             done = 0
             while done < len(data):
@@ -82,16 +82,6 @@ def append_durable(path: str | Path, text: str) -> None:
         os.close(fd)
     if new:
         fsync_dir(p.parent)
-
-
-def _cut_to_last_newline(fd: int, size: int) -> int:
-    """Truncate an open file after its last newline (to 0 if it has none); returns the new length."""
-    start = max(0, size - 1_000_000)
-    tail = os.pread(fd, size - start, start)
-    keep = start + tail.rfind(b"\n") + 1
-    os.ftruncate(fd, keep)
-    os.fsync(fd)
-    return keep
 
 
 def _truncate_quietly(fd: int, size: int) -> None:

@@ -51,6 +51,11 @@ def timeseries_name(trial: int) -> str:
     return f"trial-{trial:04d}.csv"
 
 
+def drive_name(trial: int) -> str:
+    """The iterated drive a trial played (drive-NNNN.csv)."""
+    return f"drive-{trial:04d}.csv"
+
+
 def read_trials(path: str | Path) -> list[dict[str, Any]]:
     """The complete rows of a trials.csv (a torn last line is ignored)."""
     p = Path(path)

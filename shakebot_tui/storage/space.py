@@ -24,11 +24,15 @@ def trial_bytes(duration_s: float) -> int:
     return int(rows * TIMESERIES_ROW_BYTES) + 1_000
 
 
-def _existing(p: Path) -> Path:
-    """`p` or its nearest existing ancestor."""
+def _existing(p: Path, option: str) -> Path:
+    """`p` or its nearest existing ancestor (DataFolderError when one of them cannot be read)."""
     probe = p
-    while not probe.exists() and probe.parent != probe:
-        probe = probe.parent
+    try:
+        while not probe.exists() and probe.parent != probe:
+            probe = probe.parent
+    except OSError as exc:
+        raise DataFolderError(f"{option} {p}: {probe} cannot be read ({exc.strerror}); give a folder you can "
+                              f"read and write") from None
     return probe
 
 
@@ -36,7 +40,7 @@ def check_data_folder(path: str | Path, *, need_bytes: int = 0, option: str = "-
     """`path` (expanded) if it is, or can be created as, a writable folder with `need_bytes` (plus
     a margin) free; DataFolderError naming it and the fix otherwise. Nothing is created here."""
     p = Path(path).expanduser()
-    probe = _existing(p)
+    probe = _existing(p, option)
     if not probe.is_dir():
         what = "is a file" if probe == p else f"{probe} is a file"
         raise DataFolderError(f"{option} {p}: {what}; give a folder for the data")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -275,22 +274,19 @@ class ShakebotApp(App):
                 return
         await super().on_event(event)
 
-    def notify(self, message: str, **kw: Any) -> None:  # type: ignore[override]
-        """A toast, except while the fault dialog is up: there the notice goes into the dialog, so
-        nothing ever covers its Acknowledge button (at 80x24 toasts did). Textual's notify may be
-        called from any thread; a widget may not, so a notice from another thread stays a toast."""
-        if threading.get_ident() != getattr(self, "_thread_id", None):
-            super().notify(message, **kw)
-            return
+    def _on_notify(self, event: Any) -> None:
+        """Every notification passes here on the app's thread (App.notify only posts it): while
+        the fault dialog is up it is shown in the dialog instead of as a toast, so nothing ever
+        covers its Acknowledge button (at 80x24 toasts did)."""
         try:
             scr: Any = self.screen
         except Exception:  # noqa: BLE001 - no screen yet (start-up): a plain toast
             scr = None
         notice = getattr(scr, "notice", None) if getattr(scr, "shows_notices", False) else None
         if notice is not None:
-            notice(str(message))
-            return
-        super().notify(message, **kw)
+            event.prevent_default()     # Textual runs App._on_notify (the toast) after this unless prevented
+            n = event.notification
+            notice(n.message, n.severity)
 
     def moving(self) -> bool:
         if self.engine is None:

@@ -13,9 +13,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from shakebot_tui.engine import api
-from shakebot_tui.experiments.iterate import Iteration, IterationResult
+from shakebot_tui.experiments.iterate import ITERATION_SPECIMEN, Iteration, IterationResult
 
-ITERATION_SPECIMEN = "dummy (iteration)"
 DEFAULT_PASSES = 4
 
 

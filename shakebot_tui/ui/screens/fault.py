@@ -9,6 +9,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
+from rich.text import Text
 from textual.widgets import Button, Label, Static
 
 from shakebot_tui.engine.api import Acknowledge, Fault, State, TelemetrySnapshot
@@ -40,6 +41,9 @@ class FaultScreen(ModalScreen):
                 yield Static(self.fault.detail, id="fault-detail")
             yield Static(fault_advice(self.fault), id="fault-advice")
             yield Static("", id="fault-status")
+            notices = Static("", id="fault-notice")  # notices that came while the dialog is up
+            notices.display = False
+            yield notices
             with Horizontal(classes="modal-buttons"):
                 yield Button("Acknowledge (Enter)", id="ack", variant="error")
 
@@ -49,9 +53,13 @@ class FaultScreen(ModalScreen):
         self.app.add_listener(self._on_event)
         self.app.clear_notifications()
 
-    def notice(self, text: str) -> None:
-        """A notice that came while the fault is up, shown in the dialog's status line."""
-        self.query_one("#fault-status", Static).update(text)
+    def notice(self, text: str, severity: str = "information") -> None:
+        """A notice that came while the fault is up, shown in the dialog under its status line (a
+        warning or an error in its colour)."""
+        style = {"error": "bold red", "warning": "yellow"}.get(severity, "dim")
+        box = self.query_one("#fault-notice", Static)
+        box.update(Text(text, style))
+        box.display = True
 
     def on_unmount(self) -> None:
         self.app.remove_listener(self._on_event)

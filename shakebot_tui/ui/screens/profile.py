@@ -257,13 +257,13 @@ class ProfileScreen(ConsoleScreen):
             self.query_one("#profile-info", Static).update(f"{self.profile.name}: {self._counts()}")
 
     def _counts(self) -> str:
-        """What the session holds (all its trials, not only this run's)."""
-        rows = self.app.engine.session.rows()
-        done = sum(r.get("outcome") == "completed" for r in rows)
-        toppled = sum(r.get("response") == "toppled" for r in rows)
-        aborted = len(rows) - done
-        return (f"{len(rows)} trial(s) in the session, {done} completed ({toppled} toppled)"
-                + (f", {aborted} aborted" if aborted else ""))
+        """What the session holds (all its trials, not only this run's), with the answers given
+        here that the engine may not have stored yet."""
+        from shakebot_tui.ui.screens.results import counts_text
+
+        mine = {r.get("trial"): r for r in self.rows}
+        rows = [mine.get(r.get("trial"), r) for r in self.app.engine.session.rows()]
+        return counts_text(rows).replace(" trial(s)", " trial(s) in the session", 1)
 
     def _save(self) -> None:
         """profile.toml in the session folder: every trial of this profile it holds, in order."""
