@@ -124,50 +124,6 @@ def test_a_profile_paused_and_started_again_goes_on_and_keeps_its_files(tmp_path
     asyncio.run(go())
 
 
-def test_classroom_lesson_predict_then_shake(tmp_path):
-    (tmp_path / "profiles").mkdir()
-    shutil.copy(PROFILES_DIR / "classroom-lesson.toml", tmp_path / "profiles" / "lesson.toml")
-
-    async def go():
-        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
-        try:
-            async with app.run_test(size=(80, 24)) as pilot:
-                await pilot.press("l")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.pause(0.2)
-                lesson = scr.lesson
-                predicted = []
-                while scr.stage != "done":
-                    if scr.stage == "explain" or scr.stage == "after":
-                        await pilot.press("n")
-                    elif scr.stage == "predict":
-                        guess = "t" if len(predicted) % 2 else "b"
-                        predicted.append({"t": "toppled", "b": "balanced"}[guess])
-                        await pilot.press(guess)
-                        assert await on_screen(pilot, ConfirmScreen, 10)
-                        await pilot.press("y")
-                        assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
-                        # record what the simulated block did (the modal says so)
-                        sim = "toppled" if "block toppled" in screen_text(app) else "balanced"
-                        await pilot.press(sim[0])
-                        assert await wait_for(pilot, lambda: scr.stage in ("after", "predict"), 10)
-                    await pilot.pause(0.05)
-                text = screen_text(app)
-                folder = app.engine.session.path
-        finally:
-            close_sim_app(app)
-        shakes = [s for s in lesson.steps if s.motion is not None]
-        assert [p for _, p, _ in scr.results] == predicted and len(predicted) == len(shakes)
-        right = sum(p == o for _, p, o in scr.results)
-        assert f"{right} of {len(shakes)}" in text
-        rows = read_trials(folder)
-        assert [r["pga_g"] for r in rows] == [s.motion.pga_g for s in shakes]
-        assert [r["response"] for r in rows] == [o for *_, o in scr.results]
-
-    asyncio.run(go())
-
-
 def test_shakebot_run_opens_the_console_on_the_given_profile_or_lesson(tmp_path):
     """`shakebot run PROFILE` (no --headless) = the console started on that profile's screen with it
     preselected, even when it lives outside profiles/ (e.g. a session's saved profile.toml)."""

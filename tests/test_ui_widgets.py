@@ -190,3 +190,23 @@ def test_the_trial_report_is_a_readable_card_not_a_key_dump():
     assert "Steps: 2965 emitted, 0 underrun(s)" in text and "the simulated specimen balanced" in text
     assert "180 camera frames, 400 accelerometer samples" in text
     assert "pgv_paper_mps" not in text and "steps_queued" not in text
+
+
+def test_diagram_y_axis_labels_round_numbers_with_the_unit():
+    """Issue 14 item 11: the y axis had two odd labels (0.324, 0.569); now round ticks (1, 2 or 5 x
+    10^k apart) at their rows, at least three, spanning every point, and the unit on top."""
+    import math
+
+    from shakebot_tui.ui.widgets.diagram import DiagramPoint, diagram_lines
+
+    pts = [DiagramPoint(0.1, 0.324, "toppled"), DiagramPoint(0.2, 0.569, "balanced")]
+    for height in (12, 20, 40):
+        lines = [t.plain for t in diagram_lines(pts, 60, height)]
+        labels = [ln[:6].replace("g", "").strip() for ln in lines[1:-1] if "┤" in ln[:7]]
+        vals = [float(v) for v in labels]
+        assert len(vals) >= 3 and vals == sorted(vals, reverse=True)
+        step = vals[0] - vals[1]
+        mant = step / 10 ** math.floor(math.log10(step))
+        assert any(math.isclose(mant, m, rel_tol=1e-6) for m in (1, 2, 5))
+        assert all(math.isclose(a - b, step, rel_tol=1e-6) for a, b in zip(vals, vals[1:]))
+        assert vals[-1] <= 0.324 and vals[0] >= 0.569 and lines[1][:7].rstrip("┤▕").endswith("g")

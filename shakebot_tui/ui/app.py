@@ -30,6 +30,9 @@ class ShakebotApp(App):
     poll_hz: telemetry refresh rate (10-20 Hz). start_screen: "home" (or a screen name, tests).
     """
 
+    countdown_s = 3          # the classroom's countdown before a shake (s shown)
+    countdown_tick_s = 1.0   # one countdown step, wall s (tests shorten it)
+
     CSS_PATH = "app.tcss"
     TITLE = "Shakebot"
     BINDINGS = [

@@ -136,6 +136,33 @@ class Canvas:
         return out
 
 
+def nice_step(span: float, n: int) -> float:
+    """A round tick step (1, 2 or 5 x 10^k) giving about n intervals over span."""
+    if not (span > 0 and math.isfinite(span)):
+        return 1.0
+    raw = span / max(1, n)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    return next(m * mag for m in (1.0, 2.0, 5.0, 10.0) if m * mag >= raw * (1 - 1e-9))
+
+
+def nice_axis(lo: float, hi: float, n: int) -> tuple[float, float, list[float]]:
+    """(lo, hi) widened to round numbers, and the round ticks between them (about n intervals)."""
+    step = nice_step(hi - lo, n)
+    a, b = math.floor(lo / step + 1e-9) * step, math.ceil(hi / step - 1e-9) * step
+    ticks = [round(a + i * step, 12) for i in range(int(round((b - a) / step)) + 1)]
+    return a, b, ticks
+
+
+def tick_rows(ticks: Iterable[float], axis: Axis, rows: int) -> dict[int, float]:
+    """Row index (0 = top) of each tick on a `rows`-high plot; ticks sharing a row keep the first."""
+    out: dict[int, float] = {}
+    for v in ticks:
+        f = axis.fraction(v)
+        if math.isfinite(f) and -1e-9 <= f <= 1 + 1e-9:
+            out.setdefault(int(round((1 - f) * (rows - 1))), v)
+    return out
+
+
 def fmt_num(v: float, digits: int = 3) -> str:
     """Short human number: 0.25, 1.2, 12, 1.2e-03."""
     if v == 0 or not math.isfinite(v):

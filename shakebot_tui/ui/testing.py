@@ -220,3 +220,14 @@ async def pick_record(pilot: Any, screen: Any, folder: str | Path, name: str, ti
     tree.move_cursor(next(n for n in tree.root.children if str(n.label) == name))
     await pilot.press("enter")
     assert await wait_for(pilot, lambda: screen.acc is not None and screen.plans >= 1, timeout)
+
+
+def key_burst(app: ShakebotApp, keys: str | list[str]) -> None:
+    """Post key presses to the app all at once, without waiting between them (as a burst over SSH
+    or a fast typist arrives; Pilot.press waits for each key to be handled, which hides races).
+    Single characters are typed as themselves; names like "enter" and "tab" are keys."""
+    from textual import events
+
+    for k in (list(keys) if isinstance(keys, str) else keys):
+        char = k if len(k) == 1 else {"enter": "\r", "tab": "\t"}.get(k)
+        app.post_message(events.Key(k, char))

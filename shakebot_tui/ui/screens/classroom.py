@@ -1,6 +1,8 @@
-"""Classroom mode: a lesson profile's steps (markdown), predict toppled / balanced before each
-shake, the result against the prediction, then the explanation; all under the lesson's stricter
-classroom envelope (EnvelopeCaps, never looser than the rig's)."""
+"""Classroom mode, for a room of 25: a lesson profile's steps (markdown); before each shake the
+teacher types the class's vote tally; a countdown, the shake with the live PGA in big digits, the
+result as a banner, what rocking theory says of *this* pulse, the class's trials on the diagram with
+the theory line, and a summary at the end. All under the lesson's stricter classroom envelope
+(EnvelopeCaps, never looser than the rig's)."""
 
 from __future__ import annotations
 
@@ -8,21 +10,28 @@ import math
 from pathlib import Path
 from typing import Any
 
+from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import Button, ContentSwitcher, Markdown, OptionList, Static
+from textual.timer import Timer
+from textual.widgets import Button, ContentSwitcher, Input, Label, Markdown, OptionList, Static
 from textual.widgets.option_list import Option
 
-from shakebot_tui.ui.text import before_shaking
+from drivers.rigconfig import G
 from shakebot_tui.engine import api
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
+from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
 from shakebot_tui.ui.screens.profile import profile_files
 from shakebot_tui.ui.screens.trials import TrialRunner
-from shakebot_tui.engine.api import MOVING
+from shakebot_tui.ui.text import before_shaking, phase_text
+from shakebot_tui.ui.widgets.bigboard import BigBoard, ResultBanner
+from shakebot_tui.ui.widgets.diagram import DiagramPoint, ResponseDiagram
 from shakebot_tui.ui.widgets.runpanel import RunPanel
+
+THEORY_K_S = tuple(0.02 * (0.4 / 0.02) ** (i / 11) for i in range(12))   # the diagram's theory line
 
 
 def theory_text(specimen: api.SpecimenInfo) -> str:
@@ -31,17 +40,15 @@ def theory_text(specimen: api.SpecimenInfo) -> str:
     if not b or not h:
         return ""
     alpha = math.degrees(math.atan2(b, h))
-    return (f"Theory: this block (b = {b * 100:.1f} cm, h = {h * 100:.1f} cm, slenderness "
-            f"α = {alpha:.1f}°) starts to rock above PGA = g·b/h = {b / h:.2f} g; whether it then "
-            "topples depends on how long the push lasts.")
+    return (f"This block (b = {b * 100:.1f} cm, h = {h * 100:.1f} cm, slenderness α = {alpha:.1f}°) "
+            f"starts to rock above PGA = g·b/h = {b / h:.2f} g.")
 
 
 class ClassroomScreen(ConsoleScreen):
     TITLE_TEXT = "Classroom"
-    BINDINGS = [Binding("t", "predict('toppled')", "Predict toppled"),
-                Binding("b", "predict('balanced')", "Predict balanced"),
-                Binding("n", "next_step", "Next step"),
-                Binding("a", "app.abort", "Abort", show=False)]
+    FORM_CHAINS = (("votes-t", "votes-b"),)
+    BINDINGS = [Binding("n", "next_step", "Next step"),
+                Binding("a", "abort", "Abort", show=False)]
 
     def __init__(self, path: str | Path | None = None) -> None:
         super().__init__()
@@ -49,10 +56,14 @@ class ClassroomScreen(ConsoleScreen):
         self.files: list[Path] = []
         self.lesson: Any = None
         self.index = -1
-        self.prediction: str | None = None
-        self.results: list[tuple[str, str, str]] = []   # (step title, predicted, observed)
-        self.stage = "pick"     # pick | explain | predict | shaking | after | done
+        self.votes: Votes | None = None
+        self.results: list[StepResult] = []
+        self.stage = "pick"     # pick | explain | predict | countdown | shaking | after | done
         self.runner: TrialRunner | None = None
+        self.count = 0                       # countdown seconds left
+        self._countdown: Timer | None = None
+        self.live_pga_g = 0.0                # peak |bed acceleration| of the shake so far, g
+        self.theory_line: tuple[list[float], list[float]] | None = None
 
     def body(self) -> ComposeResult:
         with ContentSwitcher(initial="pick", id="class-views"):
@@ -60,14 +71,26 @@ class ClassroomScreen(ConsoleScreen):
                 yield OptionList(id="lesson-list")
                 yield Static("Choose a lesson on the left and press Enter.", id="lesson-info")
             with Vertical(id="lesson"):
-                with VerticalScroll(id="lesson-text-box"):
-                    yield Markdown("", id="lesson-text")
+                with Horizontal(id="lesson-main"):
+                    with VerticalScroll(id="lesson-text-box"):
+                        yield Markdown("", id="lesson-text")
+                    with Vertical(id="lesson-side"):
+                        yield BigBoard(id="lesson-board")
+                        yield ResultBanner(id="lesson-banner")
+                        yield Static("", id="lesson-theory")
+                        yield ResponseDiagram(id="lesson-diagram")
+                with Horizontal(id="vote-row"):
+                    yield Label("Votes: toppled")
+                    yield Input(placeholder="0", type="integer", id="votes-t", compact=True)
+                    yield Label("balanced")
+                    yield Input(placeholder="0", type="integer", id="votes-b", compact=True)
+                    yield Button("Shake", id="shake", variant="warning", compact=True)
                 yield Static("", id="lesson-status")
                 with Horizontal(classes="trial-buttons"):
-                    yield Button("Predict: toppled (t)", id="pred-t", variant="error", compact=True)
-                    yield Button("Predict: balanced (b)", id="pred-b", variant="success", compact=True)
                     yield Button("Next (n)", id="next", variant="primary", compact=True)
-            yield RunPanel(self.app.mechanics, id="run")
+            with Vertical(id="run-view"):
+                yield BigBoard(id="live-board")
+                yield RunPanel(self.app.mechanics, id="run")
 
     def on_mount(self) -> None:
         super().on_mount()
@@ -82,9 +105,14 @@ class ClassroomScreen(ConsoleScreen):
             ol.highlighted = 0
         self.runner = TrialRunner(self.app, self.query_one(RunPanel), on_done=self._shaken,
                                   on_refused=self._refused, on_fault=self._faulted)
+        self.query_one("#lesson-diagram", ResponseDiagram).border_title = "PGA (g) vs PGV/PGA (s)"
         self.call_after_refresh(ol.focus)
 
+    def on_resize(self, event: Any) -> None:
+        self.set_class(event.size.width >= 120, "-wide")   # big terminals: a bigger diagram
+
     def on_unmount(self) -> None:
+        self._cancel_countdown()
         self.app.remove_listener(self._on_event)
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
@@ -104,10 +132,33 @@ class ClassroomScreen(ConsoleScreen):
         except Exception as exc:  # noqa: BLE001
             self.notify(f"cannot start the lesson: {exc}", severity="error")
             return
-        self.index = -1
-        self.results = []
+        self.index, self.results, self.stage = -1, [], "explain"
+        self.theory_line = None
         self.query_one(ContentSwitcher).current = "lesson"
+        sp = self.lesson.specimen
+        if sp.half_width_m and sp.half_height_m:
+            self.query_one("#lesson-theory", Static).update("Theory line: computing ...")
+            self._compute_theory_line(sp.half_width_m, sp.half_height_m)
         self.action_next_step()
+
+    @work(thread=True, exclusive=True, group="lesson-theory")
+    def _compute_theory_line(self, b: float, h: float) -> None:
+        """The Housner boundary across PGV/PGA for the lesson's block (~0.5 s of physics)."""
+        from drivers.physics.rocking import cosine_pulse_overturn_boundary
+
+        try:
+            pts = cosine_pulse_overturn_boundary(b, h, THEORY_K_S, pga_max_g=1.5)  # the bed tops out at 1.2 g
+        except Exception:  # noqa: BLE001 - no theory line; the lesson goes on
+            pts = []
+        line = ([p.pgv_pga_s for p in pts if p.pga_g is not None],
+                [p.pga_g for p in pts if p.pga_g is not None])
+        self.app.call_from_thread(self._set_theory_line, line)
+
+    def _set_theory_line(self, line: tuple[list[float], list[float]]) -> None:
+        self.theory_line = line if line[0] else None
+        self.query_one("#lesson-theory", Static).update(
+            "━ theory: where this block topples (Housner)" if self.theory_line else "")
+        self._refresh_diagram()
 
     # ------------------------------------------------------------------------------- steps
     @property
@@ -117,67 +168,76 @@ class ClassroomScreen(ConsoleScreen):
     def _show(self, markdown: str, status: str) -> None:
         self.query_one("#lesson-text", Markdown).update(markdown)
         self.query_one("#lesson-status", Static).update(status)
-        has_motion = self.stage == "predict"
-        self.query_one("#pred-t", Button).display = has_motion
-        self.query_one("#pred-b", Button).display = has_motion
+        self.query_one("#vote-row").display = self.stage == "predict"
         self.query_one("#next", Button).display = self.stage in ("explain", "after", "done")
         self.refresh_bindings()
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
-        if action == "predict":
-            return self.stage == "predict"
         if action == "next_step":
             return self.stage in ("explain", "after", "done")
+        if action == "abort":
+            return self.stage in ("countdown", "shaking")
         return True
 
     def action_next_step(self) -> None:
-        if self.lesson is None or self.stage == "shaking":
+        if self.lesson is None or self.stage in ("shaking", "countdown"):
             return
         if self.stage == "done":
             self.app.open_screen("home")
             return
         self.index += 1
+        self._set_board("", "")
+        self.query_one("#lesson-banner", ResultBanner).set_result("")
         if self.index >= len(self.lesson.steps):
             self.stage = "done"
-            right = sum(p == o for _, p, o in self.results)
-            lines = "\n".join(f"| {t} | {p} | {o} | {'✓' if p == o else '✗'} |" for t, p, o in self.results)
-            md = (f"# Well done\n\nPredictions right: **{right} of {len(self.results)}**.\n\n"
-                  "| step | predicted | observed | |\n|---|---|---|---|\n" + lines)
-            self._show(md, "The lesson is over: n returns to Home.")
+            self._show(lesson_summary(self.results), "The lesson is over: n returns to Home.")
             return
         st = self.step
         n, total = self.index + 1, len(self.lesson.steps)
         md = f"# {st.title}\n\n{st.text}"
+        self.votes = None
         if st.motion is None:
             self.stage = "explain"
             self._show(md, f"Step {n} of {total}. n: next")
         elif st.predict:
             self.stage = "predict"
-            self._show(md, f"Step {n} of {total}: {st.motion.describe()}. Class, predict first: t or b.")
+            for i in self.query("#vote-row Input").results(Input):
+                i.value = ""
+            self._show(md, f"Step {n} of {total}: {st.motion.describe()}. Class, vote first: type how "
+                           "many say toppled and how many balanced, then Enter.")
+            self.query_one("#votes-t", Input).focus()
         else:
             self.stage = "predict"
-            self.prediction = None
-            self._shake()
+            self._confirm()
 
-    def action_predict(self, what: str) -> None:
+    # ------------------------------------------------------------------------------- votes
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        if event.input.id == "votes-t":
+            self.query_one("#votes-b", Input).focus()
+        else:
+            self._take_votes()
+
+    def _take_votes(self) -> None:
         if self.stage != "predict":
             return
-        self.prediction = what
-        self._shake()
+        try:
+            self.votes = parse_votes(self.query_one("#votes-t", Input).value,
+                                     self.query_one("#votes-b", Input).value)
+        except ValueError as exc:
+            self.query_one("#lesson-status", Static).update(f"✗ {exc}")
+            return
+        self._set_board("Class votes: toppled : balanced", f"{self.votes.toppled}:{self.votes.balanced}")
+        self._confirm()
 
-    def _shake(self) -> None:
-        st = self.step
-        sp = self.lesson.specimen
+    def _confirm(self) -> None:
+        st, sp = self.step, self.lesson.specimen
 
         def go(yes: bool | None) -> None:
-            if not yes:
-                return
-            self.stage = "shaking"
-            self.query_one(ContentSwitcher).current = "run"
-            assert self.runner is not None  # made in on_mount
-            self.runner.start(st.motion, sp, caps=self.lesson.classroom)
+            if yes and self.stage == "predict":
+                self._start_countdown()
 
-        said = f"You predicted: {self.prediction}.\n\n" if self.prediction else ""
+        said = f"The class voted {self.votes.text()}.\n\n" if self.votes else ""
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
         self.app.push_screen(ConfirmNoDefaultScreen(
@@ -185,51 +245,130 @@ class ClassroomScreen(ConsoleScreen):
             f"Motion: {st.motion.describe()} (classroom limits apply)." + (f"\n{first}" if first else "")
             + "\n\nEverybody stand back. F1 stops the table at once.", go="Shake"), go)
 
+    # ------------------------------------------------------------------------------- countdown
+    def _start_countdown(self) -> None:
+        self.stage = "countdown"
+        self.count = int(self.app.countdown_s)
+        self.live_pga_g = 0.0
+        self.query_one("#vote-row").display = False
+        self.query_one(ContentSwitcher).current = "run-view"
+        self.query_one(RunPanel).set_title(f"Get ready: {self.step.motion.describe()}  (a: cancel, F1: e-stop)")
+        self.refresh_bindings()
+        if self.count <= 0:
+            self._go()
+            return
+        self._set_board("Shaking in", str(self.count), live=True)
+        self._countdown = self.set_interval(float(self.app.countdown_tick_s), self._tick)
+
+    def _tick(self) -> None:
+        if self.stage != "countdown":
+            self._cancel_countdown()
+            return
+        if self.app.snapshot.state == api.State.FAULTED:
+            self._stopped("The table was stopped before the shake: nothing moved.")
+            return
+        self.count -= 1
+        if self.count > 0:
+            self._set_board("Shaking in", str(self.count), live=True)
+            return
+        self._cancel_countdown()
+        self._go()
+
+    def _go(self) -> None:
+        """The countdown ran out: shake, unless anything stopped the table meanwhile."""
+        if self.stage != "countdown" or self.app.snapshot.state == api.State.FAULTED:
+            return
+        self.stage = "shaking"
+        self._set_board("Getting ready", "--", live=True)
+        assert self.runner is not None  # made in on_mount
+        self.runner.start(self.step.motion, self.lesson.specimen, caps=self.lesson.classroom)
+
+    def _cancel_countdown(self) -> None:
+        if self._countdown is not None:
+            self._countdown.stop()
+            self._countdown = None
+
+    def _stopped(self, why: str) -> None:
+        self._cancel_countdown()
+        self.stage = "predict"
+        self.query_one(ContentSwitcher).current = "lesson"
+        self._set_board("", "")
+        self._show(f"# {self.step.title}\n\n{why}", "Type the votes again (or keep them) and Enter to retry.")
+
+    def action_abort(self) -> None:
+        if self.stage == "countdown":
+            self._stopped("The countdown was cancelled: the table did not move.")
+        elif self.stage == "shaking":
+            self.app.action_abort()
+
+    def action_back(self) -> None:
+        if self.stage == "countdown":
+            self.action_abort()
+            return
+        super().action_back()
+
+    # ------------------------------------------------------------------------------- results
     def _shaken(self, row: dict, report: Any) -> None:
         self.query_one(ContentSwitcher).current = "lesson"
         if row.get("outcome") != "completed":
-            self.stage = "predict"
-            self._show(f"# {self.step.title}\n\nThe shake was stopped ({row.get('reason', '')}).",
-                       "Press t or b to try again.")
+            self._stopped(f"The shake was stopped ({row.get('reason', '')}).")
             return
         sim = report.get("specimen_response") if isinstance(report, dict) else None
         hint = f"The simulated block {sim}." if sim and getattr(self.app.rig, "simulated", False) else ""
+        achieved = row.get("achieved_pga_g")
 
         def answered(resp: str | None) -> None:
             resp = resp or "unknown"
             self.app.engine.submit(api.SetResponse(int(row["trial"]), resp))
-            st = self.step
-            if self.prediction:
-                self.results.append((st.title, self.prediction, resp))
-                verdict = ("**right**" if resp == self.prediction else "**not this time**")
-                head = f"Predicted **{self.prediction}**, the block **{resp}**: {verdict}.\n\n"
-            else:
-                head = f"The block **{resp}**.\n\n"
-            theory = theory_text(self.lesson.specimen)
-            self.stage = "after"
-            self._show(f"# {st.title}\n\n{head}{st.after}\n\n{theory}",
-                       f"Step {self.index + 1} of {len(self.lesson.steps)} done. n: next")
+            self._record(resp, achieved if isinstance(achieved, float) else None)
 
         self.app.push_screen(ResponseScreen(int(row["trial"]), "What did the block do?", hint), answered)
+
+    def _record(self, resp: str, achieved_g: float | None) -> None:
+        st, sp = self.step, self.lesson.specimen
+        th = pulse_theory(st.motion, sp.half_width_m, sp.half_height_m,
+                          getattr(sp, "restitution", None), pga_g=achieved_g)
+        self.results.append(StepResult(st.title, self.votes, resp, th))
+        if self.votes is not None and self.votes.majority:
+            verdict = "**right**" if resp == self.votes.majority else "**not this time**"
+            head = f"The class said **{self.votes.majority}** ({self.votes.text()}); the block **{resp}**: {verdict}.\n\n"
+        else:
+            head = f"The block **{resp}**.\n\n"
+        self.stage = "after"
+        if achieved_g is not None:
+            self._set_board("Achieved PGA, g", f"{achieved_g:.2f}")
+        self.query_one("#lesson-banner", ResultBanner).set_result(resp if resp != "unknown" else "")
+        theory = th.sentence() if th else theory_text(sp)
+        self._refresh_diagram()
+        self._show(f"# {st.title}\n\n{head}{st.after}\n\n{theory}",
+                   f"Step {self.index + 1} of {len(self.lesson.steps)} done. n: next")
+
+    def _refresh_diagram(self) -> None:
+        pts = [DiagramPoint(r.theory.pgv_pga_s, r.theory.pga_g, r.observed)
+               for r in self.results if r.theory is not None]
+        self.query_one("#lesson-diagram", ResponseDiagram).set_data(pts, prediction=self.theory_line)
 
     def _refused(self, reason: str) -> None:
         self.query_one(ContentSwitcher).current = "lesson"
         self.stage = "after"
+        self._set_board("", "")
         self._show(f"# {self.step.title}\n\nThis shake is outside the classroom limits: {reason}",
                    "n: next step")
 
     def _faulted(self) -> None:
-        self.query_one(ContentSwitcher).current = "lesson"
-        self.stage = "predict"
-        self._show(f"# {self.step.title}\n\nThe table was stopped.", "Acknowledge, then t or b to retry.")
+        self._stopped("The table was stopped.")
+        self.query_one("#lesson-status", Static).update("Acknowledge, then Enter in the votes to retry.")
+
+    def _set_board(self, caption: str, value: str, *, live: bool = False) -> None:
+        self.query_one("#live-board" if live else "#lesson-board", BigBoard).show(caption, value)
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         event.stop()
-        {"pred-t": lambda: self.action_predict("toppled"),
-         "pred-b": lambda: self.action_predict("balanced"),
-         "next": self.action_next_step}.get(event.button.id or "", lambda: None)()
+        {"shake": self._take_votes, "next": self.action_next_step}.get(event.button.id or "", lambda: None)()
 
     def _on_event(self, ev: Any) -> None:
+        if isinstance(ev, api.Faulted) and self.stage == "countdown":
+            self._stopped("The table was stopped before the shake: nothing moved.")
         if self.runner is not None:
             self.runner.on_event(ev)
 
@@ -237,3 +376,13 @@ class ClassroomScreen(ConsoleScreen):
         if self.stage == "shaking" or snap.state in MOVING:
             traces = self.app.engine.telemetry.traces() if snap.state in MOVING else None
             self.query_one(RunPanel).update(snap, traces)
+            if self.stage != "shaking":
+                return
+            a = snap.acceleration_mps2
+            if snap.state == api.State.RUNNING and snap.message in ("motion", "settle"):
+                if a is not None and math.isfinite(a):
+                    self.live_pga_g = max(self.live_pga_g, abs(a) / G)
+                self._set_board("Peak ground acceleration, g", f"{self.live_pga_g:.2f}", live=True)
+            else:
+                self._set_board(f"Getting ready: {phase_text(snap.state, snap.message, snap.trial_progress)}",
+                                "--", live=True)

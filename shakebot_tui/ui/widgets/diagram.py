@@ -10,7 +10,7 @@ from rich.console import Group
 from rich.text import Text
 from textual.widget import Widget
 
-from shakebot_tui.ui.canvas import Axis, Canvas, fmt_num, nice_range
+from shakebot_tui.ui.canvas import Axis, Canvas, fmt_num, nice_axis, nice_range, tick_rows
 
 TOPPLED = ("✕", "bold red")
 BALANCED = ("●", "bold green")
@@ -29,7 +29,7 @@ def diagram_lines(points: Sequence[DiagramPoint], width: int, height: int, *,
                   boundary: tuple[Sequence[float], Sequence[float]] | None = None,
                   prediction: tuple[Sequence[float], Sequence[float]] | None = None,
                   pending: tuple[float, float] | None = None) -> list[Text]:
-    label_w = 6
+    label_w = 7
     plot_w = max(6, width - label_w)
     plot_h = max(2, height - 3)
     xs = [p.pgv_pga_s for p in points] + ([pending[0]] if pending else [])
@@ -39,6 +39,7 @@ def diagram_lines(points: Sequence[DiagramPoint], width: int, height: int, *,
     x_lo, x_hi = nice_range(xs, pad=0.15, default=(0.0, 0.3))
     y_lo, y_hi = nice_range(ys + [0.0], pad=0.08, default=(0.0, 1.0))
     x_lo, y_lo = max(0.0, x_lo), max(0.0, y_lo)
+    y_lo, y_hi, y_ticks = nice_axis(y_lo, y_hi, max(2, min(8, plot_h // 2)))
     cv = Canvas(plot_w, plot_h, Axis(x_lo, x_hi), Axis(y_lo, y_hi))
     if prediction:
         cv.plot(prediction[0], prediction[1], "magenta")
@@ -71,17 +72,26 @@ def diagram_lines(points: Sequence[DiagramPoint], width: int, height: int, *,
     for text, style in items:  # the legend never wraps: what does not fit is left out
         if len(head.plain) + len(text.rstrip()) <= width:
             head.append(text, style)
-    rows = cv.lines()
-    out = [head]
-    for i, row in enumerate(rows):
-        lab = fmt_num(y_hi) if i == 0 else fmt_num(y_lo) if i == len(rows) - 1 else ""
-        line = Text(f"{lab:>{label_w - 1}}▕", "dim")
-        line.append_text(row)
-        out.append(line)
+    out = [head, *_labelled_rows(cv, y_ticks, label_w)]
     a, b = fmt_num(x_lo), fmt_num(x_hi)
     mid = "PGV/PGA (s)"
     gap = max(1, plot_w - len(a) - len(b) - len(mid))
     out.append(Text(" " * label_w + a + " " * (gap // 2) + mid + " " * (gap - gap // 2) + b, "dim"))
+    return out
+
+
+def _labelled_rows(cv: Canvas, y_ticks: Sequence[float], label_w: int) -> list[Text]:
+    """The canvas rows with the y ticks (round numbers) at their rows and the unit (g) on top."""
+    rows = cv.lines()
+    labels = tick_rows(y_ticks, cv.y, len(rows))
+    out = []
+    for i, row in enumerate(rows):
+        lab = fmt_num(labels[i]) if i in labels else ""
+        if i == 0:   # the unit on the top row (its tick when there is one)
+            lab = f"{lab} g" if len(lab) + 2 <= label_w - 1 else lab or "g"
+        line = Text(f"{lab:>{label_w - 1}}{'┤' if i in labels else '▕'}", "dim")
+        line.append_text(row)
+        out.append(line)
     return out
 
 
