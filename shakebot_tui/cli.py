@@ -11,7 +11,8 @@ from shakebot_tui import __version__
 # CLI word -> module under shakebot_tui.commands, in help order. Only the chosen command's module
 # is imported (so the console starts fast); --help imports them all.
 COMMANDS = {"console": "console", "plan": "plan", "run-motion": "run_motion", "run": "run",
-            "calibrate": "calibrate", "analyze": "analyze", "bench": "bench", "doctor": "doctor"}
+            "calibrate": "calibrate", "analyze": "analyze", "bench": "bench", "doctor": "doctor",
+            "projector": "projector"}
 
 
 def build_parser(only: str | None = None) -> tuple[argparse.ArgumentParser, dict]:

@@ -53,8 +53,8 @@ def test_full_pbr_session_writes_the_session_files(tmp_path):
                     assert f"A {amp * 1000:.2f} mm" in text and f"f {f:.3f} Hz" in text
                     assert "envelope passes" in text
                     await pilot.press("enter")
-                    assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
-                    assert "Place the PBR" in screen_text(app)
+                    assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen)
+                                          and "Place the PBR" in screen_text(app))   # pushed, then drawn
                     await pilot.press("y")
                     assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
                     await pilot.press(key)

@@ -62,7 +62,7 @@ def _rig():
 
 def _app(snap: TelemetrySnapshot, rows=()) -> ShakebotApp:
     eng = FrozenEngine(snap, rows)
-    return ShakebotApp(_rig(), eng, data_dir="/data", make_engine=lambda **kw: eng)
+    return ShakebotApp(_rig(), eng, data_dir="/data", make_engine=lambda **kw: eng, projector_feed=False)
 
 
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")

@@ -15,6 +15,7 @@ from textual.screen import Screen
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import State, TelemetrySnapshot
 from shakebot_tui.engine.api import MOVING
+from shakebot_tui.ui import board
 
 ESTOP_KEYS = "f1,f12"
 DOUBLE_ESCAPE_S = 0.6
@@ -45,7 +46,7 @@ class ShakebotApp(App):
                  make_engine: Callable[..., Any] | None = None, calibration: Any = None,
                  poll_hz: float = 15.0, start_screen: str = "home", config: Any = None,
                  connect: Callable[[], tuple[Any, Any]] | None = None,
-                 start_profile: str | Path | None = None) -> None:
+                 start_profile: str | Path | None = None, projector_feed: bool = True) -> None:
         super().__init__()
         self.rig = rig
         self.engine = engine
@@ -72,6 +73,9 @@ class ShakebotApp(App):
         self.last_row: dict | None = None
         self.started_at = time.perf_counter()
         self.first_screen_s: float | None = None
+        self.projector_feed = projector_feed   # publish the board for `shakebot projector` (ui.feed)
+        self.feed: Any = None
+        self.feed_error: str | None = None
 
     # ---------------------------------------------------------------------------------- lifecycle
     @property
@@ -116,6 +120,12 @@ class ShakebotApp(App):
             self.open_screen(self.start_screen)
         self.set_interval(1.0 / self.poll_hz, self.poll)
         self.call_after_refresh(self._mark_started)
+        if self.projector_feed:
+            self.feed = board.start_feed(self)
+
+    def on_unmount(self) -> None:
+        if self.feed is not None:      # the viewers see "the console closed the feed"
+            self.feed.close()
 
     def _open_rig(self) -> None:
         connect = self._connect
@@ -145,6 +155,8 @@ class ShakebotApp(App):
     def release(self) -> None:
         """After the app has exited: shut the engine down (motor stopped, worker joined), then close
         the rig. Safe if either was never opened."""
+        if self.feed is not None:
+            self.feed.close()
         try:
             if self.engine is not None:
                 self.engine.shutdown()
@@ -210,6 +222,7 @@ class ShakebotApp(App):
                 fn(self.snapshot)
         if self.snapshot.state == State.FAULTED and self.snapshot.fault is not None:
             self._show_fault(self.snapshot.fault)
+        board.publish(self)
 
     def _on_engine_event(self, ev: Any) -> None:
         if isinstance(ev, api.Refused):
@@ -371,29 +384,7 @@ class ShakebotApp(App):
 
     # ---------------------------------------------------------------------------------- palette
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
-        yield SystemCommand("E-stop  [F1 / F12 / Esc Esc]", "Emergency stop: stop the motor now",
-                            self.action_estop)
-        yield SystemCommand("Abort motion  [a]", "Bring the bed to rest along a ramp (no fault)", self.action_abort)
-        yield SystemCommand("Home the bed  [h]", "Seek the left limit switch, x = 0 there", self.action_home)
-        yield SystemCommand("Jog left 5 mm  [←, home screen]", "Move the bed 5 mm towards the left switch",
-                            lambda: self.action_jog(-5.0))
-        yield SystemCommand("Jog right 5 mm  [→, home screen]", "Move the bed 5 mm towards the right switch",
-                            lambda: self.action_jog(5.0))
-        yield SystemCommand("Home screen", "Rig status and the main menu", lambda: self.open_screen("home"))
-        yield SystemCommand("Calibrate  [c]", "Step resolution, perception scale and velocity factor",
-                            lambda: self.open_screen("calibrate"))
-        yield SystemCommand("PBR session  [p]", "Specimen, trials, responses and the response diagram",
-                            lambda: self.open_screen("session"))
-        yield SystemCommand("Play record  [r]", "Play a recorded accelerogram (.AT2, .csv, .txt)",
-                            lambda: self.open_screen("playback"))
-        yield SystemCommand("Replay profile  [f]", "Replay an experiment profile (TOML)",
-                            lambda: self.open_screen("profile"))
-        yield SystemCommand("Classroom  [l]", "A lesson: predict, shake, compare",
-                            lambda: self.open_screen("classroom"))
-        yield SystemCommand("Results  [s]", "Browse saved sessions and their response diagrams",
-                            lambda: self.open_screen("results"))
-        yield SystemCommand("Last trial report  [m]", "Achieved vs desired motion of the last trial",
-                            self.action_report)
-        yield SystemCommand("Acknowledge fault", "Clear the current fault once its cause is gone",
-                            lambda: self.submit(api.Acknowledge()))
+        from shakebot_tui.ui.palette import console_commands
+
+        yield from console_commands(self)
         yield from super().get_system_commands(screen)

@@ -102,6 +102,16 @@ def pulse_theory(motion: Any, half_width_m: float | None, half_height_m: float |
     return PulseTheory(a, k, geo.uplift_g, boundary, topples_cosine(a, k, half_width_m, half_height_m, e))
 
 
+def theory_text(specimen: Any) -> str:
+    """The rocking block's quasi-static threshold (Housner): a corner lifts above PGA = g b / h."""
+    b, h = specimen.half_width_m, specimen.half_height_m
+    if not b or not h:
+        return ""
+    alpha = math.degrees(math.atan2(b, h))
+    return (f"This block (b = {b * 100:.1f} cm, h = {h * 100:.1f} cm, slenderness α = {alpha:.1f}°) "
+            f"starts to rock above PGA = g·b/h = {b / h:.2f} g.")
+
+
 @dataclass(frozen=True)
 class StepResult:
     """One shaken step: the class's votes (None = no prediction asked), what the block did."""
@@ -153,4 +163,4 @@ def lesson_summary(results: Sequence[StepResult]) -> str:
 
 
 __all__ = ["MAX_VOTES", "PulseTheory", "StepResult", "Votes", "lesson_summary", "parse_votes",
-           "pulse_theory"]
+           "pulse_theory", "theory_text"]

@@ -21,7 +21,7 @@ from textual.widgets.option_list import Option
 from drivers.rigconfig import G
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
-from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory
+from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory, theory_text
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
 from shakebot_tui.ui.screens.profile import profile_files
@@ -34,14 +34,8 @@ from shakebot_tui.ui.widgets.runpanel import RunPanel
 THEORY_K_S = tuple(0.02 * (0.4 / 0.02) ** (i / 11) for i in range(12))   # the diagram's theory line
 
 
-def theory_text(specimen: api.SpecimenInfo) -> str:
-    """The rocking block's quasi-static threshold (Housner): a corner lifts above PGA = g b / h."""
-    b, h = specimen.half_width_m, specimen.half_height_m
-    if not b or not h:
-        return ""
-    alpha = math.degrees(math.atan2(b, h))
-    return (f"This block (b = {b * 100:.1f} cm, h = {h * 100:.1f} cm, slenderness α = {alpha:.1f}°) "
-            f"starts to rock above PGA = g·b/h = {b / h:.2f} g.")
+STAGE_WORDS = {"predict": "The class votes: toppled or balanced?", "countdown": "Stand back!",  # projector
+               "shaking": "Shaking", "answer": "What did the block do?", "done": "The lesson is over"}
 
 
 class ClassroomScreen(ConsoleScreen):
@@ -58,7 +52,7 @@ class ClassroomScreen(ConsoleScreen):
         self.index = -1
         self.votes: Votes | None = None
         self.results: list[StepResult] = []
-        self.stage = "pick"     # pick | explain | predict | countdown | shaking | after | done
+        self.stage = "pick"     # pick | explain | predict | countdown | shaking | answer | after | done
         self.runner: TrialRunner | None = None
         self.count = 0                       # countdown seconds left
         self._countdown: Timer | None = None
@@ -313,6 +307,7 @@ class ClassroomScreen(ConsoleScreen):
         if row.get("outcome") != "completed":
             self._stopped(f"The shake was stopped ({row.get('reason', '')}).")
             return
+        self.stage = "answer"     # the shake is over; the teacher records what the block did
         sim = report.get("specimen_response") if isinstance(report, dict) else None
         hint = f"The simulated block {sim}." if sim and getattr(self.app.rig, "simulated", False) else ""
         achieved = row.get("achieved_pga_g")
@@ -362,8 +357,26 @@ class ClassroomScreen(ConsoleScreen):
     def _set_board(self, caption: str, value: str, *, live: bool = False) -> None:
         self.query_one("#live-board" if live else "#lesson-board", BigBoard).show(caption, value)
 
+    def board(self) -> dict[str, Any]:
+        """What the projector shows of the lesson (ui.board): the step, the big figure, the result,
+        the votes, theory for the pulse played and the class's diagram."""
+        live = self.stage in ("countdown", "shaking", "answer")
+        big = self.query_one("#live-board" if live else "#lesson-board", BigBoard)
+        n = len(self.lesson.steps) if self.lesson is not None else 0
+        title = (f"{self.lesson.name} - step {self.index + 1} of {n}: {self.step.title}"
+                 if self.lesson is not None and 0 <= self.index < n else
+                 self.lesson.name if self.lesson is not None else "Classroom: choosing a lesson")
+        last = self.results[-1] if self.results and self.stage == "after" else None
+        return {"screen": "classroom", "title": title, "caption": big.caption, "big": big.value,
+                "result": self.query_one("#lesson-banner", ResultBanner).result,
+                "status": STAGE_WORDS.get(self.stage, ""),
+                "votes": [self.votes.toppled, self.votes.balanced] if self.votes else None,
+                "theory": last.theory.sentence() if last is not None and last.theory else "",
+                "diagram": {"points": [[r.theory.pgv_pga_s, r.theory.pga_g, r.observed]
+                                       for r in self.results if r.theory is not None],
+                            "theory": self.theory_line}}
+
     def on_button_pressed(self, event: Button.Pressed) -> None:
-        event.stop()
         {"shake": self._take_votes, "next": self.action_next_step}.get(event.button.id or "", lambda: None)()
 
     def _on_event(self, ev: Any) -> None:
@@ -378,11 +391,10 @@ class ClassroomScreen(ConsoleScreen):
             self.query_one(RunPanel).update(snap, traces)
             if self.stage != "shaking":
                 return
-            a = snap.acceleration_mps2
             if snap.state == api.State.RUNNING and snap.message in ("motion", "settle"):
-                if a is not None and math.isfinite(a):
-                    self.live_pga_g = max(self.live_pga_g, abs(a) / G)
+                if math.isfinite(snap.acceleration_mps2):
+                    self.live_pga_g = max(self.live_pga_g, abs(snap.acceleration_mps2) / G)
                 self._set_board("Peak ground acceleration, g", f"{self.live_pga_g:.2f}", live=True)
-            else:
+            elif snap.state in MOVING:
                 self._set_board(f"Getting ready: {phase_text(snap.state, snap.message, snap.trial_progress)}",
                                 "--", live=True)

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 from textual import getters
 from textual.app import ComposeResult
 from textual.binding import Binding
+from textual.css.query import NoMatches
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from rich.text import Text
@@ -57,7 +58,11 @@ class FaultScreen(ModalScreen):
         """A notice that came while the fault is up, shown in the dialog under its status line (a
         warning or an error in its colour)."""
         style = {"error": "bold red", "warning": "yellow"}.get(severity, "dim")
-        box = self.query_one("#fault-notice", Static)
+        try:
+            box = self.query_one("#fault-notice", Static)
+        except NoMatches:            # pushed, not composed yet: shown once it is
+            self.call_after_refresh(self.notice, text, severity)
+            return
         box.update(Text(text, style))
         box.display = True
 
