@@ -53,3 +53,40 @@ def test_results_count_every_trial_and_open_a_trials_report(tmp_path):
             close_sim_app(app)
 
     asyncio.run(go())
+
+
+def test_results_show_the_fit_accuracy_and_housners_theory_for_the_block(tmp_path):
+    """Issue 14 item 15: the fit's accuracy and the theory line (with how many trials theory gets
+    right), for a block of known b, h; a 0.15 g trial cannot even rock it (below g b / h = 0.25 g)."""
+    from drivers.physics.rocking import topples_cosine
+
+    b, h = 0.02, 0.08
+    trials = [(0.15, 0.1, "balanced"), (0.2, 0.05, "balanced"), (0.6, 0.1, "toppled"),
+              (0.7, 0.06, "toppled"), (0.22, 0.15, "balanced"), (0.9, 0.15, "toppled"), (0.3, 0.03, "toppled")]
+    s = Session.create(tmp_path, "theory test")
+    for i, (a, k, resp) in enumerate(trials, 1):
+        s.append_trial(dict(trial=i, outcome="completed", response=resp, motion_kind="pulse", pga_g=a,
+                            pgv_pga_s=k, half_width_m=b, half_height_m=h))
+    agree = sum(topples_cosine(a, k, b, h) == (resp == "toppled") for a, k, resp in trials)
+    assert agree < len(trials)          # the 0.3 g / 0.03 s "toppled" answer is one theory disputes
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(120, 40)) as pilot:
+                await pilot.press("s")
+                res = await on_screen(pilot, ResultsScreen)
+                assert await wait_for(pilot, lambda: res.opened is not None, 10)
+                res.opened = None                         # open it afresh (it may be open already)
+                res.open_session(s.path)
+                info = lambda: str(res.query_one("#results-info").render()).replace("\n", " ")  # noqa: E731
+                assert "theory (Housner): computing" in info()
+                assert await wait_for(pilot, lambda: "agrees with" in info(), 30)
+                text, line = info(), res.query_one("#results-diagram").prediction
+        finally:
+            close_sim_app(app)
+        assert f"agrees with {agree} of {len(trials)} answered trials" in text
+        assert "fit: " in text and f"of {len(trials)} answered trials on their side" in text
+        assert line is not None and min(line[1]) > b / h and all(0.025 < k < 0.2 for k in line[0])
+
+    asyncio.run(go())

@@ -24,9 +24,12 @@ class StateChanged:
 
 @dataclass(frozen=True)
 class TrialStarted:
+    """desired: the planned motion's peaks {"pga_g", "pgv_mps", "pgd_m"} (what the gauges aim at)."""
+
     trial: int
     motion: MotionRequest
     specimen: SpecimenInfo
+    desired: dict[str, float] | None = None
 
 
 @dataclass(frozen=True)

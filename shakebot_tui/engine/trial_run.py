@@ -137,7 +137,9 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     w.telemetry.update(trial_number=n, trial_progress=0.0, min_queued_s=None)
     w.telemetry.clear_traces()
     w.set_state(State.RUNNING)
-    w.emit(TrialStarted(n, cmd.motion, cmd.specimen))
+    peaks = {k: row.get(f"desired_{k}") for k in ("pga_g", "pgv_mps", "pgd_m")}
+    w.emit(TrialStarted(n, cmd.motion, cmd.specimen,
+                        desired={k: float(v) for k, v in peaks.items() if isinstance(v, (int, float))}))
     steps0 = w.rig.steps.steps_emitted()
     w.mover.motion_stats = None
     w.session.in_flight.start(row)            # a crash from here on still leaves this trial's trace

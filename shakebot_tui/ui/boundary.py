@@ -66,3 +66,44 @@ def fit_boundary(points: Sequence[DiagramPoint]) -> tuple[list[float], list[floa
     if not pairs:
         return None
     return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+def fit_accuracy(points: Sequence[DiagramPoint], line: tuple[list[float], list[float]] | None) -> tuple[int, int]:
+    """(right, answered): answered trials on the side of a boundary line (PGV/PGA s, PGA g)
+    that their answer says (toppled at or above it, balanced below), the line interpolated in
+    log PGV/PGA and held flat beyond its ends."""
+    answered = [p for p in points if p.response in ("toppled", "balanced")]
+    if line is None or not line[0] or not answered:
+        return 0, len(answered)
+    import numpy as np
+
+    lk = np.log(np.asarray(line[0], float))
+    right = 0
+    for p in answered:
+        edge = float(np.interp(math.log(p.pgv_pga_s), lk, np.asarray(line[1], float)))
+        right += (p.pga_g >= edge) == (p.response == "toppled")
+    return right, len(answered)
+
+
+def theory_line(b: float, h: float, points: Sequence[DiagramPoint], *, n: int = 12,
+                pga_max_g: float = 1.5) -> tuple[list[float], list[float]] | None:
+    """Housner's cosine-pulse overturning boundary for the block (b, h m) across the trials'
+    PGV/PGA range (log-spaced, n points; ~0.5 s of physics: run it off the UI thread)."""
+    from drivers.physics.rocking import cosine_pulse_overturn_boundary
+
+    ks = [p.pgv_pga_s for p in points if p.pgv_pga_s > 0] or [0.02, 0.4]
+    lo, hi = min(ks) / 1.2, max(ks) * 1.2
+    grid = [lo * (hi / lo) ** (i / (n - 1)) for i in range(n)]
+    pts = [(q.pgv_pga_s, q.pga_g) for q in cosine_pulse_overturn_boundary(b, h, grid, pga_max_g=pga_max_g)
+           if q.pga_g is not None]
+    return ([k for k, _ in pts], [a for _, a in pts]) if pts else None
+
+
+def theory_agreement(b: float, h: float, points: Sequence[DiagramPoint]) -> tuple[int, int]:
+    """(agree, answered): answered trials whose outcome Housner's block under that exact cosine
+    pulse shares (integrated per trial, so safe islands count; ~40 ms a trial)."""
+    from drivers.physics.rocking import topples_cosine
+
+    answered = [p for p in points if p.response in ("toppled", "balanced")]
+    agree = sum(topples_cosine(p.pga_g, p.pgv_pga_s, b, h) == (p.response == "toppled") for p in answered)
+    return agree, len(answered)

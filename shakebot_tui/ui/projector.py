@@ -12,6 +12,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
+from textual.css.query import NoMatches
 from textual.widgets import Label, Static
 
 from shakebot_tui.ui.widgets.bigboard import BigBoard, ResultBanner
@@ -91,11 +92,15 @@ class ProjectorApp(App):
     def on_mount(self) -> None:
         self.query_one("#proj-diagram", ResponseDiagram).border_title = "PGA (g) vs PGV/PGA (s)"
         self.set_interval(1.0 / self.refresh_hz, self.refresh_board)
-        self.refresh_board()
+        self.call_after_refresh(self.refresh_board)
 
     def refresh_board(self) -> None:
         board = self.feed.latest
-        self.query_one("#proj-status", Static).update(status_line(board, self.feed.error))
+        try:
+            status = self.query_one("#proj-status", Static)
+        except NoMatches:      # starting up or shutting down: no widgets to fill
+            return
+        status.update(status_line(board, self.feed.error))
         if board is None or board is self.shown:
             return
         self.shown = board

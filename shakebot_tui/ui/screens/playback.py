@@ -300,12 +300,10 @@ class PlaybackScreen(ConsoleScreen):
             if got is not False:
                 self._after_pass(self.iteration, got)
             if isinstance(ev, api.TrialStarted):
-                self.query_one(RunPanel).reset(since=self.app.snapshot.t)
+                self.query_one(RunPanel).start_trial(ev.trial, ev.motion, ev.desired, self.app.snapshot.t)
             return
         if isinstance(ev, api.TrialStarted):
-            panel = self.query_one(RunPanel)
-            panel.reset(since=self.app.snapshot.t)
-            panel.set_title(f"Trial {ev.trial}: {ev.motion.describe()}  (a: abort, F1: e-stop)")
+            self.query_one(RunPanel).start_trial(ev.trial, ev.motion, ev.desired, self.app.snapshot.t)
         elif isinstance(ev, api.TrialCompleted):
             row = ev.row
             self.query_one(ContentSwitcher).current = "pick"

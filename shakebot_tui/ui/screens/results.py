@@ -6,12 +6,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+from textual import work
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, OptionList, Static
 from textual.widgets.option_list import Option
 
-from shakebot_tui.ui.boundary import diagram_points, fit_boundary
+from shakebot_tui.ui.boundary import diagram_points, fit_accuracy, fit_boundary, theory_agreement, theory_line
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 
@@ -31,6 +32,15 @@ def counts_text(rows: list[dict]) -> str:
     words = [result_of(r) for r in rows]
     parts = [f"{words.count(w)} {w}" for w in ("toppled", "balanced", "aborted", "unknown") if words.count(w)]
     return f"{len(rows)} trial(s)" + (": " + ", ".join(parts).replace("unknown", "unanswered") if parts else "")
+
+
+def specimen_bh(rows: list[dict]) -> tuple[float | None, float | None]:
+    """The specimen's Housner b, h (m) from its trial rows (the last row that has both)."""
+    for r in reversed(rows):
+        b, h = r.get("half_width_m"), r.get("half_height_m")
+        if isinstance(b, (int, float)) and isinstance(h, (int, float)) and b > 0 and h > 0:
+            return float(b), float(h)
+    return None, None
 
 
 def list_sessions(data_dir: Path) -> list[Path]:
@@ -58,6 +68,8 @@ class ResultsScreen(ConsoleScreen):
         self.sessions: list[Path] = []
         self.opened: Path | None = None
         self.rows: list[dict] = []
+        self.fit: tuple[list[float], list[float]] | None = None
+        self.theory = ""         # what theory says of the session ("computing ..." meanwhile)
 
     def body(self) -> ComposeResult:
         with Horizontal(id="results-body"):
@@ -110,9 +122,44 @@ class ResultsScreen(ConsoleScreen):
         for r in self.rows:
             table.add_row(*(result_of(r) if k == "result" else cell(r.get(k)) for k, _ in TABLE_COLUMNS))
         pts = diagram_points(self.rows)
-        self.query_one(ResponseDiagram).set_data(pts, boundary=fit_boundary(pts))
+        self.fit = fit_boundary(pts)
+        self.query_one(ResponseDiagram).set_data(pts, boundary=self.fit)
+        b, h = specimen_bh(self.rows)
+        self.theory = "computing ..." if b and h and pts else ""
+        self._info()
+        if b and h and pts:
+            self._compute_theory(path, b, h, pts)
+
+    def _info(self) -> None:
+        """The session's counts, the fit's accuracy and theory's, and where it lives."""
+        path = self.opened
+        assert path is not None   # called once a session is open
+        pts = diagram_points(self.rows)
+        right, n = fit_accuracy(pts, self.fit)
+        fit = (f"fit: {right} of {n} answered trials on their side ({100 * right / n:.0f} %)" if self.fit and n
+               else "fit: once both outcomes are seen (4 answered trials)")
+        theory = f"  │ theory (Housner): {self.theory}" if self.theory else ""
         self.query_one("#results-info", Static).update(
-            f"{path.name}: {counts_text(self.rows)}\n{path}  (Enter on a trial: its report)")
+            f"{path.name}: {counts_text(self.rows)}\n{fit}{theory}\n{path}  (Enter on a trial: its report)")
+
+    @work(thread=True, exclusive=True, group="results-theory")
+    def _compute_theory(self, path: Path, b: float, h: float, pts: list) -> None:
+        try:
+            line = theory_line(b, h, pts)
+            agree, n = theory_agreement(b, h, pts)
+        except Exception as exc:  # noqa: BLE001 - no theory line; the results stay
+            self.app.call_from_thread(self._set_theory, path, None, f"not available ({exc})")
+            return
+        words = f"agrees with {agree} of {n} answered trials" if n else "no answered trials"
+        self.app.call_from_thread(self._set_theory, path, line, words)
+
+    def _set_theory(self, path: Path, line: tuple[list[float], list[float]] | None, words: str) -> None:
+        if path != self.opened:
+            return           # another session was opened meanwhile
+        self.theory = words
+        diagram = self.query_one(ResponseDiagram)
+        diagram.set_data(diagram.points, boundary=self.fit, prediction=line)
+        self._info()
 
     def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
         """Drill down: the selected trial's report (target vs achieved, run quality, ...)."""

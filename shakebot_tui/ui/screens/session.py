@@ -44,6 +44,7 @@ class SessionScreen(ConsoleScreen):
         self.current_trial: int | None = None
         self.rows: list[dict] = []
         self.prediction: tuple[list[float], list[float]] | None = None
+        self.theory_note = ""          # "(theory line: computing ...)" while it is
         self.trials_run = 0
         self.awaiting_response = False
 
@@ -119,7 +120,9 @@ class SessionScreen(ConsoleScreen):
             panel.set_mass(spec.mass_kg)
         self.rows = _session_rows(eng)
         self.prediction = None
+        self.theory_note = ""
         if spec.half_width_m and spec.half_height_m:
+            self.theory_note = "  (theory line: computing ...)"
             self._predict(spec.half_width_m, spec.half_height_m)
         self._refresh_diagram()
         self.show("plan")
@@ -231,8 +234,7 @@ class SessionScreen(ConsoleScreen):
         elif isinstance(ev, api.TrialStarted):
             self.current_trial = ev.trial
             for panel in self.query(RunPanel):
-                panel.reset(since=self.app.snapshot.t)
-                panel.set_title(f"Trial {ev.trial}: {ev.motion.describe()}  (a: abort, F1: e-stop)")
+                panel.start_trial(ev.trial, ev.motion, ev.desired, self.app.snapshot.t)
         elif isinstance(ev, api.Faulted) and self.view == "run":
             self.show("plan")
         elif isinstance(ev, api.TrialCompleted):
@@ -287,13 +289,14 @@ class SessionScreen(ConsoleScreen):
             ks = [0.02 * (0.4 / 0.02) ** (i / 15) for i in range(16)]
             band = rocking_prediction(b, h, ks, pga_max_g=2.0)
         except Exception:  # noqa: BLE001 - no theory line, the session goes on
+            self.app.call_from_thread(self._set_prediction, None)
             return
         pts = [(k, float(a)) for k, a in zip(ks, band.pga_g) if a == a]
-        if pts:
-            self.app.call_from_thread(self._set_prediction, ([p[0] for p in pts], [p[1] for p in pts]))
+        self.app.call_from_thread(self._set_prediction, ([p[0] for p in pts], [p[1] for p in pts]) if pts else None)
 
-    def _set_prediction(self, pred: tuple[list[float], list[float]]) -> None:
+    def _set_prediction(self, pred: tuple[list[float], list[float]] | None) -> None:
         self.prediction = pred
+        self.theory_note = "" if pred else "  (no theory line for this block)"
         self._refresh_diagram()
 
     def _refresh_table(self) -> None:
@@ -314,7 +317,7 @@ class SessionScreen(ConsoleScreen):
         n_b = sum(p.response == "balanced" for p in pts)
         self._status(f"{len(self.rows)} trial(s): {n_t} toppled, {n_b} balanced"
                      + (f", {terms} PGA" if pts else "")
-                     + ("" if boundary else "  (fit once both outcomes are seen)"))
+                     + ("" if boundary else "  (fit once both outcomes are seen)") + self.theory_note)
 
     def _status(self, text: str) -> None:
         spec = f"{self.specimen.name} ({self.specimen.mass_kg:g} kg) │ " if self.specimen else ""

@@ -37,8 +37,7 @@ class TrialRunner:
         if not self.active:
             return
         if isinstance(ev, api.TrialStarted):
-            self.panel.reset(since=self.app.snapshot.t)
-            self.panel.set_title(f"Trial {ev.trial}: {ev.motion.describe()}  (a: abort, F1: e-stop)")
+            self.panel.start_trial(ev.trial, ev.motion, ev.desired, self.app.snapshot.t)
         elif isinstance(ev, api.TrialCompleted):
             self.active = False
             self.on_done(dict(ev.row), ev.report)

@@ -9,16 +9,23 @@ from textual.widget import Widget
 
 
 def gauge_text(label: str, value: float | None, limit: float, unit: str, width: int,
-               *, peak: float | None = None, signed: bool = True, scale: float = 1.0) -> Text:
-    """One line: `label value unit |bar|` where the bar spans -limit..+limit (or 0..limit).
+               *, peak: float | None = None, signed: bool = True, scale: float = 1.0,
+               planned: float | None = None) -> Text:
+    """One line: `label value unit [peak P / plan Q] |bar|` where the bar spans -limit..+limit
+    (or 0..limit).
 
-    The bar turns yellow above 80 % of the limit and red beyond it; `peak` (abs) is drawn as a tick.
-    `scale` converts the SI value for display only (e.g. 1/G to show g).
+    The bar turns yellow above 80 % of the limit and red beyond it; `peak` (abs) is drawn as a dim
+    tick and `planned` (abs, the motion's planned peak) as a cyan one, both also as numbers when
+    the line has room. `scale` converts the SI value for display only (e.g. 1/G to show g).
     """
     t = Text()
     shown = "  --  " if value is None or not math.isfinite(value) else f"{value * scale:+7.3f}"
     head = f"{label:<5}{shown} {unit:<5}"
     t.append(head, "bold")
+    if planned is not None and width >= 60:
+        nums = f"peak {(peak or 0.0) * scale:5.3f} / plan {planned * scale:5.3f} "
+        t.append(nums, "cyan")
+        head += nums
     bar_w = max(4, width - len(head) - 2)
     frac = 0.0 if value is None or not math.isfinite(value) or limit <= 0 else value / limit
     style = "green"
@@ -36,11 +43,13 @@ def gauge_text(label: str, value: float | None, limit: float, unit: str, width: 
             if 0 <= i < bar_w:
                 cells[i], styles[i] = "█", style
         cells[mid] = "┃" if n == 0 else cells[mid]
-        if peak is not None and limit > 0:
+        for mark, glyph, mstyle in ((planned, "┆", "cyan"), (peak, "╵", "dim")):
+            if mark is None or limit <= 0:
+                continue
             for sgn in (1, -1):
-                j = mid + sgn * int(round(min(1.0, abs(peak) / limit) * (bar_w - mid - 1)))
+                j = mid + sgn * int(round(min(1.0, abs(mark) / limit) * (bar_w - mid - 1)))
                 if 0 <= j < bar_w and cells[j] == " ":
-                    cells[j], styles[j] = "╵", "dim"
+                    cells[j], styles[j] = glyph, mstyle
     else:
         n = int(round(min(1.0, max(0.0, frac)) * bar_w))
         for i in range(n):
@@ -67,6 +76,7 @@ class Gauge(Widget):
         self.signed = signed
         self.value: float | None = None
         self.peak = 0.0
+        self.planned: float | None = None   # the motion's planned peak (abs, SI), None = none
         self.updates = 0
 
     def set_value(self, value: float | None, *, limit: float | None = None) -> None:
@@ -84,4 +94,5 @@ class Gauge(Widget):
 
     def render(self) -> Text:
         return gauge_text(self.label, self.value, self.limit, self.unit, self.size.width or 40,
-                          peak=self.peak or None, signed=self.signed, scale=self.scale)
+                          peak=self.peak or None, signed=self.signed, scale=self.scale,
+                          planned=self.planned)

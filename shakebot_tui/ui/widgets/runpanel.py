@@ -74,6 +74,15 @@ class RunPanel(Vertical):
             g.reset_peak()
         self.query_one("#run-progress", ProgressBar).update(progress=0)
 
+    def start_trial(self, trial: int, motion: Any, desired: dict[str, float] | None, since: float) -> None:
+        """A trial began (api.TrialStarted): new peaks, its title, the planned peaks on the gauges."""
+        self.reset(since=since)
+        self.set_title(f"Trial {trial}: {motion.describe()}  (a: abort, F1: e-stop)")
+        d = desired or {}
+        self.query_one("#gauge-v", Gauge).planned = d.get("pgv_mps")
+        pga = d.get("pga_g")
+        self.query_one("#gauge-a", Gauge).planned = pga * G if pga is not None else None
+
     def update(self, snap: TelemetrySnapshot, traces: dict[str, Any] | None) -> None:
         self.query_one(PositionBar).set_position(snap.position_m, homed=snap.homed)
         self.query_one("#gauge-v", Gauge).set_value(snap.velocity_mps)
