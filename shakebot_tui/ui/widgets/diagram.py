@@ -37,6 +37,7 @@ def diagram_lines(points: Sequence[DiagramPoint], width: int, height: int, *,
     if boundary:
         ys += [v for v in boundary[1]]
     x_lo, x_hi = nice_range(xs, pad=0.15, default=(0.0, 0.3))
+    x_lo, x_hi, _ = nice_axis(max(0.0, x_lo), x_hi, 4)     # round numbers at the ends
     if prediction and points:   # the theory line counts where it crosses the trials' PGV/PGA range
         ys += [y for x, y in zip(*prediction) if x_lo <= x <= x_hi]
     y_lo, y_hi = nice_range(ys + [0.0], pad=0.08, default=(0.0, 1.0))
