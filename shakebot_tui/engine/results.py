@@ -50,7 +50,8 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
     # dead band put that up to a step or so from the planned start)
     still = tc < t0 - 0.02
     x_rest = float(np.median(xc[still])) if still.sum() >= 3 else plan.start_m
-    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], x_rest))
+    motion = (t0, t0 + float(plan.desired.t[-1]))
+    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], x_rest, motion))
     if complete and ta.size >= 16:
         from shakebot_tui.perception.quality import run_quality
 
@@ -65,7 +66,7 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
         return None, None
     try:
         rep = perception_report(plan, rec, t0, gamma=gamma, settle_s=settle_s)
-    except (ValueError, np.linalg.LinAlgError) as exc:
+    except (ValueError, np.linalg.LinAlgError) as exc:   # the peaks above stand
         return None, f"achieved-motion report not computed: {exc}"
     d = rep.as_dict()
     row.update({f"achieved_{k}": d[f"achieved_{k}"] for k in PEAK_KEYS})

@@ -83,6 +83,18 @@ class AchievedReport:
         return d
 
 
+MAX_CAMERA_GAP_S = 0.05   # frames further apart than this during a motion cannot give its PGV/PGD
+
+
+def camera_gap_s(t_cam: np.ndarray, t0: float, t_end: float) -> float:
+    """The longest stretch (s) of the motion [t0, t_end] (rig clock) without a camera frame, the
+    motion's ends counted as edges (no frame at all: the whole motion)."""
+    t = np.sort(np.asarray(t_cam, float))
+    inside = t[(t > t0) & (t < t_end)]
+    edges = np.concatenate([[t0], inside, [t_end]])
+    return float(np.max(np.diff(edges))) if edges.size > 1 else float(t_end - t0)
+
+
 def _camera_pgd(t_cam: np.ndarray, x_cam: np.ndarray, t0: float, t_stop: float,
                 notes: list[str]) -> float:
     """Peak |displacement| (m) the tags saw in [t0, t_stop] (s) from the still position before t0
@@ -156,6 +168,10 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if t_acc.size < 8:
         raise ValueError(f"accelerometer: only {t_acc.size} samples; the report needs the trial's acceleration")
     t_end = t0 + float(t[-1])
+    gap = camera_gap_s(t_cam, t0, t_end)
+    if gap > MAX_CAMERA_GAP_S:
+        raise ValueError(f"camera: no frame for {gap * 1000:.0f} ms of the motion (at most "
+                         f"{MAX_CAMERA_GAP_S * 1000:.0f} ms): its PGV and PGD are not measured")
     pgd = _camera_pgd(t_cam, x_cam, t0, t_end + settle_s, notes)
 
     # The fusion gets the unfiltered signed acceleration (the Kalman smoother is the filter); PGA

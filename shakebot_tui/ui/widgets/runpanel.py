@@ -12,7 +12,7 @@ from textual.widgets import Label, ProgressBar
 
 from drivers.rigconfig import G, Mechanics
 from shakebot_tui.ui.text import phase_text
-from shakebot_tui.engine.api import TelemetrySnapshot
+from shakebot_tui.engine.api import State, TelemetrySnapshot
 from shakebot_tui.ui.widgets.gauge import Gauge
 from shakebot_tui.ui.widgets.position import PositionBar
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
@@ -37,6 +37,9 @@ def trace_series(traces: dict[str, np.ndarray], since: float | None = None) -> l
             Series("measured", t[ok_m], (meas[ok_m] - x0) * 1000.0, "yellow", dots=True)]
 
 
+SHAKE_PHASES = ("baseline", "motion")   # a trial's phases once the bed is at its start
+
+
 class RunPanel(Vertical):
     """Refreshed from each telemetry tick via update(snapshot, traces)."""
 
@@ -46,6 +49,7 @@ class RunPanel(Vertical):
         self.mechanics = mechanics
         self.mass_kg = mass_kg
         self.since: float | None = None   # rig time the current trial started (trace window)
+        self.shaking = False              # the trial's own motion began (peaks and trace restart)
 
     def compose(self) -> ComposeResult:
         m = self.mechanics
@@ -70,6 +74,7 @@ class RunPanel(Vertical):
     def reset(self, since: float | None = None) -> None:
         """A new motion: clear the peaks and start the trace window at rig time `since`."""
         self.since = since
+        self.shaking = False
         for g in self.query(Gauge):
             g.reset_peak()
         self.query_one("#run-progress", ProgressBar).update(progress=0)
@@ -84,6 +89,11 @@ class RunPanel(Vertical):
         self.query_one("#gauge-a", Gauge).planned = pga * G if pga is not None else None
 
     def update(self, snap: TelemetrySnapshot, traces: dict[str, Any] | None) -> None:
+        if snap.state == State.RUNNING and snap.message in SHAKE_PHASES and not self.shaking:
+            # the move to the start is over: peaks and trace are the motion's own from here
+            self.shaking, self.since = True, snap.t
+            for g in self.query(Gauge):
+                g.reset_peak()
         self.query_one(PositionBar).set_position(snap.position_m, homed=snap.homed)
         self.query_one("#gauge-v", Gauge).set_value(snap.velocity_mps)
         self.query_one("#gauge-a", Gauge).set_value(snap.acceleration_mps2)
