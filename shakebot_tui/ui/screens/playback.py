@@ -54,7 +54,7 @@ class PlaybackScreen(ConsoleScreen):
                 with Vertical(id="record-tree-pane"):
                     yield Input(str(root), placeholder="folder with records", id="record-dir",
                                 compact=True)
-                    yield Label("⌫ up a folder  ^o other folders", classes="hint")
+                    yield Label("⌫ up a folder, ^o other folders", classes="hint")
                     yield RecordTree(root, id="record-tree")
                 with Vertical(id="record-pane"):
                     yield Static("Choose a record (.AT2, .csv, .txt) on the left.", id="record-info")

@@ -82,6 +82,8 @@ def trace_lines(series: Sequence[Series], width: int, height: int, *, unit: str 
             lab = fmt_num(y_lo)
         else:
             lab = ""
+        if len(lab) > label_w - 1:   # e.g. -0.0467: one digit less keeps the axis straight
+            lab = fmt_num(y_hi if i == 0 else y_lo, 2)
         line = Text(f"{lab:>{label_w - 1}}▕", "dim")
         line.append_text(row)
         out.append(line)
