@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from shakebot_tui.analysis.bootstrap import bootstrap_band
 from shakebot_tui.analysis.boundary import (
-    bootstrap_band,
     cross_validated_accuracy,
     fit_boundary,
     log_grid,

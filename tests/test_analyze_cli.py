@@ -1,6 +1,7 @@
 """`shakebot analyze` on the shared granite outcomes and on a session folder."""
 
 import csv
+import math
 import sys
 import json
 from pathlib import Path
@@ -162,3 +163,77 @@ def test_png_draws_one_panel_per_specimen(capsys, tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     assert width > 1.8 * height  # two panels side by side
+
+
+def _granite_json(capsys, *extra):
+    rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--json", *extra)
+    assert rc == 0, err
+    (s,) = json.loads(out)["specimens"]
+    return s
+
+
+def _motions():
+    with open(GRANITE, newline="") as fh:
+        return {r["ground_motion"].strip() for r in csv.DictReader(fh)}
+
+
+def test_granite_scores_and_band_are_by_ground_motion(capsys):
+    """The granite table's ground_motion column is found: the band resamples whole motions, and
+    leave-one-motion-out scores sit beside the 5-fold ones, with log-loss and Brier."""
+    s = _granite_json(capsys, "--bootstrap", "60")
+    assert s["groups"] == {"column": "ground_motion", "n": len(_motions())}
+    kf, gr = s["scores"]["kfold"], s["scores"]["group"]
+    assert s["accuracy"] == kf["accuracy"] and kf["folds"] == 5
+    assert gr["column"] == "ground_motion" and gr["folds"] == len(_motions())
+    for sc in (kf, gr):
+        assert 0.85 < sc["accuracy"] < 0.95
+        assert sc["log_loss"] < 0.5 * sc["base_log_loss"] and sc["brier"] < 0.5 * sc["base_brier"]
+    assert s["band"]["level"] == 0.9 and s["band"]["resample"] == "group"
+    assert s["band"]["n_groups"] == len(_motions()) and s["band"]["n_boot"] > 50
+    for p in s["boundary"]:
+        assert p["simultaneous_lower_g"] <= p["lower_g"] <= p["pga_g"] <= p["upper_g"] <= p["simultaneous_upper_g"]
+
+
+def test_group_band_is_wider_than_the_row_band_and_the_level_narrows_it(capsys):
+    def widths(s):
+        return np.array([math.log(p["upper_g"] / p["lower_g"]) for p in s["boundary"]])
+
+    group = _granite_json(capsys, "--bootstrap", "150")
+    rows = _granite_json(capsys, "--bootstrap", "150", "--group-column", "none")
+    narrow = _granite_json(capsys, "--bootstrap", "150", "--level", "0.5")
+    assert rows["band"]["resample"] == "row" and rows["groups"] is None and "group" not in rows["scores"]
+    assert np.mean(widths(group)) > 1.1 * np.mean(widths(rows))
+    assert narrow["band"]["level"] == 0.5 and np.all(widths(narrow) < widths(group))
+
+
+def test_text_states_the_band_level_and_the_group_scores(capsys):
+    rc, out, _ = _run(capsys, GRANITE, "--response-column", "specimen2_toppled", "--bootstrap", "30",
+                      "--level", "0.8")
+    assert rc == 0
+    assert "80 % bootstrap bands (30 resamples of the" in out and "ground_motion groups" in out
+    assert "80 % band g" in out and ": 80 % band" in out
+    assert "leave-one-ground_motion-out (" in out and "log-loss" in out and "Brier" in out
+
+
+def test_boundary_beyond_the_tested_pga_is_marked_and_the_diagram_clipped(capsys):
+    s = _granite_json(capsys, "--bootstrap", "0")
+    a_max = max(float(r["pga_g"]) for r in csv.DictReader(open(GRANITE, newline="")))
+    first = s["boundary"][0]  # PGV/PGA 0.0101 s: the fit says ~4.4 g, nobody shook it that hard
+    assert first["pga_g"] > first["tested_pga_max_g"] and first["extrapolated"]
+    assert first["pgv_pga_s"] in s["extrapolated_pgv_pga_s"]
+    for p in s["boundary"]:
+        inside = p["tested_pga_min_g"] <= p["pga_g"] <= p["tested_pga_max_g"]
+        assert p["extrapolated"] == (not inside)
+    assert not all(p["extrapolated"] for p in s["boundary"])
+    rc, out, _ = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--bootstrap", "0")
+    top = float(out.split("PGA g\n", 1)[1].split("|", 1)[0])
+    assert top < 1.3 * a_max < first["pga_g"]   # the axis follows the trials, not the 4.4 g
+    assert ". extrapolated" in out and "extrapolated at" in out
+
+
+def test_cv_group_without_groups_is_refused(capsys, tmp_path):
+    d = _session(tmp_path)
+    rc, out, err = _run(capsys, d, "--cv", "group")
+    assert rc == 1 and "--cv group: the trials come in no groups" in err and out == ""
+    rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--level", "1.5")
+    assert rc == 1 and "--level 1.5: must be a number in [0.5, 0.999]" in err

@@ -2,7 +2,10 @@
 
 - outcomes.py    binary outcomes from trials.csv or any CSV (column mapping, response parsing)
 - boundary.py    logistic overturning boundary in log (PGV/PGA, PGA) with a curvature term,
-                 bootstrap band, k-fold cross-validated accuracy
+                 k-fold cross-validated accuracy
+- bootstrap.py   pointwise and simultaneous bootstrap bands, resampled by group (ground motion)
+- scores.py      held-out accuracy, log-loss, Brier score: k-fold or leave-one-group-out
+- support.py     the PGA range tested near each PGV/PGA (where a boundary is extrapolated)
 - diagram.py     the response diagram as text (a reusable point -> character-grid mapping)
 - adaptive.py    next-motion suggestion along PGV/PGA lines (robust to noise and safe islands)
 - prediction.py  the Housner rocking-block boundary for cosine pulses (drivers.physics.rocking physics)

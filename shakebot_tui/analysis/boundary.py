@@ -9,7 +9,8 @@ e.g. a noise-free simulated specimen - finite). The boundary is the p = 0.5 cont
 
     ln PGA = -(b0 + b2 ln k + b3 (ln k)^2) / b1      (b1 > 0: more PGA, more toppling)
 
-with a bootstrap confidence band and k-fold cross-validated classification accuracy.
+with k-fold cross-validated classification accuracy (bootstrap bands: analysis.bootstrap; held-out
+scores and leave-one-group-out: analysis.scores).
 """
 
 from __future__ import annotations
@@ -159,6 +160,18 @@ def fit_boundary(pga_g, pgv_pga_s, toppled, *, curvature: bool = True,
                        train_accuracy=acc)
 
 
+def stratified_folds(y: np.ndarray, folds: int, seed: int) -> np.ndarray:
+    """Fold number of each row: toppled and balanced rows dealt out separately after a seeded
+    shuffle, so every fold holds both outcomes in the data's proportion."""
+    rng = np.random.default_rng(seed)
+    fold_of = np.empty(y.size, dtype=int)
+    for cls in (0.0, 1.0):
+        idx = np.flatnonzero(y == cls)
+        rng.shuffle(idx)
+        fold_of[idx] = np.arange(idx.size) % folds
+    return fold_of
+
+
 def cross_validated_accuracy(pga_g, pgv_pga_s, toppled, *, folds: int = 5, seed: int = 0,
                              curvature: bool = True, penalty: float = DEFAULT_PENALTY) -> float:
     """k-fold cross-validated classification accuracy (pooled over the held-out rows).
@@ -169,12 +182,7 @@ def cross_validated_accuracy(pga_g, pgv_pga_s, toppled, *, folds: int = 5, seed:
     n = a.size
     if not 2 <= folds <= n:
         raise ValueError(f"folds = {folds}: must be between 2 and the number of outcomes ({n})")
-    rng = np.random.default_rng(seed)
-    fold_of = np.empty(n, dtype=int)
-    for cls in (0.0, 1.0):
-        idx = np.flatnonzero(y == cls)
-        rng.shuffle(idx)
-        fold_of[idx] = np.arange(idx.size) % folds
+    fold_of = stratified_folds(y, folds, seed)
     correct = 0
     for f in range(folds):
         test = fold_of == f
@@ -186,51 +194,6 @@ def cross_validated_accuracy(pga_g, pgv_pga_s, toppled, *, folds: int = 5, seed:
         fit = fit_boundary(a[train], k[train], y[train], curvature=curvature, penalty=penalty)
         correct += int(np.sum(fit.predict(a[test], k[test]) == (y[test] == 1)))
     return correct / n
-
-
-@dataclass(frozen=True)
-class BoundaryBand:
-    """The boundary PGA(k) (g) on a PGV/PGA grid with a bootstrap confidence band."""
-
-    pgv_pga_s: np.ndarray
-    pga_g: np.ndarray
-    lower_g: np.ndarray
-    upper_g: np.ndarray
-    level: float
-    n_boot: int
-
-
-def bootstrap_band(pga_g, pgv_pga_s, toppled, pgv_pga_grid, *, n_boot: int = 200,
-                   level: float = 0.9, seed: int = 0, curvature: bool = True,
-                   penalty: float = DEFAULT_PENALTY) -> BoundaryBand:
-    """Refit on n_boot resamples (rows drawn with replacement); the band is the central `level`
-    interval of the boundary PGA at each grid PGV/PGA. Resamples without both outcomes or with a
-    non-increasing fit are skipped."""
-    a, k, y = _check_inputs(pga_g, pgv_pga_s, toppled)
-    grid = np.asarray(pgv_pga_grid, dtype=float)
-    if not 0 < level < 1:
-        raise ValueError(f"level = {level!r}: must be in (0, 1)")
-    base = fit_boundary(a, k, y, curvature=curvature, penalty=penalty)
-    rng = np.random.default_rng(seed)
-    curves = []
-    n = a.size
-    for _ in range(n_boot):
-        idx = rng.integers(0, n, n)
-        yy = y[idx]
-        if yy.min() == yy.max():
-            continue
-        fit = fit_boundary(a[idx], k[idx], yy, curvature=curvature, penalty=penalty)
-        if fit.increasing:
-            curves.append(fit.boundary_pga(grid))
-    if curves:
-        c = np.vstack(curves)
-        q = (1.0 - level) / 2.0
-        lower = np.nanquantile(c, q, axis=0)
-        upper = np.nanquantile(c, 1.0 - q, axis=0)
-    else:
-        lower = upper = np.full(grid.shape, np.nan)
-    return BoundaryBand(pgv_pga_s=grid, pga_g=base.boundary_pga(grid), lower_g=lower,
-                        upper_g=upper, level=level, n_boot=len(curves))
 
 
 def log_grid(lo: float, hi: float, n: int = 12) -> np.ndarray:

@@ -17,6 +17,7 @@ TOPPLED = "x"
 BALANCED = "o"
 BOTH = "*"        # toppled and balanced trials in the same cell
 BOUNDARY = "-"
+EXTRAPOLATED = "."  # the fitted boundary where it lies beyond the PGA tested at that PGV/PGA
 BAND = ":"
 PREDICTION = "~"
 
@@ -171,32 +172,56 @@ def _framed(body: list[str], y_axis: Axis, x_axis: Axis, width: int, height: int
     return out
 
 
-def _legend(boundary: bool, band: bool, prediction: bool, label_w: int = 8) -> str:
+def _legend(boundary: bool, band: bool, prediction: bool, label_w: int = 8,
+            extrapolated: bool = False, band_label: str = "confidence band") -> str:
     """The legend line: the trial marks, then the curves that are drawn."""
     legend = f"{' ' * label_w}  {TOPPLED} toppled  {BALANCED} balanced  {BOTH} both"
     if boundary:
         legend += f"  {BOUNDARY} fitted boundary"
+    if extrapolated:
+        legend += f"  {EXTRAPOLATED} extrapolated"
     if band:
-        legend += f"  {BAND} confidence band"
+        legend += f"  {BAND} {band_label}"
     if prediction:
         legend += f"  {PREDICTION} rocking theory"
     return legend
 
 
+def _draw_boundary(g: CharGrid, boundary: tuple, supported: Sequence[bool] | None) -> None:
+    """The boundary: '-' between consecutive supported points, '.' elsewhere."""
+    k = np.asarray(boundary[0], dtype=float)
+    a = np.asarray(boundary[1], dtype=float)
+    if supported is None or all(supported):
+        g.curve(k, a, BOUNDARY)
+        return
+    g.curve(k, a, EXTRAPOLATED)
+    ok = list(supported)
+    for j in range(len(ok) - 1):
+        if ok[j] and ok[j + 1]:
+            g.curve(k[j:j + 2], a[j:j + 2], BOUNDARY)
+    for j in range(len(ok)):
+        if ok[j] and not (j > 0 and ok[j - 1]) and not (j + 1 < len(ok) and ok[j + 1]):
+            g.points(k[j:j + 1], a[j:j + 1], BOUNDARY)
+
+
 def response_diagram(pga_g, pgv_pga_s, toppled, *, boundary: tuple | None = None,
                      band: tuple | None = None, prediction: tuple | None = None,
                      width: int = 60, height: int = 18, log_x: bool = True, log_y: bool = True,
-                     title: str = "") -> list[str]:
+                     title: str = "", supported: Sequence[bool] | None = None,
+                     clip_to_data: bool = False, band_label: str = "confidence band") -> list[str]:
     """The response diagram as text lines.
 
-    boundary = (pgv_pga_s, pga_g) curve; band = (pgv_pga_s, lower_g, upper_g); prediction = a
+    boundary = (pgv_pga_s, pga_g) curve; supported = per boundary point, False where it lies beyond
+    the PGA tested there (the curve is '.' except between two supported points); band = (pgv_pga_s, lower_g, upper_g); prediction = a
     rocking-theory curve (pgv_pga_s, pga_g) or band (pgv_pga_s, lower_g, upper_g). Toppled trials
-    are 'x', balanced 'o', a cell holding both '*'.
+    are 'x', balanced 'o', a cell holding both '*'. clip_to_data: the axes span the trials only
+    (curves are cut at the edges) instead of stretching to every curve.
     """
     a = np.asarray(pga_g, dtype=float)
     k = np.asarray(pgv_pga_s, dtype=float)
     y = np.asarray(toppled, dtype=bool)
-    x_axis, y_axis = _diagram_axes(k, a, (boundary, band, prediction), log_x, log_y)
+    extras = () if clip_to_data else (boundary, band, prediction)
+    x_axis, y_axis = _diagram_axes(k, a, extras, log_x, log_y)
     g = CharGrid(width, height, x_axis, y_axis)
     if band is not None:
         g.curve(band[0], band[1], BAND)
@@ -205,10 +230,12 @@ def response_diagram(pga_g, pgv_pga_s, toppled, *, boundary: tuple | None = None
         for c in prediction[1:]:
             g.curve(prediction[0], c, PREDICTION)
     if boundary is not None:
-        g.curve(boundary[0], boundary[1], BOUNDARY)
+        _draw_boundary(g, boundary, supported)
     g.points(k[~y], a[~y], BALANCED)
     g.points(k[y], a[y], TOPPLED, merge={BALANCED: BOTH, BOTH: BOTH})
     out = [title] if title else []
     out += _framed(g.lines(), y_axis, x_axis, width, height)
-    out.append(_legend(boundary is not None, band is not None, prediction is not None))
+    out.append(_legend(boundary is not None, band is not None, prediction is not None,
+                       extrapolated=supported is not None and not all(supported),
+                       band_label=band_label))
     return out

@@ -21,6 +21,9 @@ TRIALS_FILE = "trials.csv"
 DEFAULT_PGA_COLUMN = "pga_g"
 DEFAULT_PGV_PGA_COLUMN = "pgv_pga_s"
 DEFAULT_RESPONSE_COLUMN = "response"
+# columns that name the ground motion / record / group a trial belongs to, in order of preference:
+# trials of one motion share its peculiarities, so resampling and cross-validation go by group
+GROUP_COLUMNS = ("ground_motion", "record", "motion", "record_name", "group", "session")
 
 _TRUE = frozenset({"toppled", "1", "yes", "y", "true", "t", "overturned", "1.0"})
 _FALSE = frozenset({"balanced", "0", "no", "n", "false", "f", "standing", "0.0"})
@@ -55,6 +58,12 @@ class Outcomes:
     source: str = ""
     dropped: int = 0          # rows skipped: unknown response, aborted trial
     rows: tuple[dict, ...] = field(default=(), repr=False, compare=False)
+    groups: np.ndarray | None = field(default=None, repr=False, compare=False)  # group label per trial
+    group_column: str | None = None
+
+    @property
+    def n_groups(self) -> int:
+        return 0 if self.groups is None else int(np.unique(self.groups).size)
 
     @property
     def n(self) -> int:
@@ -132,10 +141,12 @@ def _require(header: Sequence[str], columns: Iterable[str], f: Path) -> None:
 def load_outcomes(path: str | Path, *, pga_column: str = DEFAULT_PGA_COLUMN,
                   pgv_pga_column: str = DEFAULT_PGV_PGA_COLUMN,
                   response_columns: Sequence[str] = (DEFAULT_RESPONSE_COLUMN,),
-                  specimen_column: str | None = None) -> list[Outcomes]:
+                  specimen_column: str | None = None,
+                  group_column: str | None = None) -> list[Outcomes]:
     """One Outcomes per response column (e.g. specimen1_toppled, specimen2_toppled), or per value
     of specimen_column when given (one response column then). Rows whose response is unknown, or
-    whose `outcome` column says aborted, are dropped."""
+    whose `outcome` column says aborted, are dropped. group_column labels each trial's group
+    (ground motion, record); a row with an empty group cell is a group of its own."""
     f, header, rows = read_rows(path)
     if isinstance(response_columns, str):
         response_columns = [response_columns]
@@ -147,6 +158,8 @@ def load_outcomes(path: str | Path, *, pga_column: str = DEFAULT_PGA_COLUMN,
     _require(header, [pga_column, pgv_pga_column, *response_columns], f)
     if specimen_column:
         _require(header, [specimen_column], f)
+    if group_column:
+        _require(header, [group_column], f)
     groups: dict[str, dict] = {}
     for i, row in enumerate(rows, start=2):
         if None in row:  # more cells than header columns
@@ -171,12 +184,16 @@ def load_outcomes(path: str | Path, *, pga_column: str = DEFAULT_PGA_COLUMN,
             g["k"].append(k)
             g["y"].append(r)
             g["rows"].append(row)
+            label = (row.get(group_column) or "").strip() if group_column else ""
+            g["g"].append(label or f"(line {i})")
     out = []
     for key, g in groups.items():
         out.append(Outcomes(name=key, pga_g=np.asarray(g["a"], dtype=float),
                             pgv_pga_s=np.asarray(g["k"], dtype=float),
                             toppled=np.asarray(g["y"], dtype=bool), source=str(f),
-                            dropped=g["dropped"], rows=tuple(g["rows"])))
+                            dropped=g["dropped"], rows=tuple(g["rows"]),
+                            groups=np.asarray(g["g"], dtype=str) if group_column else None,
+                            group_column=group_column))
     if not out:
         out = [Outcomes(name=response_columns[0], pga_g=np.zeros(0), pgv_pga_s=np.zeros(0),
                         toppled=np.zeros(0, dtype=bool), source=str(f))]
@@ -184,7 +201,12 @@ def load_outcomes(path: str | Path, *, pga_column: str = DEFAULT_PGA_COLUMN,
 
 
 def _new_group() -> dict:
-    return {"a": [], "k": [], "y": [], "rows": [], "dropped": 0}
+    return {"a": [], "k": [], "y": [], "g": [], "rows": [], "dropped": 0}
+
+
+def detect_group_column(header: Sequence[str]) -> str | None:
+    """The first of GROUP_COLUMNS the file has (None: every trial is its own group)."""
+    return next((c for c in GROUP_COLUMNS if c in header), None)
 
 
 def _group_key(row: dict, column: str, specimen_column: str | None) -> str:

@@ -1,0 +1,186 @@
+"""What `shakebot analyze` prints (text) and draws (PNG) from its result dict."""
+
+from __future__ import annotations
+
+import math
+
+from shakebot_tui.analysis.diagram import response_diagram
+
+
+def _nan(v: float | None) -> float:
+    return math.nan if v is None else v
+
+
+def terms_line(result: dict) -> str:
+    return (f"Terms: {result['terms']} (PGA {result['columns'][0]}, PGV/PGA {result['columns'][1]})"
+            + (f"; {result['terms_note']}" if result["terms_note"] else ""))
+
+
+def band_text(s: dict) -> str:
+    """One line saying what the band is: level, pointwise / simultaneous, how it was resampled."""
+    b = s.get("band")
+    if not b:
+        return "no confidence band (--bootstrap 0)"
+    how = (f"of the {b['n_groups']} {b['group_column']} groups" if b["resample"] == "group"
+           else "of single trials (no groups)")
+    return (f"{100 * b['level']:.0f} % bootstrap bands ({b['n_boot']} resamples {how}): "
+            "band = pointwise, simultaneous = the whole curve")
+
+
+def score_lines(s: dict) -> list[str]:
+    """Held-out accuracy, log-loss and Brier score lines (k-fold and leave-one-group-out)."""
+    out = []
+    sc = s.get("scores") or {}
+    if "kfold" in sc:
+        out.append(f"  accuracy ({s['folds']}-fold cross-validated): {sc['kfold']['accuracy']:.3f}"
+                   f"   (on the fitted data: {s['train_accuracy']:.3f})")
+    for key in ("kfold", "group"):
+        if key not in sc:
+            continue
+        v = sc[key]
+        name = (f"{v['folds']}-fold" if key == "kfold"
+                else f"leave-one-{v['column']}-out ({v['folds']} groups)")
+        out.append(f"  {name}: accuracy {v['accuracy']:.3f}, log-loss {v['log_loss']:.3f}, "
+                   f"Brier {v['brier']:.3f}")
+    if sc:
+        v = next(iter(sc.values()))
+        out.append(f"  (base rate alone: log-loss {v['base_log_loss']:.3f}, Brier {v['base_brier']:.3f})")
+    return out
+
+
+def boundary_lines(s: dict) -> list[str]:
+    """The boundary table: PGA, both bands, the PGA tested there, extrapolated points marked."""
+    lvl = f"{100 * s['band']['level']:.0f} %" if s.get("band") else "no"
+    out = [f"  boundary (p = 0.5):  PGV/PGA s    PGA g  {lvl} band g   simultaneous g  tested PGA g"]
+    for p in s["boundary"]:
+        def rng(lo: float | None, hi: float | None) -> str:
+            return f"{lo:.3f}-{hi:.3f}" if lo is not None and hi is not None else "-"
+        pg = f"{p['pga_g']:.3f}" if p["pga_g"] is not None else "-"
+        tested = f"{p['tested_pga_min_g']:.3g}-{p['tested_pga_max_g']:.3g}"
+        out.append(f"  {'':19} {p['pgv_pga_s']:9.4f} {pg:>8} {rng(p['lower_g'], p['upper_g']):>13} "
+                   f"{rng(p['simultaneous_lower_g'], p['simultaneous_upper_g']):>15}  {tested:>11}"
+                   + ("  extrapolated" if p["extrapolated"] else ""))
+    ex = s.get("extrapolated_pgv_pga_s") or []
+    if ex:
+        out.append(f"  extrapolated at {len(ex)} of {len(s['boundary'])} PGV/PGA: the boundary lies beyond "
+                   "the PGA tested there (drawn '.', not '-'); the diagram is clipped to the trials")
+    return out
+
+
+def _diagram(s: dict, pred, width: int, height: int) -> list[str]:
+    data = s["_data"]
+    boundary = band = supported = None
+    if s["boundary"]:
+        k = [p["pgv_pga_s"] for p in s["boundary"]]
+        boundary = (k, [_nan(p["pga_g"]) for p in s["boundary"]])
+        supported = [not p["extrapolated"] for p in s["boundary"]]
+        if any(p["lower_g"] is not None for p in s["boundary"]):
+            band = (k, [_nan(p["lower_g"]) for p in s["boundary"]], [_nan(p["upper_g"]) for p in s["boundary"]])
+    prediction = (pred.pgv_pga_s, pred.lower_g, pred.upper_g) if pred is not None else None
+    label = f"{100 * s['band']['level']:.0f} % band" if s.get("band") else "confidence band"
+    return response_diagram(data.pga_g, data.pgv_pga_s, data.toppled, boundary=boundary, band=band,
+                            prediction=prediction, width=width, height=height, supported=supported,
+                            clip_to_data=True, band_label=label)
+
+
+def _specimen_lines(s: dict, pred, width: int, height: int) -> list[str]:
+    lines = ["", f"== {s['name']}: {s['n']} trials, {s['n_toppled']} toppled"
+             + (f", {s['dropped']} dropped (unknown response / aborted)" if s["dropped"] else "")]
+    if s["_data"].n:
+        lines.extend(_diagram(s, pred, width, height))
+    if s["note"]:
+        lines.append(f"  {s['note']}")
+    if s["boundary"]:
+        lines.append(f"  {band_text(s)}")
+        lines.extend(boundary_lines(s))
+    if "in_prediction_band" in s:
+        lines.append(f"  {100 * s['in_prediction_band']:.0f} % of the boundary lies inside the "
+                     "rocking theory band"
+                     + (f"; its confidence band overlaps the theory at "
+                        f"{100 * s['prediction_overlap']:.0f} %" if "prediction_overlap" in s else ""))
+    lines.extend(score_lines(s))
+    return lines
+
+
+def _prediction_lines(p: dict) -> list[str]:
+    lines = ["", f"Rocking theory (Housner, b = {p['half_width_m']:g} m, h = {p['half_height_m']:g} m, "
+             f"e = {p['restitution']:.3f}; uplift at {p['uplift_g']:.3f} g), cosine pulses:"]
+    for q in p["boundary"]:
+        if q["lower_g"] is None:
+            lines.append(f"  PGV/PGA {q['pgv_pga_s']:.4f} s: no toppling up to {p['pga_max_g']:.3g} g")
+            continue
+        hi = "?" if q["upper_g"] is None else f"{q['upper_g']:.3f}"
+        lines.append(f"  PGV/PGA {q['pgv_pga_s']:.4f} s: topples from {q['lower_g']:.3f}-{hi} g "
+                     f"(nominal {'?' if q['pga_g'] is None else format(q['pga_g'], '.3f')} g)")
+    return lines
+
+
+def text_report(result: dict, width: int, height: int) -> list[str]:
+    """The text report: per specimen the diagram, the boundary table and the scores."""
+    lines = [f"Outcomes: {result['source']}", terms_line(result)]
+    pred = result.get("_pred")
+    for s in result["specimens"]:
+        lines.extend(_specimen_lines(s, pred, width, height))
+    if "prediction" in result:
+        lines.extend(_prediction_lines(result["prediction"]))
+    if result.get("achieved_vs_desired"):
+        lines.append("")
+        lines.append("Achieved / desired (median, range):")
+        for a in result["achieved_vs_desired"]:
+            lines.append(f"  {a['quantity']}: {a['median_ratio']:.3f} "
+                         f"({a['min_ratio']:.3f}-{a['max_ratio']:.3f}) over {a['n']} trials")
+    if result["accuracy"] is not None:
+        lines.append("")
+        lines.append(f"accuracy: {result['accuracy']:.3f}")
+    return lines
+
+
+def _png_panel(ax, s: dict, pred) -> None:
+    d = s["_data"]
+    ax.scatter(d.pgv_pga_s[~d.toppled], d.pga_g[~d.toppled], marker="o", facecolors="none",
+               edgecolors="tab:blue", label="balanced")
+    ax.scatter(d.pgv_pga_s[d.toppled], d.pga_g[d.toppled], marker="x", color="tab:red", label="toppled")
+    pts = s["boundary"]
+    if pts:
+        k = [p["pgv_pga_s"] for p in pts]
+        a = [_nan(p["pga_g"]) for p in pts]
+        ok = [not p["extrapolated"] for p in pts]
+        ax.plot(k, a, "k:", label="boundary, extrapolated" if not all(ok) else None)
+        ax.plot(k, [a[j] if ok[j] else math.nan for j in range(len(a))], "k-",
+                label="fitted boundary (p = 0.5)")
+        if s.get("band") and all(p["lower_g"] is not None for p in pts):
+            lvl = f"{100 * s['band']['level']:.0f} %"
+            ax.fill_between(k, [p["lower_g"] for p in pts], [p["upper_g"] for p in pts], color="k",
+                            alpha=0.15, label=f"{lvl} pointwise band ({s['band']['resample']} bootstrap)")
+            if all(p["simultaneous_lower_g"] is not None for p in pts):
+                ax.plot(k, [p["simultaneous_lower_g"] for p in pts], "k--", lw=0.8,
+                        label=f"{lvl} simultaneous band")
+                ax.plot(k, [p["simultaneous_upper_g"] for p in pts], "k--", lw=0.8)
+    if pred is not None:
+        ax.fill_between(pred.pgv_pga_s, pred.lower_g, pred.upper_g, color="tab:green", alpha=0.25,
+                        label="rocking theory")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    lo, hi = float(d.pga_g.min()), float(d.pga_g.max())
+    ax.set_ylim(lo / 1.15, hi * 1.15)  # clipped to the trials: no stretching to extrapolations
+    ax.set_xlim(float(d.pgv_pga_s.min()) / 1.1, float(d.pgv_pga_s.max()) * 1.1)
+    ax.set_xlabel("PGV/PGA (s)")
+    ax.set_ylabel("PGA (g)")
+    ax.set_title(s["name"])
+    ax.legend(fontsize=7)
+
+
+def png_report(result: dict, file: str) -> None:
+    """The response diagram(s) as a PNG, one panel per specimen."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    specs = result["specimens"]
+    fig, axes = plt.subplots(1, len(specs), figsize=(6 * len(specs), 4.5), squeeze=False)
+    for ax, s in zip(axes[0], specs):
+        _png_panel(ax, s, result.get("_pred"))
+    fig.tight_layout()
+    fig.savefig(file, dpi=120)
+    plt.close(fig)
