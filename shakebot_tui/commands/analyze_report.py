@@ -50,8 +50,8 @@ def score_lines(s: dict) -> list[str]:
 
 def boundary_lines(s: dict) -> list[str]:
     """The boundary table: PGA, both bands, the PGA tested there, extrapolated points marked."""
-    lvl = f"{100 * s['band']['level']:.0f} %" if s.get("band") else "no"
-    out = [f"  boundary (p = 0.5):  PGV/PGA s    PGA g  {lvl} band g   simultaneous g  tested PGA g"]
+    lvl = f"{100 * s['band']['level']:.0f} % band g" if s.get("band") else "band g"
+    out = [f"  boundary (p = 0.5):  PGV/PGA s    PGA g  {lvl:>13}   simultaneous g  tested PGA g"]
     for p in s["boundary"]:
         def rng(lo: float | None, hi: float | None) -> str:
             return f"{lo:.3f}-{hi:.3f}" if lo is not None and hi is not None else "-"
@@ -63,7 +63,8 @@ def boundary_lines(s: dict) -> list[str]:
     ex = s.get("extrapolated_pgv_pga_s") or []
     if ex:
         out.append(f"  extrapolated at {len(ex)} of {len(s['boundary'])} PGV/PGA: the boundary lies beyond "
-                   "the PGA tested there (drawn '.', not '-'); the diagram is clipped to the trials")
+                   "the PGA tested there")
+        out.append("  (drawn '.', not '-'; the diagram is clipped to the trials)")
     return out
 
 
