@@ -21,7 +21,13 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from drivers.base import Clock, Specimen
-from drivers.physics.rocking import BlockGeometry, RockingResult, block_geometry, rocking_response
+from drivers.physics.rocking import (
+    BlockGeometry,
+    RockingResult,
+    block_geometry,
+    housner_restitution,
+    rocking_response,
+)
 from drivers.validate import ConfigError, Section
 
 BedAcceleration = Callable[[float, float], "tuple[np.ndarray, np.ndarray]"]
@@ -40,6 +46,10 @@ def parse_specimen(sim: Mapping[str, Any], source: str = "rig TOML") -> BlockGeo
     if e is not None:
         e = sec.number("restitution", 0.0, 1.0)
     sec.finish()
+    if e is None and housner_restitution(math.atan2(b, h)) < 0:
+        raise ConfigError(source, sec.key("half_width_m"), b,
+                          f"b/h = {b / h:.3g}: a block this squat has no Housner restitution "
+                          f"(1 - 1.5 sin^2 alpha < 0; b/h must be <= 1.41), give restitution in [0, 1]")
     return block_geometry(b, h, e)
 
 

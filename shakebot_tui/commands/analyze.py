@@ -104,14 +104,14 @@ def _session_geometry(path: Path) -> tuple[float | None, float | None, float | N
         if not isinstance(spec, dict):
             continue
 
-        def num(key):
+        def num(key, lo=0.0):
             v = spec.get(key)
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > lo
             return float(v) if ok else None
 
         b, h = num("half_width_m"), num("half_height_m")
         if b is not None and h is not None:
-            return b, h, num("restitution")
+            return b, h, num("restitution", -1e-12)  # e = 0 (a perfectly plastic impact) is allowed
     return None, None, None
 
 

@@ -276,8 +276,13 @@ def _reset_specimen(specimen: Specimen | None, cmd: RunTrial) -> None:
     if specimen is None:
         return
     sp = cmd.specimen
-    if sp.half_width_m and sp.half_height_m and hasattr(specimen, "set_geometry"):
-        specimen.set_geometry(sp.half_width_m, sp.half_height_m)
+    if hasattr(specimen, "set_geometry"):
+        if sp.half_width_m and sp.half_height_m:
+            # the profile's block, with its restitution (None: Housner's for that block)
+            specimen.set_geometry(sp.half_width_m, sp.half_height_m, sp.restitution)
+        elif sp.restitution is not None and hasattr(specimen, "geometry"):
+            geo = specimen.geometry  # the rig's block, the profile's restitution
+            specimen.set_geometry(geo.half_width_m, geo.half_height_m, sp.restitution)
     specimen.reset()
 
 

@@ -20,6 +20,7 @@ from drivers.validate import ConfigError, Section, in_range, load_toml, range_te
 from shakebot_tui.analysis.adaptive import SearchLine
 from shakebot_tui.motion.processing import TIME_SCALE_MAX
 from shakebot_tui.motion.records import read_record
+from shakebot_tui.motion.request import squat_block_problem
 from shakebot_tui.engine.api import EnvelopeCaps, MotionRequest, SpecimenInfo, RECORD_UNITS
 
 PROFILE_KINDS = ("experiment", "lesson")
@@ -159,17 +160,24 @@ def _specimen(s: Section) -> SpecimenInfo:
     yaw = s.number("yaw_deg", -360.0, 360.0, 0.0, unit="deg")
     b = s.raw("half_width_m", None)
     h = s.raw("half_height_m", None)
+    e = s.raw("restitution", None)
     if b is not None:
         b = s.number("half_width_m", 0.0, 5.0, lo_open=True, unit="m")
     if h is not None:
         h = s.number("half_height_m", 0.0, 5.0, lo_open=True, unit="m")
+    if e is not None:
+        e = s.number("restitution", 0.0, 1.0)
+    s.finish()  # an unknown key (a typo such as half_widht_m) first: it is not a missing one
     if (b is None) != (h is None):
         raise ConfigError(s.source, s.key("half_height_m" if h is None else "half_width_m"), None,
                           "give both half_width_m and half_height_m (rocking geometry), or neither")
-    s.finish()
+    problem = squat_block_problem(b, h, e)
+    if problem:
+        raise ConfigError(s.source, s.key("half_width_m"), b, problem)
     if any(c in name for c in "\r\n"):
         raise ConfigError(s.source, s.key("name"), name, "must be one line")
-    return SpecimenInfo(name=name, mass_kg=mass, yaw_deg=yaw, half_width_m=b, half_height_m=h)
+    return SpecimenInfo(name=name, mass_kg=mass, yaw_deg=yaw, half_width_m=b, half_height_m=h,
+                        restitution=e)
 
 
 def _adaptive(s: Section) -> AdaptiveLine:
@@ -283,6 +291,8 @@ def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequ
     if specimen.half_width_m is not None and specimen.half_height_m is not None:
         spec["half_width_m"] = specimen.half_width_m
         spec["half_height_m"] = specimen.half_height_m
+    if specimen.restitution is not None:
+        spec["restitution"] = specimen.restitution
     doc: dict[str, Any] = {"kind": "experiment", "name": name, "notes": notes, "specimen": spec,
                            "pause_s": pause_s}
     trials = []

@@ -7,6 +7,8 @@ ValueError naming the field and the allowed range.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,6 +154,19 @@ class MotionRequest:
         return f"record {Path(str(self.record_path)).name} {s}, time scale {self.time_scale:g}{via}"
 
 
+def squat_block_problem(b: float | None, h: float | None, e: float | None) -> str | None:
+    """Why a rocking block (b, h m) without a given restitution e cannot be simulated, or None:
+    Housner's e = 1 - 1.5 sin^2(atan(b/h)) is negative for b/h > sqrt(2) (a squat block)."""
+    if e is not None or not b or not h:
+        return None
+    housner = 1.0 - 1.5 * math.sin(math.atan2(b, h)) ** 2
+    if housner >= 0.0:
+        return None
+    return (f"half_width_m / half_height_m = {b / h:.3g}: a block this squat has no Housner "
+            f"restitution (1 - 1.5 sin^2 alpha = {housner:.3g} < 0; b/h must be <= 1.41), "
+            f"give restitution in [0, 1]")
+
+
 @dataclass(frozen=True)
 class SpecimenInfo:
     """The specimen on the bed (a down-scaled rock). mass_kg counts in the envelope's force limit."""
@@ -161,6 +176,7 @@ class SpecimenInfo:
     yaw_deg: float = 0.0
     half_width_m: float | None = None   # Housner b, m (for the rocking prediction / sim specimen)
     half_height_m: float | None = None  # Housner h, m
+    restitution: float | None = None    # coefficient of restitution e in [0, 1]; None = Housner's
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -173,3 +189,8 @@ class SpecimenInfo:
             v = getattr(self, n)
             if v is not None:
                 object.__setattr__(self, n, finite_number(f"specimen {n}", v, 0.0, 5.0, lo_open=True, unit="m"))
+        if self.restitution is not None:
+            object.__setattr__(self, "restitution", finite_number("specimen restitution", self.restitution, 0.0, 1.0))
+        problem = squat_block_problem(self.half_width_m, self.half_height_m, self.restitution)
+        if problem:
+            raise ValueError(f"specimen {problem}")
