@@ -237,3 +237,39 @@ def test_cv_group_without_groups_is_refused(capsys, tmp_path):
     assert rc == 1 and "--cv group: the trials come in no groups" in err and out == ""
     rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--level", "1.5")
     assert rc == 1 and "--level 1.5: must be a number in [0.5, 0.999]" in err
+
+
+def test_fragility_is_in_the_json_the_text_and_the_csv(capsys, tmp_path):
+    """Per-line lognormal medians sit on the fitted boundary's neighbourhood and the contours
+    order 10 % < 50 % < 90 %; the CSV holds one row per line with the JSON's numbers."""
+    out_csv = tmp_path / "fragility.csv"
+    s = _granite_json(capsys, "--bootstrap", "0", "--fragility-csv", out_csv)
+    frag = s["fragility"]
+    assert frag["level"] == 0.9 and [c["p"] for c in frag["contours"]] == [0.1, 0.5, 0.9]
+    c10, c50, c90 = (np.array(c["pga_g"]) for c in frag["contours"])
+    assert np.all(c10 < c50) and np.all(c50 < c90)
+    np.testing.assert_allclose(c50, [p["pga_g"] for p in s["boundary"]])
+    lines = frag["lines"]
+    assert sum(ln["n"] for ln in lines) == 582 and len(lines) >= 5
+    fitted = [ln for ln in lines if ln["beta"] is not None]
+    assert len(fitted) >= 5
+    lk = np.log([p["pgv_pga_s"] for p in s["boundary"]])
+    for ln in fitted:  # each line's own median within a factor 1.5 of the 2-D fit's boundary there
+        b = math.exp(np.interp(math.log(ln["pgv_pga_s"]), lk, np.log(c50)))
+        assert 1 / 1.5 < ln["median_g"] / b < 1.5
+        assert ln["median_lo_g"] < ln["median_g"] < ln["median_hi_g"] and ln["beta_lo"] < ln["beta"] < ln["beta_hi"]
+    rows = list(csv.DictReader(open(out_csv, newline="")))
+    assert len(rows) == len(lines) and rows[0]["specimen"] == "specimen1_toppled"
+    for r, ln in zip(rows, lines):
+        assert float(r["median_g"]) == pytest.approx(ln["median_g"], rel=1e-5) and int(r["n"]) == ln["n"]
+    rc, out, _ = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--bootstrap", "0")
+    assert "fragility per PGV/PGA line (lognormal, 90 % intervals)" in out and "P(topple) 10 % - 90 %" in out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--fragility-csv", "out.txt"], "--fragility-csv out.txt: the file name must end in .csv"),
+    (["--fragility-csv", "/no/such/dir/f.csv"], "folder /no/such/dir does not exist"),
+])
+def test_bad_export_paths_are_refused_in_one_line(capsys, argv, needle):
+    rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", *argv)
+    assert rc == 1 and needle in err and len(err.strip().splitlines()) == 1 and out == ""

@@ -25,6 +25,7 @@ from shakebot_tui.analysis.outcomes import (
 )
 from shakebot_tui.analysis.scores import CV_SCHEMES
 from shakebot_tui.commands._args import one_line_errors
+from shakebot_tui.commands.analyze_export import check_csv_path, write_exports
 from shakebot_tui.commands.analyze_fit import f_or_none, fit_specimen, has_groups
 from shakebot_tui.commands.analyze_report import png_report, text_report
 
@@ -79,6 +80,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--height", type=int, default=18, help="diagram height, lines")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--png", metavar="FILE", help="also save the diagram as PNG (needs matplotlib)")
+    p.add_argument("--fragility-csv", metavar="FILE",
+                   help="also save the per-PGV/PGA-line lognormal fragilities (median, beta and "
+                        "their --level intervals) as CSV")
 
 
 def _fail(msg: str) -> int:
@@ -140,6 +144,7 @@ def _check_args(args: argparse.Namespace) -> list[str]:
         raise ValueError(f"--level {level!r}: must be a number in [0.5, 0.999]")
     if args.png and Path(args.png).suffix.lower() != ".png":
         raise ValueError(f"--png {args.png}: the file name must end in .png")
+    check_csv_path("--fragility-csv", getattr(args, "fragility_csv", None))
     return responses
 
 
@@ -253,6 +258,10 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(_public(result), indent=2))
     else:
         print("\n".join(text_report(result, args.width, args.height)))
+    try:
+        write_exports(args, result)
+    except OSError as exc:
+        return _fail(f"cannot write {args.fragility_csv}: {exc}")
     if args.png:
         try:
             png_report(result, args.png)

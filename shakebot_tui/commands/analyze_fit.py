@@ -11,6 +11,7 @@ import numpy as np
 
 from shakebot_tui.analysis.bootstrap import BoundaryBand, bootstrap_band
 from shakebot_tui.analysis.boundary import BoundaryFit, fit_boundary, log_grid
+from shakebot_tui.analysis.fragility import CONTOUR_LEVELS, line_fragilities, probability_contours
 from shakebot_tui.analysis.outcomes import Outcomes
 from shakebot_tui.analysis.scores import HeldOutScores, cross_validate
 from shakebot_tui.analysis.support import supported_range
@@ -74,6 +75,21 @@ def _boundary_points(s: Outcomes, fit: BoundaryFit, grid: np.ndarray, band: Boun
              "extrapolated": bool(extra[j])} for j in range(grid.size)]
 
 
+def fragility_entry(s: Outcomes, fit: BoundaryFit, grid: np.ndarray, level: float) -> dict:
+    """P(topple) contours of the fit (10/50/90 %) on the grid, and per PGV/PGA line a lognormal
+    fragility (median, beta, `level` intervals) from that line's own outcomes."""
+    contours = probability_contours(fit, grid, CONTOUR_LEVELS)
+    lines = line_fragilities(s.pga_g, s.pgv_pga_s, s.toppled, level=level)
+    return {"level": level,
+            "contours": [{"p": p, "pgv_pga_s": [float(x) for x in grid],
+                          "pga_g": [f_or_none(v) for v in a]} for p, a in contours.items()],
+            "lines": [{"pgv_pga_s": f.pgv_pga_s, "pgv_pga_min_s": f.pgv_pga_range[0],
+                       "pgv_pga_max_s": f.pgv_pga_range[1], "n": f.n, "n_toppled": f.n_toppled,
+                       "median_g": f.median_g, "median_lo_g": f.median_lo_g, "median_hi_g": f.median_hi_g,
+                       "beta": f.beta, "beta_lo": f.beta_lo, "beta_hi": f.beta_hi, "note": f.note}
+                      for f in lines]}
+
+
 def fit_specimen(s: Outcomes, args: argparse.Namespace) -> dict:
     """One specimen's entry: the boundary fit, its held-out scores, coefficients and the boundary
     with its bootstrap bands and support (or a note saying why there is none)."""
@@ -104,6 +120,7 @@ def fit_specimen(s: Outcomes, args: argparse.Namespace) -> dict:
         entry["band"] = _band_meta(band, s, args.bootstrap)
         entry["band_level"] = band.level
     entry["boundary"] = _boundary_points(s, fit, grid, band)
+    entry["fragility"] = fragility_entry(s, fit, grid, getattr(args, "level", 0.9))
     entry["extrapolated_pgv_pga_s"] = [p["pgv_pga_s"] for p in entry["boundary"] if p["extrapolated"]]
     entry["_fit"] = fit
     return entry

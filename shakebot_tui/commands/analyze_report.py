@@ -68,6 +68,37 @@ def boundary_lines(s: dict) -> list[str]:
     return out
 
 
+def fragility_lines(s: dict) -> list[str]:
+    """The fragility table: per PGV/PGA line the lognormal median and beta with intervals, and the
+    fit's 10 / 90 % P(topple) PGA at the boundary's PGV/PGA."""
+    frag = s.get("fragility")
+    if not frag:
+        return []
+    lvl = f"{100 * frag['level']:.0f} %"
+
+    def g(v: float | None, fmt: str = ".3f") -> str:
+        return "-" if v is None else format(v, fmt)
+
+    def iv(lo: float | None, hi: float | None, fmt: str = ".3f") -> str:
+        return "-" if lo is None or hi is None else f"{lo:{fmt}}-{hi:{fmt}}"
+
+    out = [f"  fragility per PGV/PGA line (lognormal, {lvl} intervals):",
+           f"  {'PGV/PGA s':>10} {'range s':>15} {'n':>4} {'median g':>9} {lvl + ' median g':>15} "
+           f"{'beta':>6} {lvl + ' beta':>13}"]
+    for ln in frag["lines"]:
+        rng = f"{ln['pgv_pga_min_s']:.4f}-{ln['pgv_pga_max_s']:.4f}"
+        out.append(f"  {ln['pgv_pga_s']:10.4f} {rng:>15} {ln['n']:4d} {g(ln['median_g']):>9} "
+                   f"{iv(ln['median_lo_g'], ln['median_hi_g']):>15} {g(ln['beta'], '.2f'):>6} "
+                   f"{iv(ln['beta_lo'], ln['beta_hi'], '.2f'):>13}"
+                   + (f"  ({ln['note']})" if ln["note"] else ""))
+    c = {q["p"]: q for q in frag["contours"]}
+    if 0.1 in c and 0.9 in c:
+        pairs = ", ".join(f"{k:.3g} s {g(lo)}-{g(hi)} g" for k, lo, hi in
+                          zip(c[0.1]["pgv_pga_s"][::3], c[0.1]["pga_g"][::3], c[0.9]["pga_g"][::3]))
+        out.append(f"  P(topple) 10 % - 90 % PGA of the fit: {pairs}")
+    return out
+
+
 def _diagram(s: dict, pred, width: int, height: int) -> list[str]:
     data = s["_data"]
     boundary = band = supported = None
@@ -99,6 +130,7 @@ def _specimen_lines(s: dict, pred, width: int, height: int) -> list[str]:
                      "rocking theory band"
                      + (f"; its confidence band overlaps the theory at "
                         f"{100 * s['prediction_overlap']:.0f} %" if "prediction_overlap" in s else ""))
+    lines.extend(fragility_lines(s))
     lines.extend(score_lines(s))
     return lines
 
@@ -157,6 +189,7 @@ def _png_panel(ax, s: dict, pred) -> None:
                 ax.plot(k, [p["simultaneous_lower_g"] for p in pts], "k--", lw=0.8,
                         label=f"{lvl} simultaneous band")
                 ax.plot(k, [p["simultaneous_upper_g"] for p in pts], "k--", lw=0.8)
+    _png_fragility(ax, s)
     if pred is not None:
         ax.fill_between(pred.pgv_pga_s, pred.lower_g, pred.upper_g, color="tab:green", alpha=0.25,
                         label="rocking theory")
@@ -169,6 +202,26 @@ def _png_panel(ax, s: dict, pred) -> None:
     ax.set_ylabel("PGA (g)")
     ax.set_title(s["name"])
     ax.legend(fontsize=7)
+
+
+def _png_fragility(ax, s: dict) -> None:
+    """The 10 / 90 % P(topple) contours and each line's lognormal median with its interval."""
+    frag = s.get("fragility")
+    if not frag:
+        return
+    for q, style in ((0.1, "-."), (0.9, "-.")):
+        c = next((x for x in frag["contours"] if x["p"] == q), None)
+        if c:
+            ax.plot(c["pgv_pga_s"], [_nan(v) for v in c["pga_g"]], style, color="tab:purple", lw=0.8,
+                    label="P(topple) 10 % / 90 %" if q == 0.1 else None)
+    pts = [ln for ln in frag["lines"] if ln["median_g"] is not None]
+    if pts:
+        k = [ln["pgv_pga_s"] for ln in pts]
+        m = [ln["median_g"] for ln in pts]
+        lo = [m[i] - _nan(ln["median_lo_g"]) if ln["median_lo_g"] is not None else 0.0 for i, ln in enumerate(pts)]
+        hi = [_nan(ln["median_hi_g"]) - m[i] if ln["median_hi_g"] is not None else 0.0 for i, ln in enumerate(pts)]
+        ax.errorbar(k, m, yerr=[lo, hi], fmt="D", ms=4, color="tab:purple", capsize=2,
+                    label=f"lognormal median per line ({100 * frag['level']:.0f} %)")
 
 
 def png_report(result: dict, file: str) -> None:
