@@ -185,3 +185,34 @@ def test_sampling_rate_does_not_change_the_outcome():
         return hi
 
     assert threshold(1e-4) == pytest.approx(threshold(1e-3), rel=0.01)
+
+
+def test_boundary_scan_finds_a_narrow_window_below_the_coarse_boundary():
+    """b 0.02, h 0.08, PGV/PGA 0.0823 s: the block topples in a 0.0045 g window from 0.2838 g,
+    stands again up to 0.2903 g, then topples. A plain 0.02 g scan (levels 0.27, 0.29) steps over
+    the window and reports 0.2903 g; the window rescan finds 0.2838 g within tol_g."""
+    from drivers.physics.rocking import cosine_pulse_overturn_boundary, topples_cosine
+
+    (p,) = cosine_pulse_overturn_boundary(0.02, 0.08, [0.0823], tol_g=1e-3)
+    assert p.pga_g == pytest.approx(0.2838, abs=1e-3)
+    assert topples_cosine(p.pga_g + 1e-3, 0.0823, 0.02, 0.08)
+    assert not topples_cosine(p.pga_g - 1e-3, 0.0823, 0.02, 0.08)
+    assert p.islands and p.islands[0][0] == pytest.approx(0.2883, abs=1e-3)
+    (coarse,) = cosine_pulse_overturn_boundary(0.02, 0.08, [0.0823], window_g=0.02)
+    assert coarse.pga_g == pytest.approx(0.2903, abs=1e-3)  # the old answer, for contrast
+
+
+@pytest.mark.parametrize("b,h,k", [(0.02, 0.08, 0.06), (0.015, 0.09, 0.11), (0.025, 0.07, 0.045)])
+def test_boundary_scan_agrees_with_a_brute_force_fine_scan(b, h, k):
+    """Against every 0.0025 g from uplift to 0.15 g above: the first toppling PGA agrees to
+    the fine step (varied blocks, so nothing is tuned to the shipped one)."""
+    from drivers.physics.rocking import block_geometry, cosine_pulse_overturn_boundary, topples_cosine
+
+    up = block_geometry(b, h).uplift_g
+    levels = up + 0.0025 * np.arange(61)
+    first = next((a for a in levels if topples_cosine(float(a), k, b, h)), None)
+    (p,) = cosine_pulse_overturn_boundary(b, h, [k], pga_max_g=float(levels[-1]))
+    if first is None:
+        assert p.pga_g is None
+    else:
+        assert first - 0.0025 - 1e-3 <= p.pga_g <= first + 1e-3

@@ -20,6 +20,7 @@ The integrator itself (RK4 steps, impacts, the free-rocking outcome) is in rocki
 from __future__ import annotations
 
 import math
+from typing import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -278,27 +279,53 @@ class BoundaryPoint:
     islands: tuple[tuple[float, float], ...] = ()
 
 
+def _scan(top: Callable[[float], bool], lo0: float, pga_max_g: float, scan_step_g: float,
+          window_g: float, window_span_g: float) -> tuple[list[float], list[bool]]:
+    """Outcomes on the coarse scan, with the stretch just below the first toppling level
+    rescanned every window_g (narrow toppling windows sit just below the boundary), again below
+    each earlier toppling level such a rescan finds, until one finds none."""
+    levels = np.arange(lo0, pga_max_g + 1e-12, scan_step_g).tolist()
+    if not levels or levels[-1] < pga_max_g:
+        levels.append(pga_max_g)
+    seen = dict(zip(levels, (top(x) for x in levels)))
+    end = next((x for x in sorted(seen) if seen[x]), None)
+    while end is not None and end > lo0 and window_g < scan_step_g:
+        fine = [x for x in np.arange(max(lo0, end - window_span_g), end, window_g).tolist()
+                if min(abs(x - v) for v in seen) > 1e-9]
+        for x in fine:
+            seen[x] = top(x)
+        earlier = [x for x in fine if seen[x]]
+        end = min(earlier) if earlier else None
+    xs = sorted(seen)
+    return xs, [seen[x] for x in xs]
+
+
 def cosine_pulse_overturn_boundary(b: float, h: float, pgv_pga_values, e: float | None = None, *,
                                    pga_max_g: float = 3.0, scan_step_g: float = 0.02,
-                                   tol_g: float = 1e-3) -> list[BoundaryPoint]:
+                                   tol_g: float = 1e-3, window_g: float | None = None,
+                                   window_span_g: float | None = None) -> list[BoundaryPoint]:
     """Minimum toppling PGA (g) of a Housner block for single cosine pulses, one per PGV/PGA (s).
 
     A scan from g tan(alpha) (nothing below can even uplift it) to pga_max_g in steps of
-    scan_step_g finds every change of outcome; each is refined by bisection to tol_g. The first
+    scan_step_g, with the window_span_g (default 2 scan steps) below its first toppling level
+    rescanned every window_g (default scan_step_g / 4), and below every earlier toppling level
+    that finds, finds every change of outcome; each is refined by bisection to tol_g. The first
     balanced->toppled change is the boundary; later toppled->balanced->toppled stretches are
-    reported as safe islands.
+    reported as safe islands. Stated tolerance: the boundary is exact to tol_g unless a toppling
+    window narrower than window_g lies within window_span_g below it (or below a window found),
+    or one narrower than scan_step_g lies further below (b 0.02, h 0.08, PGV/PGA 0.0823 s has a
+    0.0045 g window from 0.2838 g that a plain 0.02 g scan misses).
     """
     geo = block_geometry(b, h, e)
     lo0 = geo.uplift_g
+    wg = scan_step_g / 4.0 if window_g is None else window_g
+    span = 2.0 * scan_step_g if window_span_g is None else window_span_g
     out: list[BoundaryPoint] = []
     for kappa in np.atleast_1d(np.asarray(pgv_pga_values, dtype=float)).tolist():
         def top(x: float) -> bool:
             return topples_cosine(x, kappa, b, h, geo.restitution)
 
-        levels = np.arange(lo0, pga_max_g + 1e-12, scan_step_g).tolist()
-        if not levels or levels[-1] < pga_max_g:
-            levels.append(pga_max_g)
-        results = [top(x) for x in levels]
+        levels, results = _scan(top, lo0, pga_max_g, scan_step_g, wg, span)
         edges: list[float] = []
         for k in range(1, len(levels)):
             if results[k] != results[k - 1]:
