@@ -133,7 +133,7 @@ def test_session_geometry_from_the_saved_profile_and_a_far_off_block(tmp_path, c
     ([str(GRANITE), "--response-column", "specimen1_toppled", "--folds", "999999999"], "--folds 999999999: must be"),
     ([str(GRANITE), "--response-column", "specimen1_toppled", "--half-width-m", "1e-320", "--half-height-m", "0.1"],
      "--half-width-m 1e-320: must be a number in [0.0001, 10] m"),
-    ([str(GRANITE), "--response-column", "specimen1_toppled", "--png", "out.xyz"], "must end in .png"),
+    ([str(GRANITE), "--response-column", "specimen1_toppled", "--png", "out.xyz"], "--png out.xyz: unknown extension '.xyz' (allowed: .png, .svg, .pdf)"),
 ])
 def test_bad_input_exits_1_with_one_line(capsys, tmp_path, argv, needle):
     (tmp_path / "huge.csv").write_text("pga_g,pgv_pga_s,response\n0.1,0.1,balanced\n1e300,0.1,toppled\n")
@@ -273,3 +273,29 @@ def test_fragility_is_in_the_json_the_text_and_the_csv(capsys, tmp_path):
 def test_bad_export_paths_are_refused_in_one_line(capsys, argv, needle):
     rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", *argv)
     assert rc == 1 and needle in err and len(err.strip().splitlines()) == 1 and out == ""
+
+
+def test_boundary_csv_holds_the_jsons_boundary(capsys, tmp_path):
+    f = tmp_path / "boundary.csv"
+    rc, out, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled,specimen2_toppled",
+                        "--bootstrap", "40", "--boundary-csv", f, "--json")
+    assert rc == 0, err
+    res = json.loads(out)
+    rows = list(csv.DictReader(open(f, newline="")))
+    assert list(rows[0])[:5] == ["specimen", "pgv_pga_s", "pga_g", "lo", "hi"]
+    expected = [(s["name"], p) for s in res["specimens"] for p in s["boundary"]]
+    assert len(rows) == len(expected) == 24
+    for r, (name, p) in zip(rows, expected):
+        assert r["specimen"] == name and r["level"] == "0.9" and r["resample"] == "group"
+        for col, key in (("pgv_pga_s", "pgv_pga_s"), ("pga_g", "pga_g"), ("lo", "lower_g"), ("hi", "upper_g"),
+                         ("simultaneous_lo", "simultaneous_lower_g"), ("tested_pga_max_g", "tested_pga_max_g")):
+            assert float(r[col]) == pytest.approx(p[key], rel=1e-5)
+        assert r["extrapolated"] == str(int(p["extrapolated"]))
+
+
+@pytest.mark.parametrize("ext,magic", [(".svg", b"<?xml"), (".pdf", b"%PDF")])
+def test_the_diagram_can_be_svg_or_pdf(capsys, tmp_path, ext, magic):
+    out = tmp_path / f"granite{ext}"
+    rc, _, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--bootstrap", "0", "--png", out)
+    assert rc == 0, err
+    assert out.read_bytes()[:len(magic)] == magic

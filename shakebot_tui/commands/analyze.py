@@ -25,7 +25,7 @@ from shakebot_tui.analysis.outcomes import (
 )
 from shakebot_tui.analysis.scores import CV_SCHEMES
 from shakebot_tui.commands._args import one_line_errors
-from shakebot_tui.commands.analyze_export import check_csv_path, write_exports
+from shakebot_tui.commands.analyze_export import check_csv_path, check_plot_path, write_exports
 from shakebot_tui.commands.analyze_fit import f_or_none, fit_specimen, has_groups
 from shakebot_tui.commands.analyze_report import png_report, text_report
 
@@ -79,7 +79,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=int, default=60, help="diagram width, characters")
     p.add_argument("--height", type=int, default=18, help="diagram height, lines")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--png", metavar="FILE", help="also save the diagram as PNG (needs matplotlib)")
+    p.add_argument("--png", metavar="FILE",
+                   help="also save the diagram as a figure: FILE.png, FILE.svg or FILE.pdf "
+                        "(needs matplotlib)")
+    p.add_argument("--boundary-csv", metavar="FILE",
+                   help="also save the boundary (pgv_pga_s, pga_g, lo, hi, simultaneous band, "
+                        "tested PGA, extrapolated) as CSV")
     p.add_argument("--fragility-csv", metavar="FILE",
                    help="also save the per-PGV/PGA-line lognormal fragilities (median, beta and "
                         "their --level intervals) as CSV")
@@ -142,8 +147,8 @@ def _check_args(args: argparse.Namespace) -> list[str]:
     level = getattr(args, "level", 0.9)
     if not (math.isfinite(level) and 0.5 <= level <= 0.999):
         raise ValueError(f"--level {level!r}: must be a number in [0.5, 0.999]")
-    if args.png and Path(args.png).suffix.lower() != ".png":
-        raise ValueError(f"--png {args.png}: the file name must end in .png")
+    check_plot_path(args.png)
+    check_csv_path("--boundary-csv", getattr(args, "boundary_csv", None))
     check_csv_path("--fragility-csv", getattr(args, "fragility_csv", None))
     return responses
 
@@ -261,7 +266,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         write_exports(args, result)
     except OSError as exc:
-        return _fail(f"cannot write {args.fragility_csv}: {exc}")
+        return _fail(f"cannot write {exc.filename or 'an export'}: {exc.strerror or exc}")
     if args.png:
         try:
             png_report(result, args.png)

@@ -200,7 +200,7 @@ def _png_panel(ax, s: dict, pred) -> None:
     ax.set_xlim(float(d.pgv_pga_s.min()) / 1.1, float(d.pgv_pga_s.max()) * 1.1)
     ax.set_xlabel("PGV/PGA (s)")
     ax.set_ylabel("PGA (g)")
-    ax.set_title(s["name"])
+    ax.set_title(f"{s['name']}: {s['n']} trials, {s['n_toppled']} toppled")
     ax.legend(fontsize=7)
 
 
