@@ -92,6 +92,8 @@ def test_session_folder_boundary_lies_in_the_rocking_prediction_band(tmp_path, c
         l, u = np.interp(np.log(k), np.log(pk), lo), np.interp(np.log(k), np.log(pk), hi)
         assert l - 0.02 <= p["pga_g"] <= u + 0.02, (k, p["pga_g"], l, u)
     assert s["in_prediction_band"] == 1.0 and s["prediction_overlap"] == 1.0
+    # the signed gap fitted - theory is small: the outcomes are the nominal block's (grid 0.025 g)
+    assert abs(s["theory_gap_g"]["median"]) < 0.02 and s["theory_gap_g"]["n"] >= 5
     (pga_ratio,) = [a for a in res["achieved_vs_desired"] if a["quantity"] == "PGA"]
     assert pga_ratio["median_ratio"] == pytest.approx(0.97, abs=1e-3)
 
@@ -109,6 +111,8 @@ def test_session_geometry_from_the_saved_profile_and_a_far_off_block(tmp_path, c
     assert res["prediction"]["half_width_m"] == 0.04
     assert res["specimens"][0]["in_prediction_band"] == 0.0
     assert res["specimens"][0]["prediction_overlap"] == 0.0
+    gap = res["specimens"][0]["theory_gap_g"]  # the data's block (uplift 0.25 g) sits far below
+    assert gap["max"] < -0.15 and gap["median"] < -0.2
 
 
 @pytest.mark.parametrize("argv,needle", [

@@ -178,6 +178,26 @@ def _prediction(sets, b: float, h: float, e: float | None) -> tuple[dict, object
             "boundary": _curve(pred.pgv_pga_s, pred.pga_g, pred.lower_g, pred.upper_g)}, pred
 
 
+def _theory_gap(entry: dict, pred) -> None:
+    """Signed gap fitted minus theory (nominal block), g, at each boundary PGV/PGA inside the
+    theory's span where both are finite; and its median and range over those points."""
+    ok = np.isfinite(pred.pga_g)
+    if ok.sum() < 1:
+        return
+    lk, nominal = np.log(pred.pgv_pga_s[ok]), pred.pga_g[ok]
+    gaps = []
+    for q in entry["boundary"]:
+        x = math.log(q["pgv_pga_s"])
+        inside = lk.size > 1 and lk[0] - 1e-9 <= x <= lk[-1] + 1e-9
+        q["theory_gap_g"] = (q["pga_g"] - float(np.interp(x, lk, nominal))
+                             if inside and q["pga_g"] is not None else None)
+        if q["theory_gap_g"] is not None:
+            gaps.append(q["theory_gap_g"])
+    if gaps:
+        entry["theory_gap_g"] = {"median": float(np.median(gaps)), "min": float(min(gaps)),
+                                 "max": float(max(gaps)), "n": len(gaps)}
+
+
 def _compare_with_prediction(entry: dict, pred) -> None:
     """Add to a specimen's entry how much of its fitted boundary lies in the theory band, and how
     often its confidence interval overlaps the band."""
@@ -186,6 +206,7 @@ def _compare_with_prediction(entry: dict, pred) -> None:
         return
     inside = pred.contains([q["pgv_pga_s"] for q in pts], [q["pga_g"] for q in pts])
     entry["in_prediction_band"] = float(np.mean(inside))
+    _theory_gap(entry, pred)
     banded = [q for q in pts if q["lower_g"] is not None and q["upper_g"] is not None]
     if banded:
         # the fit's confidence interval and the theory band share some PGA

@@ -130,6 +130,10 @@ def _specimen_lines(s: dict, pred, width: int, height: int) -> list[str]:
                      "rocking theory band"
                      + (f"; its confidence band overlaps the theory at "
                         f"{100 * s['prediction_overlap']:.0f} %" if "prediction_overlap" in s else ""))
+    if "theory_gap_g" in s:
+        t = s["theory_gap_g"]
+        lines.append(f"  fitted minus theory (nominal block): {t['median']:+.3f} g median, "
+                     f"{t['min']:+.3f} to {t['max']:+.3f} g over {t['n']} PGV/PGA")
     lines.extend(fragility_lines(s))
     lines.extend(score_lines(s))
     return lines
