@@ -28,6 +28,7 @@ from shakebot_tui.commands._args import one_line_errors
 from shakebot_tui.commands.analyze_export import check_csv_path, check_plot_path, write_exports
 from shakebot_tui.commands.analyze_fit import f_or_none, fit_specimen, has_groups
 from shakebot_tui.commands.analyze_report import png_report, text_report
+from shakebot_tui.commands.analyze_trials import per_trial
 
 NAME = "analyze"
 HELP = ("Fit the overturning boundary of a session (or any outcome CSV) and show the response "
@@ -76,6 +77,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--half-height-m", type=float, metavar="H", help="specimen half-height h, m")
     p.add_argument("--restitution", type=float, metavar="E",
                    help="restitution for the prediction (default Housner's)")
+    p.add_argument("--per-trial", action="store_true",
+                   help="sessions: integrate the rocking block under each trial's measured bed "
+                        "acceleration (trial-NNNN.csv): predicted outcome, minimum toppling scale, "
+                        "agreement with the specimen (needs the block's b and h)")
     p.add_argument("--width", type=int, default=60, help="diagram width, characters")
     p.add_argument("--height", type=int, default=18, help="diagram height, lines")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -252,6 +257,12 @@ def analyze(args: argparse.Namespace) -> dict:
         result["prediction"], result["_pred"] = _prediction(sets, b, h, e)
         for entry in result["specimens"]:
             _compare_with_prediction(entry, result["_pred"])
+    if getattr(args, "per_trial", False):
+        if not path.is_dir() or b is None or h is None:
+            raise ValueError("--per-trial needs a session folder (its trial-NNNN.csv time series) and "
+                             "the block's geometry (session specimen or --half-width-m/--half-height-m)")
+        _, _, rows = read_rows(path)
+        result["per_trial"] = per_trial(path, rows, b, h, e) | {"half_width_m": b, "half_height_m": h}
     accs = [x["accuracy"] for x in result["specimens"] if x["accuracy"] is not None]
     result["accuracy"] = min(accs) if accs else None
     if path.is_dir():

@@ -152,6 +152,19 @@ def _prediction_lines(p: dict) -> list[str]:
     return lines
 
 
+def per_trial_lines(pt: dict) -> list[str]:
+    """Theory under each trial's measured motion: agreement, then each trial's line."""
+    out = ["", f"Rocking theory under each trial's measured bed acceleration (b = {pt['half_width_m']:g} m, "
+           f"h = {pt['half_height_m']:g} m): agrees with the specimen in "
+           f"{sum(x['agrees'] for x in pt['trials'])} of {pt['n']} trials"]
+    for x in pt["trials"]:
+        sc = x["min_topple_scale"]
+        need = "no toppling up to x3" if sc is None else f"topples from x{sc:.3f} of the measured motion"
+        out.append(f"  trial {x['trial']:4d}: specimen {x['response']:8}  theory {x['theory']:8}  {need}"
+                   + ("" if x["agrees"] else "  <- differ"))
+    return out
+
+
 def text_report(result: dict, width: int, height: int) -> list[str]:
     """The text report: per specimen the diagram, the boundary table and the scores."""
     lines = [f"Outcomes: {result['source']}", terms_line(result)]
@@ -160,6 +173,8 @@ def text_report(result: dict, width: int, height: int) -> list[str]:
         lines.extend(_specimen_lines(s, pred, width, height))
     if "prediction" in result:
         lines.extend(_prediction_lines(result["prediction"]))
+    if "per_trial" in result:
+        lines.extend(per_trial_lines(result["per_trial"]))
     if result.get("achieved_vs_desired"):
         lines.append("")
         lines.append("Achieved / desired (median, range):")
