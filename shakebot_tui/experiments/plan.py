@@ -18,6 +18,16 @@ from shakebot_tui.motion.request import MotionRequest
 
 MAX_UNANSWERED = 3  # adaptive trials in a row without a toppled/balanced answer before giving up
 PGA_CAP_MARGIN = 0.999  # adaptive lines stop this far below the planner's largest PGA
+# With the block's b and h known, nothing below its uplift PGA g tan(alpha) = b/h g can topple it;
+# adaptive lines start at this fraction of it (requested PGA: room for a table that overshoots by
+# up to a third, as an uncompensated, nominally calibrated one does by ~25 %)
+UPLIFT_START = 0.75
+
+
+def uplift_start_g(profile: Profile) -> float | None:
+    """Where adaptive lines may start for the profile's block (g), or None without b and h."""
+    b, h = profile.specimen.half_width_m, profile.specimen.half_height_m
+    return UPLIFT_START * b / h if b and h else None
 
 
 def largest_pulse_pga_g(mechanics: Mechanics, pgv_pga_s: float, *, gamma: float,
@@ -43,7 +53,9 @@ class ProfilePlan:
     for a calibration with velocity factor `gamma` (the engine's: commanded = gamma x desired).
 
     Adaptive lines are capped just below the largest PGA the planner allows on each PGV/PGA line,
-    so the search never proposes a motion the engine would refuse.
+    so the search never proposes a motion the engine would refuse, and start at UPLIFT_START x
+    the block's uplift PGA when the profile gives its b and h (no trials where toppling is
+    impossible).
     """
 
     def __init__(self, profile: Profile, mechanics: Mechanics, *, gamma: float = 1.0,
@@ -60,6 +72,9 @@ class ProfilePlan:
                                            mass_kg=profile.specimen.mass_kg, dynamics=dynamics)
                 hi = min(a.pga_max_g, best * PGA_CAP_MARGIN) if best > 0 else a.pga_max_g
                 lo = min(a.pga_min_g, hi * 0.5)
+                start = uplift_start_g(profile)
+                if start is not None and lo < start < hi:  # no trial where toppling is impossible
+                    lo = start
                 lines.append(SearchLine(a.pgv_pga_s, lo, hi, a.tolerance_g, a.max_trials))
             self._search = AdaptiveSearch(lines)
         self.played = 0
