@@ -303,3 +303,41 @@ def test_the_diagram_can_be_svg_or_pdf(capsys, tmp_path, ext, magic):
     rc, _, err = _run(capsys, GRANITE, "--response-column", "specimen1_toppled", "--bootstrap", "0", "--png", out)
     assert rc == 0, err
     assert out.read_bytes()[:len(magic)] == magic
+
+
+def _named_session(tmp_path, name, b, sub):
+    d = _session(tmp_path / sub, b=b)
+    f = d / "trials.csv"
+    f.write_text(f.read_text().replace(",block,", f",{name},"))
+    return d
+
+
+def test_several_sessions_of_one_specimen_merge_and_of_two_sit_side_by_side(tmp_path, capsys):
+    for sub in ("a", "b", "c"):
+        (tmp_path / sub).mkdir()
+    a = _named_session(tmp_path, "slim", 0.02, "a")
+    b = _named_session(tmp_path, "slim", 0.02, "b")
+    c = _named_session(tmp_path, "stout", 0.03, "c")
+    rc, out, err = _run(capsys, a, b, "--json", "--bootstrap", "20")
+    assert rc == 0, err
+    (s,) = json.loads(out)["specimens"]
+    assert s["name"] == "slim" and s["n"] == 120 and s["dropped"] == 2
+    rc, out, err = _run(capsys, a, b, c, "--json", "--bootstrap", "20", "--png", tmp_path / "both.png")
+    assert rc == 0, err
+    specs = {x["name"]: x for x in json.loads(out)["specimens"]}
+    assert set(specs) == {"slim", "stout"} and specs["slim"]["n"] == 120 and specs["stout"]["n"] == 60
+    # the stouter block (uplift 0.375 g instead of 0.25 g) needs more PGA on every line
+    for p, q in zip(specs["slim"]["boundary"], specs["stout"]["boundary"]):
+        if p["pgv_pga_s"] == q["pgv_pga_s"]:
+            assert q["pga_g"] > p["pga_g"]
+    data = (tmp_path / "both.png").read_bytes()
+    assert int.from_bytes(data[16:20], "big") > 1.8 * int.from_bytes(data[20:24], "big")
+
+
+def test_outcomes_in_different_terms_are_not_mixed(tmp_path, capsys):
+    d = _session(tmp_path)   # no achieved PGV/PGA column: fitted in the file's columns
+    other = tmp_path / "achieved.csv"  # every trial measured: fitted in achieved terms
+    other.write_text("pga_g,pgv_pga_s,response,achieved_pga_g,achieved_pgv_pga_s\n"
+                     "0.2,0.05,balanced,0.21,0.05\n0.5,0.05,toppled,0.52,0.05\n")
+    rc, out, err = _run(capsys, d, other)
+    assert rc == 1 and "cannot merge outcomes in different terms" in err and out == ""

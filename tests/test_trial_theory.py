@@ -79,4 +79,4 @@ def test_per_trial_needs_a_session_and_a_block(capsys):
     rc = main(["analyze", str(ROOT / "tests" / "data" / "granite_shake_table_outcomes.csv"),
                "--response-column", "specimen1_toppled", "--per-trial"])
     err = capsys.readouterr().err
-    assert rc == 1 and "--per-trial needs a session folder" in err and len(err.strip().splitlines()) == 1
+    assert rc == 1 and "--per-trial needs one session folder" in err and len(err.strip().splitlines()) == 1

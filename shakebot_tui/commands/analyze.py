@@ -18,15 +18,13 @@ from shakebot_tui.analysis.outcomes import (
     DEFAULT_RESPONSE_COLUMN,
     OutcomeError,
     achieved_vs_desired,
-    choose_terms,
-    detect_group_column,
-    load_outcomes,
     read_rows,
 )
 from shakebot_tui.analysis.scores import CV_SCHEMES
 from shakebot_tui.commands._args import one_line_errors
 from shakebot_tui.commands.analyze_export import check_csv_path, check_plot_path, write_exports
 from shakebot_tui.commands.analyze_fit import f_or_none, fit_specimen, has_groups
+from shakebot_tui.commands.analyze_load import load_sets, paths_of
 from shakebot_tui.commands.analyze_report import png_report, text_report
 from shakebot_tui.commands.analyze_trials import per_trial
 
@@ -40,8 +38,9 @@ MAX_WIDTH, MAX_HEIGHT = 400, 200   # diagram size, characters x lines
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
-    p.add_argument("path", metavar="SESSION_DIR|CSV",
-                   help="a session folder (its trials.csv is read) or an outcome CSV")
+    p.add_argument("path", metavar="SESSION_DIR|CSV", nargs="+",
+                   help="session folders (their trials.csv is read) or outcome CSVs; outcomes of "
+                        "the same specimen merge into one fit, different specimens sit side by side")
     p.add_argument("--terms", choices=("achieved", "requested"), default="achieved",
                    help="fit the bed's measured PGA and PGV/PGA (achieved_pga_g, achieved_pgv_pga_s; "
                         "default, when every answered trial has them) or the requested ones")
@@ -224,32 +223,20 @@ def _compare_with_prediction(entry: dict, pred) -> None:
         entry["prediction_overlap"] = float(np.mean((f_lo <= t_hi) & (f_hi >= t_lo)))
 
 
-def _group_column(args: argparse.Namespace) -> str | None:
-    """--group-column, else the file's ground-motion / record column (none: no groups)."""
-    given = getattr(args, "group_column", None)
-    if given is not None:
-        return None if given.strip().lower() in ("none", "") else given.strip()
-    _, header, _ = read_rows(args.path)
-    return detect_group_column(header)
-
-
 def analyze(args: argparse.Namespace) -> dict:
     """Everything `analyze` reports, as a JSON-ready dict (raises OutcomeError / ValueError)."""
     responses = _check_args(args)
-    terms = choose_terms(args.path, getattr(args, "terms", "achieved"), args.pga_column, args.pgv_pga_column,
-                         responses[0] if responses else DEFAULT_RESPONSE_COLUMN)
-    sets = load_outcomes(args.path, pga_column=terms.pga_column, pgv_pga_column=terms.pgv_pga_column,
-                         response_columns=responses, specimen_column=args.specimen_column,
-                         group_column=_group_column(args))
+    sets, terms = load_sets(args, responses)
     if all(s.n == 0 for s in sets):
         raise OutcomeError(f"{sets[0].source}: no rows with a known response "
                            f"(column {', '.join(responses)})")
     if getattr(args, "cv", "both") == "group" and not any(has_groups(s) for s in sets):
         raise ValueError("--cv group: the trials come in no groups (no ground_motion / record column "
                          "with repeats); name one with --group-column, or use --cv kfold")
-    path = Path(args.path)
+    paths = [Path(p) for p in paths_of(args)]
+    path = next((p for p in paths if p.is_dir()), paths[0])  # the specimen's geometry: first session
     b, h, e = _geometry(args, path)
-    result: dict = {"source": sets[0].source, "terms": terms.name, "terms_note": terms.note,
+    result: dict = {"source": "; ".join(dict.fromkeys(s.source for s in sets)), "terms": terms.name, "terms_note": terms.note,
                     "columns": [terms.pga_column, terms.pgv_pga_column],
                     "specimens": [fit_specimen(s, args) for s in sets]}
     if b is not None:
@@ -258,15 +245,15 @@ def analyze(args: argparse.Namespace) -> dict:
         for entry in result["specimens"]:
             _compare_with_prediction(entry, result["_pred"])
     if getattr(args, "per_trial", False):
-        if not path.is_dir() or b is None or h is None:
-            raise ValueError("--per-trial needs a session folder (its trial-NNNN.csv time series) and "
+        if len(paths) != 1 or not path.is_dir() or b is None or h is None:
+            raise ValueError("--per-trial needs one session folder (its trial-NNNN.csv time series) and "
                              "the block's geometry (session specimen or --half-width-m/--half-height-m)")
         _, _, rows = read_rows(path)
         result["per_trial"] = per_trial(path, rows, b, h, e) | {"half_width_m": b, "half_height_m": h}
     accs = [x["accuracy"] for x in result["specimens"] if x["accuracy"] is not None]
     result["accuracy"] = min(accs) if accs else None
-    if path.is_dir():
-        _, _, rows = read_rows(path)
+    if any(p.is_dir() for p in paths):
+        rows = [r for p in paths if p.is_dir() for r in read_rows(p)[2]]
         result["achieved_vs_desired"] = [
             {"quantity": a.quantity, "n": a.n, "median_ratio": a.median, "min_ratio": a.lo,
              "max_ratio": a.hi} for a in achieved_vs_desired(rows)]
