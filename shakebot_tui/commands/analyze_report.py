@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from drivers.rigconfig import G
 from shakebot_tui.analysis.diagram import response_diagram
 
 
@@ -243,17 +244,44 @@ def _png_fragility(ax, s: dict) -> None:
                     label=f"lognormal median per line ({100 * frag['level']:.0f} %)")
 
 
+def _png_pgv_panel(ax, s: dict) -> None:
+    """PGA against PGV (m/s = PGA g x 9.80665 x PGV/PGA s): the same trials and boundary."""
+    d = s["_data"]
+    pgv = d.pga_g * G * d.pgv_pga_s
+    ax.scatter(pgv[~d.toppled], d.pga_g[~d.toppled], marker="o", facecolors="none", edgecolors="tab:blue",
+               label="balanced")
+    ax.scatter(pgv[d.toppled], d.pga_g[d.toppled], marker="x", color="tab:red", label="toppled")
+    pts = [p for p in s["boundary"] if p["pga_g"] is not None]
+    if pts:
+        ok = [not p["extrapolated"] for p in pts]
+        v = [p["pga_g"] * G * p["pgv_pga_s"] for p in pts]
+        a = [p["pga_g"] for p in pts]
+        ax.plot(v, a, "k:")
+        ax.plot(v, [a[j] if ok[j] else math.nan for j in range(len(a))], "k-", label="fitted boundary (p = 0.5)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(float(pgv.min()) / 1.15, float(pgv.max()) * 1.15)
+    ax.set_ylim(float(d.pga_g.min()) / 1.15, float(d.pga_g.max()) * 1.15)
+    ax.set_xlabel("PGV (m/s)")
+    ax.set_ylabel("PGA (g)")
+    ax.set_title(f"{s['name']}: PGA against PGV")
+    ax.legend(fontsize=7)
+
+
 def png_report(result: dict, file: str) -> None:
-    """The response diagram(s) as a PNG, one panel per specimen."""
+    """The response diagrams as a figure (.png/.svg/.pdf): per specimen PGA against PGV/PGA with
+    the boundary, bands, fragility and theory, and beside it PGA against PGV."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     specs = result["specimens"]
-    fig, axes = plt.subplots(1, len(specs), figsize=(6 * len(specs), 4.5), squeeze=False)
-    for ax, s in zip(axes[0], specs):
-        _png_panel(ax, s, result.get("_pred"))
+    fig, axes = plt.subplots(1, 2 * len(specs), figsize=(10 * len(specs), 4.5), squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 2] * len(specs)})
+    for j, s in enumerate(specs):
+        _png_panel(axes[0][2 * j], s, result.get("_pred"))
+        _png_pgv_panel(axes[0][2 * j + 1], s)
     fig.tight_layout()
     fig.savefig(file, dpi=120)
     plt.close(fig)
