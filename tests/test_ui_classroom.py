@@ -90,7 +90,8 @@ def test_a_lesson_with_votes_countdown_big_digits_theory_and_summary(tmp_path):
                     elif scr.stage == "predict":
                         t, b = tallies[len(scr.results)]
                         await _type_votes(pilot, scr, t, b)
-                        assert scr.query_one("#lesson-board", BigBoard).value == f"{t}:{b}"
+                        assert await wait_for(pilot, lambda: scr.query_one("#lesson-board", BigBoard).value
+                                              == f"{t}:{b}", 10)
                         assert await on_screen(pilot, ConfirmScreen, 10)
                         await pilot.press("y")
                         assert await wait_for(pilot, lambda: scr.stage != "predict", 5)
