@@ -90,3 +90,40 @@ def test_results_show_the_fit_accuracy_and_housners_theory_for_the_block(tmp_pat
         assert line is not None and min(line[1]) > b / h and all(0.025 < k < 0.2 for k in line[0])
 
     asyncio.run(go())
+
+
+def test_results_show_each_lines_lognormal_fragility(tmp_path):
+    """Issue 15 item 3 in the console: a line of trials drawn from a known lognormal fragility
+    (median 0.35 g, beta 0.15) shows a median whose interval holds the true one."""
+    import re
+
+    import numpy as np
+    from scipy import stats
+
+    rng = np.random.default_rng(7)
+    pga = np.exp(rng.uniform(np.log(0.2), np.log(0.6), 60))
+    toppled = rng.random(60) < stats.norm.cdf(np.log(pga / 0.35) / 0.15)
+    s = Session.create(tmp_path, "fragility test")
+    for i, (a, t) in enumerate(zip(pga, toppled), 1):
+        s.append_trial(dict(trial=i, outcome="completed", response="toppled" if t else "balanced",
+                            motion_kind="pulse", pga_g=float(a), pgv_pga_s=0.1))
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(120, 40)) as pilot:
+                await pilot.press("s")
+                res = await on_screen(pilot, ResultsScreen)
+                assert await wait_for(pilot, lambda: res.opened is not None, 10)
+                res.opened = None
+                res.open_session(s.path)
+                await pilot.pause(0.2)
+                return str(res.query_one("#results-info").render()).replace("\n", " ")
+        finally:
+            close_sim_app(app)
+
+    info = asyncio.run(go())
+    m = re.search(r"PGV/PGA 0.1 s \(60 trials\): median ([\d.]+) g \[([\d.]+), ([\d.]+)\], beta ([\d.]+)", info)
+    assert m, info
+    median, lo, hi, beta = map(float, m.groups())
+    assert lo <= 0.35 <= hi and lo <= median <= hi and 0.05 < beta < 0.4

@@ -107,3 +107,25 @@ def theory_agreement(b: float, h: float, points: Sequence[DiagramPoint]) -> tupl
     answered = [p for p in points if p.response in ("toppled", "balanced")]
     agree = sum(topples_cosine(p.pga_g, p.pgv_pga_s, b, h) == (p.response == "toppled") for p in answered)
     return agree, len(answered)
+
+
+def fragility_lines(points: Sequence[DiagramPoint], *, level: float = 0.9) -> list[str]:
+    """Per PGV/PGA line with enough answered trials (analysis.fragility, 4 or more): the lognormal
+    fragility's median PGA with its `level` interval and beta, in words, one line each."""
+    from shakebot_tui.analysis.fragility import line_fragilities
+
+    answered = [p for p in points if p.response in ("toppled", "balanced")]
+    if not answered:
+        return []
+    out = []
+    for f in line_fragilities([p.pga_g for p in answered], [p.pgv_pga_s for p in answered],
+                              [p.response == "toppled" for p in answered], level=level):
+        head = f"PGV/PGA {f.pgv_pga_s:.3g} s ({f.n} trials): "
+        if f.median_g is None:
+            out.append(head + f"no median yet ({f.note})")
+            continue
+        ci = (f" [{f.median_lo_g:.3f}, {f.median_hi_g:.3f}]"
+              if f.median_lo_g is not None and f.median_hi_g is not None else "")
+        beta = f", beta {f.beta:.2f}" if f.beta is not None else " (outcomes separate: no beta)"
+        out.append(head + f"median {f.median_g:.3f} g{ci}{beta}")
+    return out

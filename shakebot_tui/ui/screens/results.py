@@ -12,7 +12,8 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, OptionList, Static
 from textual.widgets.option_list import Option
 
-from shakebot_tui.ui.boundary import diagram_points, fit_accuracy, fit_boundary, theory_agreement, theory_line
+from shakebot_tui.ui.boundary import (diagram_points, fit_accuracy, fit_boundary, fragility_lines,
+                                      theory_agreement, theory_line)
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 
@@ -139,8 +140,9 @@ class ResultsScreen(ConsoleScreen):
         fit = (f"fit: {right} of {n} answered trials on their side ({100 * right / n:.0f} %)" if self.fit and n
                else "fit: once both outcomes are seen (4 answered trials)")
         theory = f"  │ theory (Housner): {self.theory}" if self.theory else ""
+        frag = "".join(f"\nfragility (lognormal, 90 %), {ln}" for ln in fragility_lines(pts))
         self.query_one("#results-info", Static).update(
-            f"{path.name}: {counts_text(self.rows)}\n{fit}{theory}\n{path}  (Enter on a trial: its report)")
+            f"{path.name}: {counts_text(self.rows)}\n{fit}{theory}{frag}\n{path}  (Enter on a trial: its report)")
 
     @work(thread=True, exclusive=True, group="results-theory")
     def _compute_theory(self, path: Path, b: float, h: float, pts: list) -> None:
