@@ -18,6 +18,20 @@ ROWS = [dict(trial=1, outcome="completed", response="toppled", motion_kind="puls
         dict(trial=4, outcome="completed", response="unknown", motion_kind="pulse", pga_g=0.22, pgv_pga_s=0.1)]
 
 
+async def _open_results(pilot, path):
+    """Results (s), then the session at path opened afresh (the console's own session is newer)."""
+    await pilot.press("s")
+    res = await on_screen(pilot, ResultsScreen)
+    assert await wait_for(pilot, lambda: res.opened is not None, 10)
+    res.opened = None
+    res.open_session(path)
+    return res
+
+
+def _info(res) -> str:
+    return str(res.query_one("#results-info").render()).replace("\n", " ")
+
+
 def test_counts_and_result_words():
     assert [result_of(r) for r in ROWS] == ["toppled", "balanced", "aborted", "unknown"]
     assert counts_text(ROWS) == "4 trial(s): 1 toppled, 1 balanced, 1 aborted, 1 unanswered"
@@ -33,12 +47,9 @@ def test_results_count_every_trial_and_open_a_trials_report(tmp_path):
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await pilot.press("s")
-                res = await on_screen(pilot, ResultsScreen)
-                assert await wait_for(pilot, lambda: res.opened is not None, 10)
-                res.open_session(s.path)                 # (the console's own session is newer)
+                res = await _open_results(pilot, s.path)
                 await pilot.pause(0.2)
-                info = str(res.query_one("#results-info").render()).replace("\n", " ")
+                info = _info(res)
                 assert "4 trial(s): 1 toppled, 1 balanced, 1 aborted, 1 unanswered" in info
                 text = screen_text(app)
                 assert "toppled" in text and "aborted" in text and "toppl " not in text
@@ -74,12 +85,8 @@ def test_results_show_the_fit_accuracy_and_housners_theory_for_the_block(tmp_pat
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(120, 40)) as pilot:
-                await pilot.press("s")
-                res = await on_screen(pilot, ResultsScreen)
-                assert await wait_for(pilot, lambda: res.opened is not None, 10)
-                res.opened = None                         # open it afresh (it may be open already)
-                res.open_session(s.path)
-                info = lambda: str(res.query_one("#results-info").render()).replace("\n", " ")  # noqa: E731
+                res = await _open_results(pilot, s.path)
+                info = lambda: _info(res)  # noqa: E731
                 assert "theory (Housner): computing" in info()
                 assert await wait_for(pilot, lambda: "agrees with" in info(), 30)
                 text, line = info(), res.query_one("#results-diagram").prediction
@@ -112,13 +119,9 @@ def test_results_show_each_lines_lognormal_fragility(tmp_path):
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(120, 40)) as pilot:
-                await pilot.press("s")
-                res = await on_screen(pilot, ResultsScreen)
-                assert await wait_for(pilot, lambda: res.opened is not None, 10)
-                res.opened = None
-                res.open_session(s.path)
+                res = await _open_results(pilot, s.path)
                 await pilot.pause(0.2)
-                return str(res.query_one("#results-info").render()).replace("\n", " ")
+                return _info(res)
         finally:
             close_sim_app(app)
 
