@@ -62,3 +62,20 @@ def test_the_report_refuses_a_motion_the_camera_did_not_see():
     cam_t = np.concatenate([np.arange(0.0, t0, 0.01), np.arange(t1 + 0.2, t[-1], 0.01)])
     with pytest.raises(ValueError, match=f"no frame for .* ms of the motion .at most {MAX_CAMERA_GAP_S * 1000:.0f}"):
         achieved_report(td, xd, vd, ad, camera=(cam_t, np.zeros_like(cam_t)), accel=(t, a), t0=t0)
+
+
+def test_a_slow_camera_is_judged_by_its_own_frame_interval():
+    """A 15 fps camera (67 ms apart) still measures PGD; the same camera missing 4 frames does not."""
+    from shakebot_tui.perception.report import max_camera_gap_s
+
+    t, a, x, (t0, t1), A = _pulse(0.3, 0.15)
+    cam = np.arange(0.0, t[-1], 1 / 15)
+    assert max_camera_gap_s(cam) == pytest.approx(4 / 15, rel=1e-6)
+    keep = t >= t0
+    out = achieved_peaks(t[keep], a[keep], cam[cam >= t0], np.interp(cam, t, x)[cam >= t0], 0.0, (t0, t1))
+    assert out["achieved_pgd_m"] == pytest.approx(2 * A, rel=0.05)
+    mid = 0.5 * (t0 + t1)
+    holed = cam[(cam < mid - 0.2) | (cam > mid + 0.2)]
+    out = achieved_peaks(t[keep], a[keep], holed[holed >= t0], np.interp(holed, t, x)[holed >= t0], 0.0, (t0, t1))
+    assert out["achieved_pgd_m"] is None
+    assert out["achieved_pgv_mps"] == pytest.approx(0.3 * G * 0.15, rel=0.02)

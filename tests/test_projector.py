@@ -54,13 +54,14 @@ def test_the_feed_is_owner_only_read_only_and_one_per_folder(tmp_path):
         assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
         server.publish({"state": "ready", "big": "1"})
         assert _wait(lambda: client.latest is not None and client.latest.get("big") == "1")
-        # a client that writes: nothing is read, the feed goes on
+        # a client that writes: the server shut its reading side, so the write is refused outright
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
             s.connect(str(path))
-            try:
-                s.sendall(b'{"v": 1, "command": "estop"}\n' * 100)
-            except OSError:
-                pass   # the server shut its reading side: a write may be refused outright
+            assert _wait(lambda: server.clients == 2)
+            with pytest.raises(OSError):
+                for _ in range(100):
+                    s.sendall(b'{"v": 1, "command": "estop"}\n' * 100)
+                    time.sleep(0.01)
         server.publish({"state": "running", "big": "2"})
         assert _wait(lambda: client.latest is not None and client.latest.get("big") == "2")
         with pytest.raises(OSError, match="already publishes"):
@@ -172,6 +173,17 @@ def test_loopback_by_default_and_a_network_host_needs_public():
         assert r.returncode == 1 and msg in r.stderr and r.stderr.count("\n") == 1
 
 
+async def _reaches_ws(client, **headers) -> bool:
+    """True when GET /ws got past the guards to textual-serve's websocket handler (which drops a
+    request that is not a websocket upgrade), False on the guards' 403."""
+    from aiohttp import ServerDisconnectedError
+
+    try:
+        return (await client.get("/ws", headers=headers)).status != 403
+    except ServerDisconnectedError:
+        return True
+
+
 def test_the_one_time_token_opens_one_browser_and_nothing_else():
     from aiohttp.test_utils import TestClient, TestServer
 
@@ -187,9 +199,12 @@ def test_the_one_time_token_opens_one_browser_and_nothing_else():
                 ok = await first.get(f"/?token={token}")
                 assert ok.status == 200 and "ws://" in await ok.text()
                 assert (await first.get("/")).status == 200          # a reload: its cookie
+                assert await _reaches_ws(first)                      # its websocket (not upgraded here)
                 assert (await other.get(f"/?token={token}")).status == 403   # spent
-                assert (await other.get("/ws")).status == 403
+                assert not await _reaches_ws(other)
                 assert (await other.get("/static/js/textual.js")).status != 403
+                assert (await other.get("/some/new/route")).status == 403     # guarded by default
+                assert (await other.get("/static/../ws")).status in (403, 404)
 
     asyncio.run(go())
     assert guard.token is None and len(guard.sessions) == 1
@@ -203,6 +218,9 @@ def test_without_a_guard_the_page_builds_its_websocket_from_the_browsers_address
         async with TestClient(TestServer(web_app)) as c:
             r = await c.get("/", headers={"Host": "10.1.2.3:8123"})
             assert r.status == 200 and "ws://10.1.2.3:8123/ws" in await r.text()
+            # a page from elsewhere may not open viewers (each websocket starts a process)
+            assert not await _reaches_ws(c, Origin="http://evil.example", Host="127.0.0.1:8000")
+            assert await _reaches_ws(c, Origin="http://127.0.0.1:8000", Host="127.0.0.1:8000")
 
     asyncio.run(go())
 

@@ -153,3 +153,76 @@ def test_an_estop_or_abort_in_the_countdown_cancels_the_shake_before_anything_mo
             close_sim_app(app)
 
     asyncio.run(go())
+
+
+@pytest.mark.parametrize("interrupt", ["f1", "palette", "escape"])
+def test_a_running_countdown_never_shakes_after_an_estop_a_palette_or_esc(tmp_path, interrupt):
+    """The countdown runs (short ticks) and is interrupted; after acknowledging / closing and
+    waiting well past its end, the sim's own step count says nothing moved, and no row exists."""
+    _copy_lesson(tmp_path)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        app.countdown_tick_s = 1.0               # 3 s: time to interrupt it even on a busy machine
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.press("l")
+                scr = await on_screen(pilot, ClassroomScreen)
+                scr.open_lesson(scr.files[0])
+                await pilot.press("n")
+                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
+                await _type_votes(pilot, scr, "3", "4")
+                assert await on_screen(pilot, ConfirmScreen, 10)
+                emitted = app.rig.steps.steps_emitted()
+                await pilot.press("y")
+                assert await wait_for(pilot, lambda: scr.stage == "countdown", 5)
+                if interrupt == "f1":
+                    await pilot.press("f1")
+                    assert await on_screen(pilot, FaultScreen, 10)
+                    app.screen.query_one("#ack").press()
+                elif interrupt == "palette":
+                    await pilot.press("ctrl+p")
+                    await pilot.pause(0.3)
+                    await pilot.press("escape")
+                else:
+                    await pilot.press("escape")
+                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
+                await pilot.pause(3.5)                     # past the countdown's three ticks
+                assert scr.stage == "predict" and app.rig.steps.steps_emitted() == emitted
+                assert read_trials(app.engine.session.path) == []
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())
+
+
+def test_an_estop_with_the_palette_over_the_shake_dialog_answers_it_no(tmp_path):
+    _copy_lesson(tmp_path)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        app.countdown_tick_s = 0.05
+        try:
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.press("l")
+                scr = await on_screen(pilot, ClassroomScreen)
+                scr.open_lesson(scr.files[0])
+                await pilot.press("n")
+                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
+                await _type_votes(pilot, scr, "3", "4")
+                assert await on_screen(pilot, ConfirmScreen, 10)
+                await pilot.press("ctrl+p")
+                await pilot.pause(0.3)
+                await pilot.press("f1")
+                assert await on_screen(pilot, FaultScreen, 10)
+                assert not any(isinstance(s, ConfirmScreen) for s in app.screen_stack)
+                assert type(app.screen_stack[-2]).__name__ != "CommandPalette"
+                app.screen.query_one("#ack").press()
+                await pilot.pause(0.5)
+                await pilot.press("y")
+                await pilot.pause(1.0)
+                assert scr.stage == "predict" and read_trials(app.engine.session.path) == []
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())

@@ -84,6 +84,16 @@ class AchievedReport:
 
 
 MAX_CAMERA_GAP_S = 0.05   # frames further apart than this during a motion cannot give its PGV/PGD
+GAP_FRAMES = 4            # ... or than this many of the camera's own frame intervals (slow cameras)
+
+
+def max_camera_gap_s(t_cam: np.ndarray) -> float:
+    """The longest gap (s) a motion may have between frames: MAX_CAMERA_GAP_S, or GAP_FRAMES of
+    the camera's median frame interval when it runs slower than 1 / (MAX_CAMERA_GAP_S / GAP_FRAMES)."""
+    t = np.sort(np.asarray(t_cam, float))
+    t = t[np.isfinite(t)]
+    dt = float(np.median(np.diff(t))) if t.size > 2 else 0.0
+    return max(MAX_CAMERA_GAP_S, GAP_FRAMES * dt)
 
 
 def camera_gap_s(t_cam: np.ndarray, t0: float, t_end: float) -> float:
@@ -168,10 +178,10 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if t_acc.size < 8:
         raise ValueError(f"accelerometer: only {t_acc.size} samples; the report needs the trial's acceleration")
     t_end = t0 + float(t[-1])
-    gap = camera_gap_s(t_cam, t0, t_end)
-    if gap > MAX_CAMERA_GAP_S:
+    gap, allowed = camera_gap_s(t_cam, t0, t_end), max_camera_gap_s(t_cam)
+    if gap > allowed:
         raise ValueError(f"camera: no frame for {gap * 1000:.0f} ms of the motion (at most "
-                         f"{MAX_CAMERA_GAP_S * 1000:.0f} ms): its PGV and PGD are not measured")
+                         f"{allowed * 1000:.0f} ms): its PGV and PGD are not measured")
     pgd = _camera_pgd(t_cam, x_cam, t0, t_end + settle_s, notes)
 
     # The fusion gets the unfiltered signed acceleration (the Kalman smoother is the filter); PGA

@@ -76,6 +76,7 @@ class ShakebotApp(App):
         self.projector_feed = projector_feed   # publish the board for `shakebot projector` (ui.feed)
         self.feed: Any = None
         self.feed_error: str | None = None
+        self.faults_seen = 0       # faults shown so far (ui: a dialog checks none came since it opened)
 
     # ---------------------------------------------------------------------------------- lifecycle
     @property
@@ -248,12 +249,20 @@ class ShakebotApp(App):
         from shakebot_tui.ui.screens.fault import FaultScreen
         from shakebot_tui.ui.screens.modals import ConfirmScreen
 
+        from textual.command import CommandPalette
+
         self._fault_shown = fault
-        # nothing that moves the bed survives a fault: every pending confirmation is answered "no"
+        self.faults_seen += 1   # a confirmation opened before this fault must not act after it
+        # nothing that moves the bed survives a fault: every pending confirmation is answered "no",
+        # the command palette over one (or over a screen counting down) closed first
         for _ in range(len(self.screen_stack)):
-            if not isinstance(self.screen, ConfirmScreen):
+            top = self.screen
+            if isinstance(top, ConfirmScreen):
+                top.dismiss(False)
+            elif isinstance(top, CommandPalette):
+                self.pop_screen()
+            else:
                 break
-            self.screen.dismiss(False)
 
         def done(_: Any) -> None:
             self._fault_shown = None

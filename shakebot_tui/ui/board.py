@@ -36,6 +36,28 @@ def board_state(snap: Any, mechanics: Any, screen_board: dict[str, Any] | None =
     return board
 
 
+STAGE_WORDS = {"predict": "The class votes: toppled or balanced?", "countdown": "Stand back!",
+               "shaking": "Shaking", "answer": "What did the block do?", "done": "The lesson is over"}
+
+
+def lesson_board(lesson: Any, index: int, stage: str, results: list[Any], votes: Any,
+                 theory_line: Any, *, big: tuple[str, str], result: str) -> dict[str, Any]:
+    """The classroom's part of the board: the step, the big figure (caption, value), the result,
+    the votes, theory for the pulse played and the class's diagram."""
+    n = len(lesson.steps) if lesson is not None else 0
+    title = (f"{lesson.name} - step {index + 1} of {n}: {lesson.steps[index].title}"
+             if lesson is not None and 0 <= index < n else
+             lesson.name if lesson is not None else "Classroom: choosing a lesson")
+    last = results[-1] if results and stage == "after" else None
+    return {"screen": "classroom", "title": title, "caption": big[0], "big": big[1], "result": result,
+            "status": STAGE_WORDS.get(stage, ""),
+            "votes": [votes.toppled, votes.balanced] if votes else None,
+            "theory": last.theory.sentence() if last is not None and last.theory else "",
+            "diagram": {"points": [[r.theory.pgv_pga_s, r.theory.pga_g, r.observed]
+                                   for r in results if r.theory is not None],
+                        "theory": theory_line}}
+
+
 def board_of(app: Any) -> dict[str, Any]:
     """The board for the console app as it is now (the top-most screen that offers one)."""
     screen_board: dict[str, Any] | None = None

@@ -86,13 +86,15 @@ def fit_accuracy(points: Sequence[DiagramPoint], line: tuple[list[float], list[f
 
 
 def theory_line(b: float, h: float, points: Sequence[DiagramPoint], *, n: int = 12,
-                pga_max_g: float = 1.5) -> tuple[list[float], list[float]] | None:
+                pga_max_g: float = 1.5, k_range: tuple[float, float] | None = None
+                ) -> tuple[list[float], list[float]] | None:
     """Housner's cosine-pulse overturning boundary for the block (b, h m) across the trials'
-    PGV/PGA range (log-spaced, n points; ~0.5 s of physics: run it off the UI thread)."""
+    PGV/PGA range, or k_range (s) (log-spaced, n points; ~0.5 s of physics: run it off the UI
+    thread). pga_max_g: the scan's top (the bed tops out at 1.2 g)."""
     from drivers.physics.rocking import cosine_pulse_overturn_boundary
 
-    ks = [p.pgv_pga_s for p in points if p.pgv_pga_s > 0] or [0.02, 0.4]
-    lo, hi = min(ks) / 1.2, max(ks) * 1.2
+    ks = [p.pgv_pga_s for p in points if p.pgv_pga_s > 0] or [0.024, 0.33]
+    lo, hi = k_range if k_range is not None else (min(ks) / 1.2, max(ks) * 1.2)
     grid = [lo * (hi / lo) ** (i / (n - 1)) for i in range(n)]
     pts = [(q.pgv_pga_s, q.pga_g) for q in cosine_pulse_overturn_boundary(b, h, grid, pga_max_g=pga_max_g)
            if q.pga_g is not None]

@@ -80,16 +80,17 @@ class FeedServer:
         """Bind (replacing a stale socket file, refusing a live one) and accept in a thread."""
         if self.path.parent.parent == Path(tempfile.gettempdir()):   # feed_path's per-user folder
             self.path.parent.mkdir(exist_ok=True, mode=0o700)
+            st = os.stat(self.path.parent)
+            if st.st_uid != os.getuid() or st.st_mode & 0o077:
+                raise OSError(f"{self.path.parent}: not this user's private folder (owner {st.st_uid}, "
+                              f"mode {oct(st.st_mode & 0o777)}); remove it")
         if self.path.exists():
             if _alive(self.path):
                 raise OSError(f"{self.path}: another console already publishes here")
             self.path.unlink()
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        old = os.umask(0o177)             # the socket file is born 0600: this user only
-        try:
-            s.bind(str(self.path))
-        finally:
-            os.umask(old)
+        s.bind(str(self.path))
+        os.chmod(self.path, 0o600)        # this user only, before anyone may connect (listen)
         s.listen(MAX_CLIENTS)
         self._sock = s
         threading.Thread(target=self._accept, name="projector-feed", daemon=True).start()
@@ -112,6 +113,10 @@ class FeedServer:
             self._cv.notify_all()
         if self._sock is not None:
             try:
+                try:
+                    self._sock.shutdown(socket.SHUT_RDWR)   # wakes the accept() (close alone does not)
+                except OSError:
+                    pass
                 self._sock.close()
             finally:
                 self._sock = None

@@ -104,20 +104,20 @@ class ProjectorApp(App):
         if board is None or board is self.shown:
             return
         self.shown = board
-        self.query_one("#proj-title", Label).update(str(board.get("title") or ""))
+        self.query_one("#proj-title", Label).update(Text(str(board.get("title") or "")))   # never markup
         self.query_one("#proj-board", BigBoard).show(str(board.get("caption") or ""), str(board.get("big") or ""))
         self.query_one("#proj-banner", ResultBanner).set_result(str(board.get("result") or ""))
         votes = board.get("votes")
-        self.query_one("#proj-votes", Static).update(
+        self.query_one("#proj-votes", Static).update(Text(
             f"The class voted {votes[0]} toppled / {votes[1]} balanced" if isinstance(votes, list)
-            and len(votes) == 2 else "")
+            and len(votes) == 2 else ""))
         for wid, key, lim in (("#proj-v", "velocity_mps", "velocity_limit_mps"),
                               ("#proj-a", "acceleration_g", "acceleration_limit_g")):
             v, limit = board.get(key), board.get(lim)
             if isinstance(v, (int, float)):
                 self.query_one(wid, Gauge).set_value(float(v), limit=float(limit) if isinstance(
                     limit, (int, float)) and limit > 0 else None)
-        self.query_one("#proj-theory", Static).update(str(board.get("theory") or ""))
+        self.query_one("#proj-theory", Static).update(Text(str(board.get("theory") or "")))
         pts, line = diagram_data(board)
         self.query_one("#proj-diagram", ResponseDiagram).set_data(pts, prediction=line)
-        self.query_one("#proj-line", Static).update(str(board.get("status") or ""))
+        self.query_one("#proj-line", Static).update(Text(str(board.get("status") or "")))

@@ -13,7 +13,7 @@ import secrets
 from typing import Any, Awaitable, Callable
 
 COOKIE = "shakebot_projector"
-GUARDED = ("/", "/ws", "/download")
+OPEN = "/static/"          # the page's JS/CSS; every other path is guarded
 
 
 def is_loopback(host: str) -> bool:
@@ -50,8 +50,7 @@ def token_middleware(guard: OneTimeToken) -> Any:
     @web.middleware
     async def check(request: web.Request, handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
                     ) -> web.StreamResponse:
-        path = request.path
-        if not any(path == g or path.startswith(g + "/") for g in GUARDED):
+        if request.path.startswith(OPEN) and ".." not in request.path:
             return await handler(request)
         ok, new_cookie = guard.check(request.query.get("token"), request.cookies.get(COOKIE))
         if not ok:
@@ -66,6 +65,24 @@ def token_middleware(guard: OneTimeToken) -> Any:
     return check
 
 
+def origin_middleware() -> Any:
+    """The websocket only for pages served here: a page elsewhere (another site the teacher has
+    open, a DNS-rebinding page) has another Origin, and each websocket starts a viewer process."""
+    from urllib.parse import urlsplit
+
+    from aiohttp import web
+
+    @web.middleware
+    async def check(request: web.Request, handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
+                    ) -> web.StreamResponse:
+        origin = request.headers.get("Origin")
+        if request.path.startswith("/ws") and origin is not None and urlsplit(origin).netloc != request.host:
+            return web.Response(status=403, text="shakebot projector: the view opens only from its own page\n")
+        return await handler(request)
+
+    return check
+
+
 def make_server(command: str, *, host: str, port: int, guard: OneTimeToken | None) -> Any:
     """A textual_serve Server for `command` whose page builds its websocket URL from the address
     the browser used (so a network address works), with the token guard when given."""
@@ -74,6 +91,7 @@ def make_server(command: str, *, host: str, port: int, guard: OneTimeToken | Non
     class ProjectorServer(Server):  # type: ignore[misc]
         async def _make_app(self) -> Any:
             app = await super()._make_app()
+            app.middlewares.append(origin_middleware())
             if guard is not None:
                 app.middlewares.append(token_middleware(guard))
             return app

@@ -21,6 +21,7 @@ from textual.widgets.option_list import Option
 from drivers.rigconfig import G
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
+from shakebot_tui.ui.boundary import theory_line
 from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory, theory_text
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
@@ -31,11 +32,6 @@ from shakebot_tui.ui.widgets.bigboard import BigBoard, ResultBanner
 from shakebot_tui.ui.widgets.diagram import DiagramPoint, ResponseDiagram
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 
-THEORY_K_S = tuple(0.02 * (0.4 / 0.02) ** (i / 11) for i in range(12))   # the diagram's theory line
-
-
-STAGE_WORDS = {"predict": "The class votes: toppled or balanced?", "countdown": "Stand back!",  # projector
-               "shaking": "Shaking", "answer": "What did the block do?", "done": "The lesson is over"}
 
 
 class ClassroomScreen(ConsoleScreen):
@@ -105,6 +101,11 @@ class ClassroomScreen(ConsoleScreen):
     def on_resize(self, event: Any) -> None:
         self.set_class(event.size.width >= 120, "-wide")   # big terminals: a bigger diagram
 
+    def on_screen_suspend(self) -> None:
+        """Anything pushed over the classroom (the palette, a dialog) cancels a countdown."""
+        if self.stage == "countdown":
+            self._stopped("The countdown was interrupted: the table did not move.")
+
     def on_unmount(self) -> None:
         self._cancel_countdown()
         self.app.remove_listener(self._on_event)
@@ -137,19 +138,15 @@ class ClassroomScreen(ConsoleScreen):
 
     @work(thread=True, exclusive=True, group="lesson-theory")
     def _compute_theory_line(self, b: float, h: float) -> None:
-        """The Housner boundary across PGV/PGA for the lesson's block (~0.5 s of physics)."""
-        from drivers.physics.rocking import cosine_pulse_overturn_boundary
-
+        """The Housner boundary across PGV/PGA 0.02-0.4 s for the lesson's block (~0.5 s of physics)."""
         try:
-            pts = cosine_pulse_overturn_boundary(b, h, THEORY_K_S, pga_max_g=1.5)  # the bed tops out at 1.2 g
+            line = theory_line(b, h, [], k_range=(0.02, 0.4))
         except Exception:  # noqa: BLE001 - no theory line; the lesson goes on
-            pts = []
-        line = ([p.pgv_pga_s for p in pts if p.pga_g is not None],
-                [p.pga_g for p in pts if p.pga_g is not None])
+            line = None
         self.app.call_from_thread(self._set_theory_line, line)
 
-    def _set_theory_line(self, line: tuple[list[float], list[float]]) -> None:
-        self.theory_line = line if line[0] else None
+    def _set_theory_line(self, line: tuple[list[float], list[float]] | None) -> None:
+        self.theory_line = line
         self.query_one("#lesson-theory", Static).update(
             "━ theory: where this block topples (Housner)" if self.theory_line else "")
         self._refresh_diagram()
@@ -163,15 +160,14 @@ class ClassroomScreen(ConsoleScreen):
         self.query_one("#lesson-text", Markdown).update(markdown)
         self.query_one("#lesson-status", Static).update(status)
         self.query_one("#vote-row").display = self.stage == "predict"
+        for w in self.query("#vote-row Input, #vote-row Label"):
+            w.display = self.lesson is None or not 0 <= self.index < len(self.lesson.steps) or self.step.predict
         self.query_one("#next", Button).display = self.stage in ("explain", "after", "done")
         self.refresh_bindings()
 
     def check_action(self, action: str, parameters: tuple) -> bool | None:
-        if action == "next_step":
-            return self.stage in ("explain", "after", "done")
-        if action == "abort":
-            return self.stage in ("countdown", "shaking")
-        return True
+        allowed = {"next_step": ("explain", "after", "done"), "abort": ("countdown", "shaking")}
+        return self.stage in allowed[action] if action in allowed else True
 
     def action_next_step(self) -> None:
         if self.lesson is None or self.stage in ("shaking", "countdown"):
@@ -215,6 +211,10 @@ class ClassroomScreen(ConsoleScreen):
     def _take_votes(self) -> None:
         if self.stage != "predict":
             return
+        if not self.step.predict:          # a step shaken without a prediction: no votes to take
+            self.votes = None
+            self._confirm()
+            return
         try:
             self.votes = parse_votes(self.query_one("#votes-t", Input).value,
                                      self.query_one("#votes-b", Input).value)
@@ -227,9 +227,13 @@ class ClassroomScreen(ConsoleScreen):
     def _confirm(self) -> None:
         st, sp = self.step, self.lesson.specimen
 
+        faults = self.app.faults_seen
+
         def go(yes: bool | None) -> None:
-            if yes and self.stage == "predict":
+            if yes and self.stage == "predict" and self.app.faults_seen == faults:
                 self._start_countdown()
+            elif self.stage == "predict":
+                self._show(f"# {st.title}\n\n{st.text}", "Not shaken. Shake (or Enter in the votes) when ready.")
 
         said = f"The class voted {self.votes.text()}.\n\n" if self.votes else ""
         snap = self.app.snapshot
@@ -269,8 +273,12 @@ class ClassroomScreen(ConsoleScreen):
         self._go()
 
     def _go(self) -> None:
-        """The countdown ran out: shake, unless anything stopped the table meanwhile."""
-        if self.stage != "countdown" or self.app.snapshot.state == api.State.FAULTED:
+        """The countdown ran out: shake, unless anything stopped the table meanwhile or the
+        classroom is no longer the screen on top (a palette, a dialog, another screen)."""
+        if self.stage != "countdown":
+            return
+        if self.app.screen is not self or self.app.engine.state == api.State.FAULTED:
+            self._stopped("The countdown was interrupted: the table did not move.")
             return
         self.stage = "shaking"
         self._set_board("Getting ready", "--", live=True)
@@ -287,7 +295,8 @@ class ClassroomScreen(ConsoleScreen):
         self.stage = "predict"
         self.query_one(ContentSwitcher).current = "lesson"
         self._set_board("", "")
-        self._show(f"# {self.step.title}\n\n{why}", "Type the votes again (or keep them) and Enter to retry.")
+        self._show(f"# {self.step.title}\n\n{why}", "Type the votes again (or keep them) and Enter to retry."
+                   if self.step.predict else "Shake when ready to try again.")
 
     def action_abort(self) -> None:
         if self.stage == "countdown":
@@ -347,7 +356,7 @@ class ClassroomScreen(ConsoleScreen):
         self.query_one(ContentSwitcher).current = "lesson"
         self.stage = "after"
         self._set_board("", "")
-        self._show(f"# {self.step.title}\n\nThis shake is outside the classroom limits: {reason}",
+        self._show(f"# {self.step.title}\n\nThe table refused this shake: {reason}",
                    "n: next step")
 
     def _faulted(self) -> None:
@@ -358,23 +367,13 @@ class ClassroomScreen(ConsoleScreen):
         self.query_one("#live-board" if live else "#lesson-board", BigBoard).show(caption, value)
 
     def board(self) -> dict[str, Any]:
-        """What the projector shows of the lesson (ui.board): the step, the big figure, the result,
-        the votes, theory for the pulse played and the class's diagram."""
+        """What the projector shows of the lesson (ui.board.lesson_board)."""
+        from shakebot_tui.ui.board import lesson_board
+
         live = self.stage in ("countdown", "shaking", "answer")
         big = self.query_one("#live-board" if live else "#lesson-board", BigBoard)
-        n = len(self.lesson.steps) if self.lesson is not None else 0
-        title = (f"{self.lesson.name} - step {self.index + 1} of {n}: {self.step.title}"
-                 if self.lesson is not None and 0 <= self.index < n else
-                 self.lesson.name if self.lesson is not None else "Classroom: choosing a lesson")
-        last = self.results[-1] if self.results and self.stage == "after" else None
-        return {"screen": "classroom", "title": title, "caption": big.caption, "big": big.value,
-                "result": self.query_one("#lesson-banner", ResultBanner).result,
-                "status": STAGE_WORDS.get(self.stage, ""),
-                "votes": [self.votes.toppled, self.votes.balanced] if self.votes else None,
-                "theory": last.theory.sentence() if last is not None and last.theory else "",
-                "diagram": {"points": [[r.theory.pgv_pga_s, r.theory.pga_g, r.observed]
-                                       for r in self.results if r.theory is not None],
-                            "theory": self.theory_line}}
+        return lesson_board(self.lesson, self.index, self.stage, self.results, self.votes, self.theory_line,
+                            big=(big.caption, big.value), result=self.query_one("#lesson-banner", ResultBanner).result)
 
     def on_button_pressed(self, event: Button.Pressed) -> None:
         {"shake": self._take_votes, "next": self.action_next_step}.get(event.button.id or "", lambda: None)()

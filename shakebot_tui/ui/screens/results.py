@@ -71,6 +71,7 @@ class ResultsScreen(ConsoleScreen):
         self.rows: list[dict] = []
         self.fit: tuple[list[float], list[float]] | None = None
         self.theory = ""         # what theory says of the session ("computing ..." meanwhile)
+        self.generation = 0      # each open_session: a theory worker's result counts for its own only
 
     def body(self) -> ComposeResult:
         with Horizontal(id="results-body"):
@@ -128,8 +129,9 @@ class ResultsScreen(ConsoleScreen):
         b, h = specimen_bh(self.rows)
         self.theory = "computing ..." if b and h and pts else ""
         self._info()
+        self.generation += 1
         if b and h and pts:
-            self._compute_theory(path, b, h, pts)
+            self._compute_theory(self.generation, b, h, pts)
 
     def _info(self) -> None:
         """The session's counts, the fit's accuracy and theory's, and where it lives."""
@@ -145,19 +147,19 @@ class ResultsScreen(ConsoleScreen):
             f"{path.name}: {counts_text(self.rows)}\n{fit}{theory}{frag}\n{path}  (Enter on a trial: its report)")
 
     @work(thread=True, exclusive=True, group="results-theory")
-    def _compute_theory(self, path: Path, b: float, h: float, pts: list) -> None:
+    def _compute_theory(self, gen: int, b: float, h: float, pts: list) -> None:
         try:
             line = theory_line(b, h, pts)
             agree, n = theory_agreement(b, h, pts)
         except Exception as exc:  # noqa: BLE001 - no theory line; the results stay
-            self.app.call_from_thread(self._set_theory, path, None, f"not available ({exc})")
+            self.app.call_from_thread(self._set_theory, gen, None, f"not available ({exc})")
             return
         words = f"agrees with {agree} of {n} answered trials" if n else "no answered trials"
-        self.app.call_from_thread(self._set_theory, path, line, words)
+        self.app.call_from_thread(self._set_theory, gen, line, words)
 
-    def _set_theory(self, path: Path, line: tuple[list[float], list[float]] | None, words: str) -> None:
-        if path != self.opened:
-            return           # another session was opened meanwhile
+    def _set_theory(self, gen: int, line: tuple[list[float], list[float]] | None, words: str) -> None:
+        if gen != self.generation:
+            return           # the session was opened again (or another one) meanwhile
         self.theory = words
         diagram = self.query_one(ResponseDiagram)
         diagram.set_data(diagram.points, boundary=self.fit, prediction=line)

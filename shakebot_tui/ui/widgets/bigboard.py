@@ -31,7 +31,7 @@ class BigBoard(Vertical):
 
     def show(self, caption: str, value: str) -> None:
         self.caption, self.value = caption, value
-        self.query_one(Label).update(caption)
+        self.query_one(Label).update(Text(caption))   # plain text, never markup (titles come from files)
         self.query_one(Digits).update(value)
 
 
