@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -22,7 +21,11 @@ from drivers.base import InputState
 from drivers.rigtypes import Rig
 from drivers.streamer import StepStreamer, StreamTick
 from shakebot_tui.calibration.errors import CalibrationStopped, HomingError
-from shakebot_tui.calibration.record import STEP_TOLERANCE_M, Fit
+from shakebot_tui.calibration.record import STEP_TOLERANCE_M
+from shakebot_tui.calibration.switch_trips import (DriveResult, HomingResult, SwitchTrip, TravelResult,
+                                                   corrected_counts)
+
+__all__ = ["DriveResult", "HomingResult", "TravelResult", "home", "measure_travel"]
 
 Progress = Callable[[float, str], None]
 
@@ -71,58 +74,17 @@ class _EdgeHub:
                 self._watch = None
 
 
-@dataclass(frozen=True)
-class DriveResult:
-    """One bounded constant-velocity drive."""
-
-    triggered: bool
-    edge_t: float | None          # clock time the awaited input change happened (mid-poll), s
-    edge_steps: int | None        # position count at edge_t
-    end_steps: int                # position count when the drive ended
-    moved_steps: int              # steps emitted during the drive
-    duration_s: float
+CALLBACK_WAIT_S = 0.005  # how long a level seen by polling waits for its (later) edge callback, s
 
 
-@dataclass(frozen=True)
-class HomingResult:
-    """Homing outcome. Positions are in steps of the rig's step output after zeroing (x = 0 at the
-    left switch trip point of the slow approach)."""
-
-    fast_trip_steps: int          # trip point of the fast approach relative to the slow one, steps
-    overshoot_steps: int          # steps past the trip point before the motor stopped
-    park_steps: int               # final position count (clear of the switch)
-    park_m: float                 # final position, m (at the step size used)
-    travelled_m: float            # total bed travel during homing, m
-    duration_s: float             # clock time spent
-    step_m: float                 # step size used to convert distances
-
-
-@dataclass(frozen=True)
-class TravelResult:
-    """Steps between the two switch trip points, measured over ``passes`` switch-to-switch drives."""
-
-    counts: tuple[int, ...]       # steps of each pass (left->right, right->left, ...)
-    travel_m: float               # the known distance between the switch trip points, m
-    homing: HomingResult
-    duration_s: float
-    tolerance_m: float = STEP_TOLERANCE_M
-
-    @property
-    def steps(self) -> float:
-        """Mean steps between the switches."""
-        return float(np.mean(self.counts))
-
-    @property
-    def step_m(self) -> float:
-        """Metres per step = travel between the switches / steps."""
-        return self.travel_m / self.steps
-
-    def fit(self) -> Fit:
-        """As a record Fit: residuals are each pass's travel minus the mean, at the measured step size."""
-        res = tuple(float((c - self.steps) * self.step_m) for c in self.counts)
-        return Fit(value=self.step_m, residuals=res, samples=len(self.counts), tolerance_m=self.tolerance_m,
-                   inputs={"travel_between_switches_m": self.travel_m, "counts": list(self.counts),
-                           "method": "switch-to-switch, double approach"})
+def _callback_time(rig: Rig, watch: _Watch, estimate: float) -> float:
+    """The edge callback's time stamp when it arrives within CALLBACK_WAIT_S of the level being
+    polled (a GPIO library's thread reports edges a little late); else the mid-poll estimate."""
+    waited = 0.0
+    while watch.t is None and waited < CALLBACK_WAIT_S:
+        rig.clock.sleep(0.001)
+        waited += 0.001
+    return watch.t if watch.t is not None else estimate
 
 
 class _Driver:
@@ -197,26 +159,30 @@ class _Driver:
         try:
             st = self.streamer.stream(rel, np.full(n_total, direction, dtype=np.int8), chunk_s=poll_s,
                                       check=lambda: self._check(rig.inputs.state()), on_chunk=on_chunk)
+            if edge and watch is not None:
+                edge[0] = _callback_time(rig, watch, edge[0])
         finally:
             if watch is not None:
                 self.hub.unwatch(watch)
         if edge:
             t0 = float(st.t_start if st.t_start is not None else t_start)
             n_edge = int(np.searchsorted(t0 + rel, edge[0], side="right"))
-            return self._done(True, edge[0], p0 + direction * n_edge, p0, t_start)
+            pos = p0 + direction * (edge[0] - t0) / dt    # the ramp the steps sample, at the edge
+            return self._done(True, edge[0], p0 + direction * n_edge, p0, t_start, pos, speed_mps)
         rig.steps.stop()
-        return self._done(False, None, None, p0, t_start)
+        return self._done(False, None, None, p0, t_start, None, speed_mps)
 
     def _done(self, triggered: bool, edge_t: float | None, edge_steps: int | None, p0: int,
-              t_start: float) -> DriveResult:
+              t_start: float, edge_pos: float | None, speed_mps: float) -> DriveResult:
         end = self.rig.steps.position_steps()
         moved = abs(end - p0)
         self.travelled_steps += moved
-        return DriveResult(triggered, edge_t, edge_steps, end, moved, self.rig.clock.now() - t_start)
+        return DriveResult(triggered, edge_t, edge_steps, end, moved, self.rig.clock.now() - t_start,
+                           edge_pos, speed_mps)
 
     def find_switch(self, name: str, *, speed_mps: float, slow_mps: float, max_travel_m: float,
-                    backoff_m: float, frac: tuple[float, float], label: str) -> tuple[int, int]:
-        """Double approach to switch ``name``; returns (fast trip count, slow trip count)."""
+                    backoff_m: float, frac: tuple[float, float], label: str) -> tuple[int, int, SwitchTrip]:
+        """Double approach to switch ``name``; returns (fast trip count, slow trip count, the trips)."""
         direction = -1 if name == LEFT else +1
         side = "left" if name == LEFT else "right"
         active = lambda s: bool(getattr(s, name))  # noqa: E731
@@ -248,7 +214,9 @@ class _Driver:
             raise HomingError(f"the {side} limit switch did not trigger again within {backoff_m * 3 * 1e3:.0f} mm "
                               f"on the slow approach (it tripped on the fast one): intermittent switch")
         assert fast.edge_steps is not None and slow.edge_steps is not None  # both triggered
-        return int(fast.edge_steps), int(slow.edge_steps)
+        assert fast.edge_pos is not None and slow.edge_pos is not None
+        trip = SwitchTrip(direction, fast.edge_pos, slow.edge_pos, speed_mps, slow_mps)
+        return int(fast.edge_steps), int(slow.edge_steps), trip
 
     def move_by(self, distance_m: float, speed_mps: float, label: str) -> None:
         """Move a fixed distance (no switch awaited), failing if a limit trips on the way."""
@@ -283,7 +251,7 @@ def _home(d: _Driver, *, speed_mps: float, slow_mps: float, max_travel_m: float,
     rig = d.rig
     t0 = rig.clock.now()
     f0, f1 = frac
-    fast, slow = d.find_switch(LEFT, speed_mps=speed_mps, slow_mps=slow_mps, max_travel_m=max_travel_m,
+    fast, slow, trip = d.find_switch(LEFT, speed_mps=speed_mps, slow_mps=slow_mps, max_travel_m=max_travel_m,
                                backoff_m=backoff_m, frac=(f0, f0 + 0.85 * (f1 - f0)), label="homing")
     d.wait_idle()
     now_steps = rig.steps.position_steps()
@@ -300,7 +268,7 @@ def _home(d: _Driver, *, speed_mps: float, slow_mps: float, max_travel_m: float,
     d.progress(f1, "homing: done")
     return HomingResult(fast_trip_steps=fast - slow, overshoot_steps=overshoot, park_steps=park_steps,
                         park_m=park_steps * d.step_m, travelled_m=d.travelled_steps * d.step_m,
-                        duration_s=rig.clock.now() - t0, step_m=d.step_m)
+                        duration_s=rig.clock.now() - t0, step_m=d.step_m, left_trip=trip.shifted(slow))
 
 
 def home(rig: Rig, *, speed_mps: float = 0.02, slow_mps: float = 0.005, timeout_s: float | None = None,
@@ -332,26 +300,34 @@ def home(rig: Rig, *, speed_mps: float = 0.02, slow_mps: float = 0.005, timeout_
         d.close()
 
 
+def _travel_setup(rig: Rig, passes: int, travel_m: float | None, max_travel_m: float | None
+                  ) -> tuple[float, float, float]:
+    """(travel between the switches, step size, max travel), m, of measure_travel's arguments."""
+    if passes < 1 or passes > 10:
+        raise ValueError(f"passes = {passes}: allowed 1..10")
+    travel = rig.config.mechanics.travel_between_switches_m if travel_m is None else float(travel_m)
+    if not (0.01 <= travel <= 5.0):
+        raise ValueError(f"travel_m = {travel!r} m: allowed 0.01..5 m")
+    step, max_travel = _defaults(rig, None, max_travel_m)
+    return travel, step, max_travel
+
+
 def measure_travel(rig: Rig, *, travel_m: float | None = None, passes: int = 2, speed_mps: float = 0.02,
                    slow_mps: float = 0.005, timeout_s: float | None = None, max_travel_m: float | None = None,
                    backoff_m: float = 0.005, park_m: float | None = None,
-                   tolerance_m: float = STEP_TOLERANCE_M, progress: Progress | None = None,
-                   stop_event: threading.Event | None = None) -> TravelResult:
+                   tolerance_m: float = STEP_TOLERANCE_M, backlash_m: float = 0.0,
+                   progress: Progress | None = None, stop_event: threading.Event | None = None) -> TravelResult:
     """Home, then drive switch to switch ``passes`` times counting steps between the trip points.
 
     travel_m: the distance between the switch trip points measured by hand (default the rig file's
     mechanics.travel_between_switches_m). Metres per step = travel_m / mean steps (``.step_m``).
-    The rig ends homed at the last left trip point (x = 0) and parked clear of it.
+    The rig ends homed at the last left trip point (x = 0) and parked clear of it. The counts are
+    corrected for the trip leads (switch_trips): the lag from the fast/slow approaches, backlash_m
+    (the belt's dead band, m: from the identified dynamics when known) as given.
     """
-    if passes < 1 or passes > 10:
-        raise ValueError(f"passes = {passes}: allowed 1..10")
-    mech = rig.config.mechanics
-    travel = mech.travel_between_switches_m if travel_m is None else float(travel_m)
-    if not (0.01 <= travel <= 5.0):
-        raise ValueError(f"travel_m = {travel!r} m: allowed 0.01..5 m")
-    step, max_travel = _defaults(rig, None, max_travel_m)
+    travel, step, max_travel = _travel_setup(rig, passes, travel_m, max_travel_m)
     _validate_speeds(speed_mps, slow_mps, backoff_m, rig)
-    park = mech.travel_margin_m if park_m is None else park_m
+    park = rig.config.mechanics.travel_margin_m if park_m is None else park_m
     if timeout_s is None:
         per = max_travel / speed_mps + 12 * backoff_m / slow_mps
         timeout_s = 1.5 * (passes + 1) * per + 10.0
@@ -362,12 +338,16 @@ def measure_travel(rig: Rig, *, travel_m: float | None = None, passes: int = 2, 
         homing = _home(d, speed_mps=speed_mps, slow_mps=slow_mps, max_travel_m=max_travel, backoff_m=backoff_m,
                        park_m=0.0, frac=(0.0, 1.0 / n_phases))
         edges = [0]                                  # left trip at x = 0
+        assert homing.left_trip is not None
+        trips = [homing.left_trip]
         for k in range(passes):
             name = RIGHT if k % 2 == 0 else LEFT
             f = ((k + 1) / n_phases, (k + 2) / n_phases)
-            _, slow_edge = d.find_switch(name, speed_mps=speed_mps, slow_mps=slow_mps, max_travel_m=max_travel,
-                                         backoff_m=backoff_m, frac=f, label=f"pass {k + 1}/{passes}")
+            _, slow_edge, trip = d.find_switch(name, speed_mps=speed_mps, slow_mps=slow_mps,
+                                               max_travel_m=max_travel, backoff_m=backoff_m, frac=f,
+                                               label=f"pass {k + 1}/{passes}")
             edges.append(slow_edge)
+            trips.append(trip)
         counts = tuple(int(abs(b - a)) for a, b in zip(edges[:-1], edges[1:]))
         d.wait_idle()
         if passes % 2 == 0:                          # ended at the left switch: re-zero there
@@ -384,7 +364,8 @@ def measure_travel(rig: Rig, *, travel_m: float | None = None, passes: int = 2, 
         d.close()
     if min(counts) <= 0:
         raise HomingError("the two switches tripped at the same step count: are both wired to the same input?")
+    corr, lag = corrected_counts(trips, step, backlash_m)
     res = TravelResult(counts=counts, travel_m=travel, homing=homing, duration_s=rig.clock.now() - t0,
-                       tolerance_m=tolerance_m)
-    d.progress(1.0, f"travel: {res.steps:.1f} steps over {travel * 1e3:.1f} mm = {res.step_m * 1e6:.4f} um/step")
+                       tolerance_m=tolerance_m, corrected=corr, lag_s=lag, backlash_m=backlash_m)
+    d.progress(1.0, f"travel: {res.steps:.2f} steps over {travel * 1e3:.1f} mm = {res.step_m * 1e6:.4f} um/step")
     return res

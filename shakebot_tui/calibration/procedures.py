@@ -10,18 +10,20 @@ tolerance checks (else CalibrationError and nothing is written).
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
 from drivers.rigtypes import Rig
 from drivers.validate import ConfigError
+from shakebot_tui.calibration.crosscheck import camera_travel
 from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.calibration.gamma import GammaResult, calibrate_gamma
-from shakebot_tui.calibration.homing import TravelResult, measure_travel
+from shakebot_tui.calibration.homing import measure_travel
+from shakebot_tui.calibration.switch_trips import TravelResult
 from shakebot_tui.calibration.identify import IdentifyResult, identify_plant
 from shakebot_tui.calibration.intrinsics import BoardSpec, IntrinsicsResult, calibrate_intrinsics
-from shakebot_tui.calibration.record import CalibrationRecord, load_or_nominal, save
+from shakebot_tui.calibration.record import CalibrationRecord, IntrinsicsFit, load_or_nominal, save
 from shakebot_tui.calibration.sigma import SigmaResult, calibrate_sigma
 
 Progress = Callable[[float, str], None]
@@ -59,6 +61,7 @@ class CalibrationRun:
     sigma: SigmaResult | None = None
     gamma: GammaResult | None = None
     identify: IdentifyResult | None = None
+    warnings: tuple[str, ...] = ()           # what the operator should check (the record is saved)
 
 
 def steps_for(what: str) -> tuple[str, ...]:
@@ -129,6 +132,29 @@ def _intrinsics_for(rig: Rig, s: CalibrationSettings, progress: Progress,
     return res
 
 
+def _steps(rig: Rig, s: CalibrationSettings, base: CalibrationRecord, intrinsics: IntrinsicsFit | None,
+           progress: Progress, stop_event: threading.Event | None, warnings: list[str]) -> TravelResult:
+    """The switch-to-switch count (trip leads removed, the backlash from the identified dynamics when
+    known), cross-checked by the camera when the intrinsics are calibrated (a warning beyond 0.2 %)."""
+    backlash = base.dynamics.backlash_m if base.dynamics is not None else 0.0
+    can_check = rig.camera is not None and intrinsics is not None
+    count_bar = progress if not can_check else (lambda f, m: progress(0.8 * f, m))
+    travel = measure_travel(rig, travel_m=s.travel_m, passes=s.passes, speed_mps=s.homing_speed_mps,
+                            slow_mps=s.homing_slow_mps, backlash_m=backlash, progress=count_bar,
+                            stop_event=stop_event)
+    travel.fit().check("step_m", (1e-7, 1e-2))
+    if not can_check:
+        progress(1.0, "switch distance not cross-checked by the camera "
+                      + ("(no camera)" if rig.camera is None else "(the camera intrinsics are not calibrated)"))
+        return travel
+    assert intrinsics is not None
+    check = camera_travel(rig, travel, intrinsics, progress=lambda f, m: progress(0.8 + 0.2 * f, m),
+                          stop_event=stop_event)
+    if check.warning is not None:
+        warnings.append(check.warning)
+    return replace(travel, camera=check)
+
+
 def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
                     settings: CalibrationSettings | None = None, base: CalibrationRecord | None = None,
                     save_record: bool = True, progress: Progress | None = None,
@@ -149,11 +175,9 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
     if "intrinsics" in todo:
         intr_res = _intrinsics_for(rig, s, _share(bar, todo, "intrinsics"), stop_event)
         intrinsics = intr_res.fit
+    warnings: list[str] = []
     if "steps" in todo:
-        travel = measure_travel(rig, travel_m=s.travel_m, passes=s.passes, speed_mps=s.homing_speed_mps,
-                                slow_mps=s.homing_slow_mps, progress=_share(bar, todo, "steps"),
-                                stop_event=stop_event)
-        travel.fit().check("step_m", (1e-7, 1e-2))
+        travel = _steps(rig, s, base, intrinsics, _share(bar, todo, "steps"), stop_event, warnings)
         step_m = travel.step_m
         homed = True
     if "sigma" in todo:
@@ -185,4 +209,7 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
             raise ValueError("data_dir is required to save the record")
         record = save(record, data_dir)
     bar(1.0, f"calibration saved: {record.path}" if record.path else "calibration done")
-    return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam, identify=ident)
+    for w in warnings:
+        bar(1.0, f"warning: {w}")
+    return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam, identify=ident,
+                          warnings=tuple(warnings))

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from shakebot_tui.commands._args import add_clock_flags, check_data_dir, one_line_errors
 
@@ -62,9 +63,13 @@ def _summary(run) -> dict:
         f = run.travel.fit()
         out["step_m"] = {"value": rec.step_m, "residuals_m": list(f.residuals), "rms_m": f.rms_m,
                          "samples": f.samples, "counts": list(run.travel.counts),
-                         "travel_between_switches_m": run.travel.travel_m}
+                         "travel_between_switches_m": run.travel.travel_m,
+                         "corrected_counts": list(run.travel.corrected), "lag_s": run.travel.lag_s}
+        cam = run.travel.camera
+        out["step_m"]["travel_camera_m"] = None if cam is None else cam.camera_m
     else:
         out["step_m"] = {"value": rec.step_m, "measured": rec.step_fit is not None}
+    out["warnings"] = list(run.warnings)
     for name, res, val, fit in (("sigma", run.sigma, rec.sigma, rec.sigma_fit),
                                 ("gamma", run.gamma, rec.gamma, rec.gamma_fit)):
         if res is not None:
@@ -88,6 +93,29 @@ def _summary(run) -> dict:
     else:
         out["intrinsics"] = None
     return out
+
+
+def _print_text(result: Any) -> None:
+    """The calibration's values in words (stdout)."""
+    rec = result.record
+    print(f"step_m  {rec.step_m * 1e6:.4f} um" + (f"   (RMS {result.travel.fit().rms_m * 1e6:.1f} um)"
+                                                  if result.travel else "   (carried over)"))
+    print(f"sigma   {rec.sigma:.5f}" + (f"   (RMS {result.sigma.rms_m * 1e6:.1f} um, {result.sigma.samples} "
+                                         f"positions)" if result.sigma else "   (carried over)"))
+    print(f"gamma   {rec.gamma:.5f}" + (f"   (RMS {result.gamma.rms_m * 1e6:.1f} um, {result.gamma.samples} "
+                                         f"moves)" if result.gamma else "   (carried over)"))
+    dyn = rec.dynamics
+    print("plant   " + ("not identified (trials run uncompensated)" if dyn is None else
+                        dyn.describe() + (f"; coherence {dyn.coherence:.3f} to {dyn.band_hz[1]:.0f} Hz, residual "
+                                          f"{dyn.residual:.1%}" if result.identify else "   (carried over)")))
+    if rec.intrinsics is not None:
+        i = rec.intrinsics
+        print(f"camera  fx {i.fx:.1f} px, fy {i.fy:.1f} px, RMS {i.rms_px:.3f} px over {i.views} views")
+    cam = result.travel.camera if result.travel else None
+    if cam is not None:
+        print(f"travel  rig file {cam.file_m * 1e3:.2f} mm, camera {cam.camera_m * 1e3:.2f} mm "
+              f"({cam.deviation * 100:+.3f} %)")
+    print(f"saved   {rec.path}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -133,19 +161,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        rec = result.record
-        print(f"step_m  {rec.step_m * 1e6:.4f} um" + (f"   (RMS {result.travel.fit().rms_m * 1e6:.1f} um)"
-                                                      if result.travel else "   (carried over)"))
-        print(f"sigma   {rec.sigma:.5f}" + (f"   (RMS {result.sigma.rms_m * 1e6:.1f} um, {result.sigma.samples} "
-                                             f"positions)" if result.sigma else "   (carried over)"))
-        print(f"gamma   {rec.gamma:.5f}" + (f"   (RMS {result.gamma.rms_m * 1e6:.1f} um, {result.gamma.samples} "
-                                             f"moves)" if result.gamma else "   (carried over)"))
-        dyn = rec.dynamics
-        print("plant   " + ("not identified (trials run uncompensated)" if dyn is None else
-                            dyn.describe() + (f"; coherence {dyn.coherence:.3f} to {dyn.band_hz[1]:.0f} Hz, residual "
-                                              f"{dyn.residual:.1%}" if result.identify else "   (carried over)")))
-        if rec.intrinsics is not None:
-            i = rec.intrinsics
-            print(f"camera  fx {i.fx:.1f} px, fy {i.fy:.1f} px, RMS {i.rms_px:.3f} px over {i.views} views")
-        print(f"saved   {rec.path}")
+        _print_text(result)
+    for w in result.warnings:
+        print(f"shakebot calibrate: warning: {w}", file=sys.stderr)
     return 0

@@ -11,7 +11,7 @@ from shakebot_tui.engine.states import State
 from shakebot_tui.motion.request import MotionRequest, SpecimenInfo
 
 if TYPE_CHECKING:  # the console imports the events at start-up; calibration loads with the first Engine
-    from shakebot_tui.calibration.homing import HomingResult
+    from shakebot_tui.calibration.switch_trips import HomingResult
     from shakebot_tui.calibration.procedures import CalibrationRun
 
 

@@ -50,6 +50,14 @@ def _rms_mm(fit: Any) -> float:
     return float(r() if callable(r) else r) * 1e3
 
 
+def _camera_text(check: Any) -> str:
+    """The camera's switch distance beside the rig file's (empty when not cross-checked)."""
+    if check is None:
+        return "; switch distance not cross-checked by the camera"
+    s = f"; switch distance by the camera {check.camera_m * 1e3:.2f} mm ({check.deviation * 100:+.2f} %)"
+    return s + (" CHECK IT: see the warning" if check.warning else "")
+
+
 def run_text(key: str, run: Any, nominal_step_m: float) -> str:
     """The measured value of one procedure with its residuals, in words."""
     if key == "intrinsics":
@@ -60,7 +68,8 @@ def run_text(key: str, run: Any, nominal_step_m: float) -> str:
         fit = run.travel.fit()
         v = fit.value
         return (f"step {v * 1e6:.4f} µm ({(v / nominal_step_m - 1) * 100:+.3f} % vs nominal); "
-                f"passes {', '.join(str(c) for c in run.travel.counts)} steps")
+                f"passes {', '.join(f'{c:.1f}' for c in run.travel.corrected or run.travel.counts)} steps"
+                + _camera_text(run.travel.camera))
     if key == "identify":
         m = run.identify.model
         return (f"{m.natural_freq_hz:.1f} Hz, damping {m.damping_ratio:.3f}, lag {m.lag_s * 1e3:.1f} ms, "
