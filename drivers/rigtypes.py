@@ -30,6 +30,15 @@ class Rig:
     def simulated(self) -> bool:
         return self.sim is not None
 
+    def set_payload_mass(self, kg: float) -> None:
+        """Tell the rig the mass on its bed, kg (the engine does before every trial). The simulated
+        plant's torque limit (its lost-step model) then carries the payload; a real motor feels the
+        mass without being told, so a real rig only checks the value."""
+        if not 0.0 <= float(kg) <= 500.0:
+            raise ValueError(f"payload mass = {kg!r} kg: must be in [0, 500]")
+        if self.sim is not None:
+            self.sim.set_payload_mass(float(kg))
+
     def close(self) -> None:
         """Stop the motor first, then release every device."""
         try:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -50,6 +50,7 @@ class GammaResult:
     step_m: float
     sigma: float
     tolerance_m: float = GAMMA_TOLERANCE_M
+    tags: tuple[int, ...] = ()                     # the tags the readings used (the reference's)
 
     @property
     def samples(self) -> int:
@@ -68,7 +69,7 @@ class GammaResult:
         return Fit(value=self.gamma, residuals=tuple(float(r) for r in self.residuals_m[self.kept]),
                    samples=self.samples, tolerance_m=self.tolerance_m, rejected=self.rejected,
                    inputs={"step_m": self.step_m, "sigma": self.sigma, "gain_k": self.gain,
-                           "command_gamma": self.command_gamma,
+                           "command_gamma": self.command_gamma, "tags_used": list(self.tags),
                            "desired_m": [float(v) for v in self.desired_m],
                            "durations_s": [float(v) for v in self.durations_s],
                            "method": "D' = k D least squares (half-cosine moves), gamma = command_gamma / k"})
@@ -202,6 +203,7 @@ def calibrate_gamma(rig: Rig, *, step_m: float, sigma: float | None = None, samp
     res = gamma_from_measurements(np.array(desired), np.array(achieved), step_m=step_m, sigma=sigma,
                                   command_gamma=command_gamma, durations_s=np.array(durs),
                                   min_samples=min_samples, tolerance_m=tolerance_m)
+    res = replace(res, tags=view.tags_used)
     res.fit().check("gamma", (0.5, 2.0))
     progress(1.0, f"gamma = {res.gamma:.5f} (gain {res.gain:.5f}, RMS {res.rms_m * 1e6:.1f} um over "
                   f"{res.samples} moves)")

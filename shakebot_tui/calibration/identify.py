@@ -9,7 +9,7 @@ is safe with a specimen on the bed, though a glued or dummy specimen is advised.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -78,6 +78,9 @@ def identify_from_samples(schedule: StepSchedule, t0: float, samples: list,
     model = refine_in_time(model, schedule.times_s + t0, schedule.dirs, schedule.step_m, t, y)
     if model.gain < 0:
         raise CalibrationError("identify: the bed axis came out reversed; nothing saved")
+    # the accelerometer's bed axis as mounted (sensor frame, signed by the fit): live telemetry and
+    # the trial's accelerations project on it instead of assuming the sensor's x
+    model = replace(model, extra={**model.extra, "accel_axis": [float(v) for v in axis]})
     return IdentifyResult(model, r, axis, schedule)
 
 

@@ -132,6 +132,21 @@ def _intrinsics_for(rig: Rig, s: CalibrationSettings, progress: Progress,
     return res
 
 
+def _tag_warnings(rig: Rig, used: tuple[tuple[str, tuple[int, ...] | None], ...]) -> list[str]:
+    """A warning for each tag procedure that did not see every configured tag (the record keeps
+    which it used: a fit on 3 of 4 tags is valid but is not the one the trials' 4 tags give)."""
+    out = []
+    ids = rig.config.camera.tag_ids
+    for name, tags in used:
+        if tags is None:
+            continue
+        missing = [i for i in ids if i not in tags]
+        if missing:
+            out.append(f"{name} used tags {list(tags)} of {list(ids)}: tag(s) {missing} not seen at the "
+                       f"reference (covered, dirty or out of view?); clear them and recalibrate")
+    return out
+
+
 def _steps(rig: Rig, s: CalibrationSettings, base: CalibrationRecord, intrinsics: IntrinsicsFit | None,
            progress: Progress, stop_event: threading.Event | None, warnings: list[str]) -> TravelResult:
     """The switch-to-switch count (trip leads removed, the backlash from the identified dynamics when
@@ -209,6 +224,7 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
             raise ValueError("data_dir is required to save the record")
         record = save(record, data_dir)
     bar(1.0, f"calibration saved: {record.path}" if record.path else "calibration done")
+    warnings += _tag_warnings(rig, (("sigma", sig.tags if sig else None), ("gamma", gam.tags if gam else None)))
     for w in warnings:
         bar(1.0, f"warning: {w}")
     return CalibrationRun(record=record, intrinsics=intr_res, travel=travel, sigma=sig, gamma=gam, identify=ident,

@@ -50,6 +50,7 @@ class SigmaResult:
     times_s: np.ndarray | None = field(default=None, repr=False)  # clock time of each reading
     ref_time_s: float | None = None     # clock time of the reference reading
     retakes: int = 0                    # readings retaken because their frames disagreed
+    tags: tuple[int, ...] = ()          # the tags the readings used (the reference's)
 
     @property
     def samples(self) -> int:
@@ -68,7 +69,7 @@ class SigmaResult:
         return Fit(value=self.sigma, residuals=tuple(float(r) for r in self.residuals_m[self.kept]),
                    samples=self.samples, tolerance_m=self.tolerance_m, rejected=self.rejected,
                    inputs={"step_m": self.step_m, "positions_m": [float(p) for p in self.positions_m],
-                           "retakes": self.retakes,
+                           "retakes": self.retakes, "tags_used": list(self.tags),
                            "method": "D = sigma d, least squares with offset, MAD outlier rejection"})
 
 
@@ -202,7 +203,7 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
                                       min_samples=min_samples, tolerance_m=tolerance_m)
     except CalibrationError as exc:
         raise _hinted(exc, intrinsics is not None) from None
-    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref, retakes=retakes)
+    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref, retakes=retakes, tags=view.tags_used)
     _check_sigma(res, intrinsics is not None)
     progress(1.0, f"sigma = {res.sigma:.5f} (RMS {res.rms_m * 1e6:.1f} um over {res.samples} positions)")
     return res

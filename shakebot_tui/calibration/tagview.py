@@ -80,6 +80,14 @@ class TagView:
             raise CalibrationError(f"the camera sees none of the bed's tags {list(self.rig.config.camera.tag_ids)}: "
                                    f"check lighting, focus, the tag ids and that nothing covers them")
         self.estimator.set_reference(dets)
+        model = self.estimator.model
+        self.tags_used = tuple(sorted(model.corners)) if model is not None else ()
+
+    tags_used: tuple[int, ...] = ()   # the tags of the reference (the only ones a reading can use)
+
+    def missing_tags(self) -> tuple[int, ...]:
+        """Configured tags the reference did not see."""
+        return tuple(i for i in self.rig.config.camera.tag_ids if i not in self.tags_used)
 
     def read(self) -> TagReading | None:
         """Mean raw displacement over fresh frames, or None if no reference tag was seen."""

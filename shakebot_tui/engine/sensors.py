@@ -23,6 +23,8 @@ if TYPE_CHECKING:
     from shakebot_tui.calibration.record import CalibrationRecord
     from shakebot_tui.perception.reader import PerceptionReader
 
+SENSOR_X = np.array([1.0, 0.0, 0.0])   # the bed axis assumed in the sensor frame until identified
+
 
 @dataclass(frozen=True)
 class ChunkInfo:
@@ -49,17 +51,32 @@ class Recorder:
     cam_x: list[float] = field(default_factory=list)
     cam_bad_since: float | None = None
     bias: np.ndarray | None = None       # accelerometer mean over the still baseline (gravity + bias)
+    axis: np.ndarray = field(default_factory=lambda: SENSOR_X.copy())  # bed axis, sensor frame
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(accelerometer t, bias-free x acceleration, camera t, camera x)."""
+        """(accelerometer t, bias-free acceleration along the bed axis, camera t, camera x)."""
         t = np.asarray(self.acc_t, dtype=float)
-        ax = np.asarray(self.acc_x, dtype=float) - (self.bias[0] if self.bias is not None else 0.0)
+        xyz = np.column_stack([np.asarray(v, dtype=float) for v in (self.acc_x, self.acc_y, self.acc_z)])
+        bias = self.bias if self.bias is not None else np.zeros(3)
+        ax = (xyz - bias) @ self.axis if t.size else np.zeros(0)
         return t, ax, np.asarray(self.cam_t, dtype=float), np.asarray(self.cam_x, dtype=float)
 
     def take_bias(self) -> None:
         """The baseline's mean (gravity + sensor bias), removed from every later reading."""
         if self.acc_t:
             self.bias = np.array([np.mean(self.acc_x), np.mean(self.acc_y), np.mean(self.acc_z)])
+
+
+def accel_axis(calibration: CalibrationRecord | None) -> np.ndarray:
+    """The accelerometer's bed axis (unit, sensor frame) as identified at calibration (the record's
+    dynamics.extra.accel_axis); the sensor's x when the table was never identified."""
+    dyn = calibration.dynamics if calibration is not None else None
+    v = dyn.extra.get("accel_axis") if dyn is not None else None
+    if not isinstance(v, (list, tuple)) or len(v) != 3:
+        return SENSOR_X.copy()
+    a = np.asarray(v, dtype=float)
+    n = float(np.linalg.norm(a))
+    return a / n if np.all(np.isfinite(a)) and n > 0.5 else SENSOR_X.copy()
 
 
 _DEVIATION_FRAMES = 400   # the most recent frames the deviation check looks at (4 s at 100 fps)
@@ -108,6 +125,7 @@ class Owner(Protocol):
 
     homed: bool
     trial_no: int
+    calibration_record: CalibrationRecord
     chunk_hooks: list[Callable[[ChunkInfo], None]]
 
     def position_m(self) -> float | None: ...
@@ -265,13 +283,16 @@ class Sensors:
         if not acc:
             return np.zeros(0), np.zeros(0)
         ts = np.fromiter((s.t for s in acc), float, len(acc))
-        ax = np.fromiter((s.ax for s in acc), float, len(acc))
+        xyz = np.array([(s.ax, s.ay, s.az) for s in acc], dtype=float)
         if rec is not None:
             rec.acc_t.extend(ts.tolist())
-            rec.acc_x.extend(ax.tolist())
-            rec.acc_y.extend(s.ay for s in acc)
-            rec.acc_z.extend(s.az for s in acc)
-        return ts, ax
+            rec.acc_x.extend(xyz[:, 0].tolist())
+            rec.acc_y.extend(xyz[:, 1].tolist())
+            rec.acc_z.extend(xyz[:, 2].tolist())
+        bias = rec.bias if rec is not None and rec.bias is not None else None
+        axis = rec.axis if rec is not None else accel_axis(self.owner.calibration_record)
+        # outside a trial there is no still baseline: the live gauge shows the raw projection
+        return ts, (xyz - bias) @ axis if bias is not None else xyz @ axis
 
     def sample(self, *, phase: str, rec: Recorder | None, command: MotionCommand | None = None,
                progress: float = 0.0, queued_s: float = 0.0, min_queued: float | None = None) -> None:
@@ -282,14 +303,13 @@ class Sensors:
         meas = self._camera(rec) if rec is not None else None
         if rec is not None:
             self._check_lost(now, rec)
-        bias = rec.bias[0] if rec is not None and rec.bias is not None else 0.0
         tt = ts if ts.size else np.array([now])   # traces: at the accelerometer's sample times
         if command is not None:
             cmd, vel = command.position(tt), command.velocity(tt)
         else:
             pos = self.owner.position_m()
             cmd, vel = np.full(tt.size, np.nan if pos is None else pos), np.zeros(tt.size)
-        accel = ax - bias if ts.size else np.full(tt.size, np.nan)
+        accel = ax if ts.size else np.full(tt.size, np.nan)
         measured_m: float | None = None   # the latest camera x
         if meas is not None and meas[0].size > 0:
             measured = np.interp(tt, meas[0], meas[1], left=np.nan, right=meas[1][-1])

@@ -19,7 +19,7 @@ from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.states import State
 from shakebot_tui.engine.mover import Interrupted, Mover
 from shakebot_tui.engine.results import achieved_into_row, exc_text, flag_step_output, timeseries, trial_report
-from shakebot_tui.engine.sensors import Recorder, Sensors
+from shakebot_tui.engine.sensors import Recorder, Sensors, accel_axis
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
 from shakebot_tui.motion.stepgen import StepSchedule
@@ -164,9 +164,10 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
     out = _Shake()
     mover = w.mover
     try:
+        w.rig.set_payload_mass(cmd.specimen.mass_kg or 0.0)   # the motor carries the specimen too
         _approach(w, plan)
         _reset_specimen(w.rig.specimen, cmd)
-        out.rec = rec = Recorder(t_begin=w.clock.now())
+        out.rec = rec = Recorder(t_begin=w.clock.now(), axis=accel_axis(w.calibration_record))
         w.sensors.expect = _constant(plan.start_m)
         w.sensors.start_perception(plan.start_m, w.calibration_record)
         mover.still(w.policy.baseline_s, phase="baseline", rec=rec)
