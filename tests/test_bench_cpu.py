@@ -1,0 +1,35 @@
+"""Issue 16 item 5: the CPU budget row's structure (`shakebot bench --only cpu`). Its timings are
+read off the bench, never asserted here."""
+
+import json
+
+import pytest
+
+from shakebot_tui import cli
+from shakebot_tui.benchmarks import MODULES
+from shakebot_tui.benchmarks.cpu import PI4_CORE_FACTOR, TARGET_PI4_CORES
+
+
+def test_cpu_budget_rows(capsys):
+    assert "cpu" in MODULES
+    assert cli.main(["bench", "--quick", "--json", "--only", "cpu"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
+    assert set(rows) == {"cpu.host_s_per_trial_s", "cpu.pi4_core_equivalent", "cpu.post_trial_s_per_trial_s"}
+    host, pi4 = rows["cpu.host_s_per_trial_s"], rows["cpu.pi4_core_equivalent"]
+    assert host["value"] > 0 and host["unit"] == "CPU s / trial s"
+    assert "100 fps" in host["note"] and "200 Hz" in host["note"] and "rendering excluded" in host["note"]
+    # the Pi 4 figure is this machine's CPU times the stated factor, against the 0.5-core target
+    assert pi4["value"] == pytest.approx(host["value"] * PI4_CORE_FACTOR)
+    assert pi4["baseline_value"] == TARGET_PI4_CORES == 0.5 and pi4["unit"] == "Pi 4 cores"
+    assert pi4["ratio"] == pytest.approx(TARGET_PI4_CORES / pi4["value"])
+    assert f"x {PI4_CORE_FACTOR}" in pi4["note"]
+    assert rows["cpu.post_trial_s_per_trial_s"]["value"] > 0
+
+
+def test_every_stage_is_measured_and_the_trial_is_at_the_stated_rates():
+    from shakebot_tui.benchmarks.cpu import measure
+
+    m = measure(quick=True)
+    assert {"tracker", "accelerometer", "worker", "post"} <= set(m)
+    assert all(m[k] > 0 for k in ("tracker", "accelerometer", "worker", "post"))
+    assert m["frames"] == pytest.approx(m["duration_s"] * 100.0, abs=2)
