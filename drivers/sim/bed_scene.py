@@ -146,18 +146,29 @@ class BedScene:
             return None
         return y0, y1, x0, x1
 
-    def render(self, offset_m: float, occluded: frozenset = frozenset()) -> np.ndarray:
-        """Noise-free grey image with the bed displaced offset_m along its axis from the centre.
+    def render(self, offset_m: float, occluded: frozenset = frozenset(),
+               rows_m: np.ndarray | None = None) -> np.ndarray:
+        """Noise-free grey image with the bed displaced offset_m along its axis from the centre
+        (rows_m: per image row, the offset of that row instead - a rolling shutter's read-out).
 
         Only the bed's bounding box is remapped; the rest is the static background.
         """
         tex = self.texture(occluded)
         out = self._background.copy()
-        box = self.bed_box(offset_m)
+        if rows_m is None:
+            box = self.bed_box(offset_m)
+        else:
+            lo, hi = self.bed_box(float(rows_m.min())), self.bed_box(float(rows_m.max()))
+            box = lo if hi is None else hi if lo is None else (
+                min(lo[0], hi[0]), max(lo[1], hi[1]), min(lo[2], hi[2]), max(lo[3], hi[3]))
         if box is None:
             return out
         y0, y1, x0, x1 = box
-        mx = self._map_x[y0:y1, x0:x1] - np.float32(offset_m * self.px_per_m)
+        if rows_m is None:
+            mx = self._map_x[y0:y1, x0:x1] - np.float32(offset_m * self.px_per_m)
+        else:
+            shift = (rows_m[y0:y1] * self.px_per_m).astype(np.float32)[:, None]
+            mx = self._map_x[y0:y1, x0:x1] - shift
         out[y0:y1, x0:x1] = cv2.remap(tex.image, mx, self._map_y[y0:y1, x0:x1], cv2.INTER_LINEAR,
                                       borderMode=cv2.BORDER_CONSTANT, borderValue=self.rcfg.background_level)
         return out

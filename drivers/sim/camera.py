@@ -21,6 +21,9 @@ from drivers.sim.bed_scene import BedScene
 from drivers.sim.camera_model import camera_render, camera_truth, sim_seed
 
 
+ROW_SAMPLES = 33   # read-out instants sampled down the image (rows between them interpolated)
+
+
 @dataclass
 class CameraFaults:
     """Injected camera faults (mutable: the sim world flips them while a trial runs)."""
@@ -100,25 +103,38 @@ class SimCamera(Camera):
                 return []
             ts = self.render_cfg.phase_s + ks / self.fps
             picks = [self._noise_pick() for _ in ks]
+            jit = self.render_cfg.timestamp_jitter_s
+            stamps = ts + (np.clip(self._rng.normal(0.0, jit, ks.size), -3 * jit, 3 * jit) if jit > 0 else 0.0)
             occl = frozenset(self.faults.occluded)
-            self._last_t = float(ts[-1])
-        seen = ts - self.truth.latency_s
-        exp = self.render_cfg.exposure_s
-        c = self.truth.centre_position_m
+            self._last_t = float(stamps[-1])
+        xs = self._positions(ts - self.truth.latency_s)
         frames = []
-        if exp > 0:
-            sub = np.array([-exp / 3, 0.0, exp / 3])  # mid-points of three equal slices
-            xs = np.asarray(self.bed_position((seen[:, None] + sub).ravel()), dtype=float).reshape(-1, 3)
-            for k, t, xr, pick in zip(ks, ts, xs, picks):
-                acc = np.sum([self.scene.render(xi - c, occl).astype(np.uint16) for xi in xr], axis=0)
-                img = ((acc + 1) // 3).astype(np.uint8)
-                frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick)))
-        else:
-            x = np.asarray(self.bed_position(seen), dtype=float).reshape(-1)
-            for k, t, xi, pick in zip(ks, ts, x, picks):
-                img = self._finish(self.scene.render(xi - c, occl), pick)
-                frames.append(Frame(t=float(t), index=int(k), image=img))
+        for i, (k, t, pick) in enumerate(zip(ks, stamps, picks)):
+            imgs = [self._render_at(xs[i, j], occl) for j in range(xs.shape[1])]
+            if len(imgs) == 1:
+                img = imgs[0]
+            else:
+                img = ((np.sum([m.astype(np.uint16) for m in imgs], axis=0) + len(imgs) // 2) // len(imgs)).astype(np.uint8)
+            frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick)))
         return frames
+
+    def _positions(self, seen: np.ndarray) -> np.ndarray:
+        """Bed offsets from the centre (m), shape (frames, exposure slices, read-out samples): the
+        exposure's three slice mid-points (motion blur) and the rows' read-out instants (rolling
+        shutter), around each frame's seen instant."""
+        exp, ro = self.render_cfg.exposure_s, self.render_cfg.rolling_shutter_s
+        subs = np.array([-exp / 3, 0.0, exp / 3]) if exp > 0 else np.zeros(1)
+        rows = np.linspace(-ro / 2, ro / 2, ROW_SAMPLES) if ro > 0 else np.zeros(1)
+        times = seen[:, None, None] + subs[None, :, None] + rows[None, None, :]
+        x = np.asarray(self.bed_position(times.ravel()), dtype=float).reshape(times.shape)
+        return x - self.truth.centre_position_m
+
+    def _render_at(self, x: np.ndarray, occl: frozenset) -> np.ndarray:
+        """One exposure slice: a global shutter's single offset, or the read-out's per-row offsets."""
+        if x.size == 1:
+            return self.scene.render(float(x[0]), occl)
+        rows = np.interp(np.arange(self.height), np.linspace(0, self.height - 1, x.size), x)
+        return self.scene.render(float(x[x.size // 2]), occl, rows_m=rows)
 
     def health(self) -> SensorHealth:
         with self._lock:

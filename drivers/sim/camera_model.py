@@ -17,7 +17,11 @@ Rendering, ``[sim.camera]``:
     noise_std (grey levels), blur_px (Gaussian sigma, image px), cell_px (texture px per tag cell),
     bed_level, background_level, max_queue (frames kept between reads), phase_s (first frame time),
     exposure_s (motion blur: the frame averages 3 renders across the exposure centred on the seen
-    instant; 0 = none, the default, which keeps rendering at one remap per frame).
+    instant; 0 = none, the default, which keeps rendering at one remap per frame),
+    rolling_shutter_s (row read-out: the top row is seen rolling_shutter_s / 2 before the frame's
+    instant, the bottom row as much after; 0 = global shutter, the default),
+    timestamp_jitter_s (standard deviation of the host's frame stamp around the true instant, clipped
+    at 3 sigma; 0 = exact stamps, the default). The camera's latency is [sim.truth.camera] latency_s.
 
 ``camera_truth(camera_cfg, sim)`` parses the hidden truths (for tests that assert against them).
 """
@@ -75,6 +79,8 @@ class CameraRender:
     max_queue: int = 32
     phase_s: float = 0.0
     exposure_s: float = 0.0
+    rolling_shutter_s: float = 0.0
+    timestamp_jitter_s: float = 0.0
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -149,6 +155,8 @@ def camera_render(sim: Mapping[str, Any] | None, source: str = "<rig>") -> Camer
         max_queue=s.integer("max_queue", 1, 10_000, d.max_queue),
         phase_s=s.number("phase_s", 0.0, 10.0, d.phase_s, unit="s"),
         exposure_s=s.number("exposure_s", 0.0, 0.1, d.exposure_s, unit="s"),
+        rolling_shutter_s=s.number("rolling_shutter_s", 0.0, 0.1, d.rolling_shutter_s, unit="s"),
+        timestamp_jitter_s=s.number("timestamp_jitter_s", 0.0, 0.01, d.timestamp_jitter_s, unit="s"),
     )
     s.finish()
     return r

@@ -1,0 +1,141 @@
+"""Issue 16 item 3 (in part): the simulator's realism effects against their own hidden settings
+(varied), the position interlock at 60 ms camera latency with every effect on, and the realism
+bench rows' structure."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.clock import ManualClock
+from drivers.rigconfig import CameraConfig
+from drivers.sim.camera import CameraFaults, SimCamera
+from drivers.validate import ConfigError
+
+_P = cv2.aruco.DetectorParameters()
+_P.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+DETECTOR = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), _P)
+
+
+def _cam(pos, **render):
+    clock = ManualClock()
+    return clock, SimCamera(clock, pos, CameraConfig(), {"camera": {"noise_std": 0.0, **render}}, CameraFaults())
+
+
+def _centres(img) -> dict[int, np.ndarray]:
+    c, ids, _ = DETECTOR.detectMarkers(img)
+    return {int(i): q.reshape(4, 2).mean(0) for q, i in zip(c, ids.ravel())}
+
+
+@pytest.mark.parametrize("readout_s,v", [(0.008, 0.5), (0.02, -0.3)])
+def test_rolling_shutter_sees_each_row_at_its_read_out_instant(readout_s, v):
+    """Each tag's centre moves by its image velocity x its row's read-out offset
+    ((y / (H - 1) - 1/2) x read-out) from where a global shutter at the frame's instant puts it."""
+    pos = lambda t: 0.19 + v * np.asarray(t, float)  # noqa: E731
+    ck_g, glob = _cam(pos)
+    ck_r, roll = _cam(pos, rolling_shutter_s=readout_s)
+    ck_g.t = ck_r.t = 0.05
+    g, r = glob.read()[-1], roll.read()[-1]
+    dt = 0.004                                           # image velocity from two global frames
+    ck2, later = _cam(lambda t: pos(np.asarray(t, float) + dt))
+    ck2.t = 0.05
+    g2 = later.read()[-1]
+    cg, cr, c2 = _centres(g.image), _centres(r.image), _centres(g2.image)
+    assert sorted(cr) == [0, 1, 2, 3]
+    h = roll.height
+    for i in cg:
+        rate = (c2[i] - cg[i]) / dt                      # px/s
+        expect = cg[i] + rate * (cg[i][1] / (h - 1) - 0.5) * readout_s
+        assert np.abs(cr[i] - expect).max() < 0.15 + 0.05 * abs(v * readout_s) * 1700, (i, cr[i], expect)
+    # and the rows really differ: top and bottom tags are displaced in opposite directions
+    shift = {i: (cr[i] - cg[i])[0] for i in cg}
+    assert np.sign(shift[0]) != np.sign(shift[3])
+
+
+@pytest.mark.parametrize("jitter_s", [0.0005, 0.003])
+def test_timestamp_jitter_moves_the_stamps_not_the_images(jitter_s):
+    pos = lambda t: 0.1 + 0.4 * np.asarray(t, float)  # noqa: E731
+    ck_a, exact = _cam(pos, max_queue=1000)
+    ck_b, jittery = _cam(pos, max_queue=1000, timestamp_jitter_s=jitter_s)
+    ck_a.t = ck_b.t = 2.0
+    a, b = exact.read(), jittery.read()
+    assert len(a) == len(b) == 201
+    d = np.array([fb.t - fa.t for fa, fb in zip(a, b)])
+    assert abs(np.std(d) / jitter_s - 1) < 0.15 and np.max(np.abs(d)) <= 3 * jitter_s + 1e-12
+    assert all(np.array_equal(fa.image, fb.image) for fa, fb in zip(a[:3], b[:3]))  # same scene
+
+
+def test_realism_keys_are_validated():
+    for key, bad in (("rolling_shutter_s", 0.5), ("timestamp_jitter_s", -0.001)):
+        with pytest.raises(ConfigError, match=f"sim.camera.{key}"):
+            _cam(lambda t: np.zeros_like(np.asarray(t, float)), **{key: bad})
+
+
+def test_the_position_interlock_does_not_trip_at_60_ms_latency_with_every_effect(tmp_path):
+    """0.5 g / 0.1 s (0.49 m/s: 60 ms of latency puts the frames ~30 mm behind the command), with
+    motion blur, rolling shutter and stamp jitter on: the trial completes (no position_deviation)."""
+    import tomllib
+
+    from drivers.rig import build_rig
+    from drivers.rigconfig import DEFAULT_RIG, parse_rig
+    from shakebot_tui.engine.api import Engine, Home, MotionRequest, RunTrial, TrialCompleted
+    from shakebot_tui.engine.states import State
+
+    with open(DEFAULT_RIG, "rb") as fh:
+        data = tomllib.load(fh)
+    data["sim"]["start_position_m"] = 0.03
+    data["sim"]["truth"]["camera"]["latency_s"] = 0.06
+    data["sim"]["camera"].update(exposure_s=0.01, rolling_shutter_s=0.01, timestamp_jitter_s=0.001)
+    rig = build_rig(parse_rig(data, DEFAULT_RIG), realtime=False)
+    eng = Engine(rig, data_dir=tmp_path, session_name="cam", use_camera=True)
+    eng.start()
+    try:
+        eng.submit(Home())
+        assert eng.wait_idle(60) and eng.state is State.READY
+        eng.submit(RunTrial(MotionRequest("pulse", pga_g=0.5, pgv_pga_s=0.1), accept_nominal=True))
+        assert eng.wait_idle(240)
+        row = [e for e in eng.poll_events() if isinstance(e, TrialCompleted)][0].row
+    finally:
+        eng.shutdown()
+        rig.close()
+    assert row["outcome"] == "completed", row["reason"]
+
+
+def test_realism_bench_rows(capsys, monkeypatch):
+    """The rows' structure (a small stand-in for the rendering keeps it quick): one per effect and
+    all together, each against the clean simulator of the same run."""
+    from shakebot_tui import cli
+    from shakebot_tui.benchmarks import MODULES, realism
+
+    assert "realism" in MODULES
+    fake = {"clean": (5e-6, 2e-5, 5e-6), "motion_blur": (1e-4, 4e-4, 1e-4), "rolling_shutter": (3e-5, 5e-5, 3e-5),
+            "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
+    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake[name])
+    assert cli.main(["bench", "--quick", "--json", "--only", "realism"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
+    assert set(rows) == {f"realism.{n}_rms_mm" for n in realism.EFFECTS}
+    for n, (rms, mx, aligned) in fake.items():
+        r = rows[f"realism.{n}_rms_mm"]
+        assert r["value"] == pytest.approx(rms * 1e3) and r["baseline_value"] == pytest.approx(5e-3)
+        assert f"max {mx * 1e3:.3f} mm" in r["note"]
+    assert "misses" in rows["realism.motion_blur_rms_mm"]["note"]
+    assert "meets" in rows["realism.rolling_shutter_rms_mm"]["note"]
+
+
+def test_errors_metric_against_a_known_answer():
+    """realism.errors on synthetic displacements: a pure 40 ms delay is 0 after alignment and
+    v x 40 ms before it; a scale error is removed by the sigma fit."""
+    from shakebot_tui.benchmarks.detection import _bed
+    from shakebot_tui.benchmarks.realism import errors
+
+    bed = _bed(2.0)
+    t = np.arange(0.0, 2.4, 0.01)
+    ref = float(bed(np.array([0.0]))[0])
+    d = (bed(t - 0.04) - ref) / 1.006            # raw tags: delayed and 0.6 % small
+    rms, mx, aligned = errors(d, t, bed, 0.04)
+    assert aligned < 1e-6
+    v = np.abs(np.gradient(bed(t), t))
+    assert mx == pytest.approx(np.max(v[t >= 0.45]) * 0.04, rel=0.1)
