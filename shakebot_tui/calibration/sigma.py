@@ -26,6 +26,7 @@ from shakebot_tui.calibration.moves import move_to, settle
 from shakebot_tui.calibration.record import SIGMA_TOLERANCE_M, Fit, IntrinsicsFit
 from shakebot_tui.calibration.tagview import TagReading, TagView
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
+from shakebot_tui.perception.sharpness import Focus
 
 Progress = Callable[[float, str], None]
 
@@ -51,6 +52,7 @@ class SigmaResult:
     ref_time_s: float | None = None     # clock time of the reference reading
     retakes: int = 0                    # readings retaken because their frames disagreed
     tags: tuple[int, ...] = ()          # the tags the readings used (the reference's)
+    focus: Focus | None = None          # the tags' edge blur at the reference
 
     @property
     def samples(self) -> int:
@@ -70,6 +72,8 @@ class SigmaResult:
                    samples=self.samples, tolerance_m=self.tolerance_m, rejected=self.rejected,
                    inputs={"step_m": self.step_m, "positions_m": [float(p) for p in self.positions_m],
                            "retakes": self.retakes, "tags_used": list(self.tags),
+                           **({} if self.focus is None else {"blur_px": self.focus.blur_px,
+                                                             "tag_side_px": self.focus.side_px}),
                            "method": "D = sigma d, least squares with offset, MAD outlier rejection"})
 
 
@@ -203,7 +207,8 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
                                       min_samples=min_samples, tolerance_m=tolerance_m)
     except CalibrationError as exc:
         raise _hinted(exc, intrinsics is not None) from None
-    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref, retakes=retakes, tags=view.tags_used)
+    res = replace(res, times_s=np.array(ts), ref_time_s=t_ref, retakes=retakes, tags=view.tags_used,
+                  focus=view.focus)
     _check_sigma(res, intrinsics is not None)
     progress(1.0, f"sigma = {res.sigma:.5f} (RMS {res.rms_m * 1e6:.1f} um over {res.samples} positions)")
     return res

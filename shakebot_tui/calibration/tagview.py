@@ -12,6 +12,7 @@ from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError, CalibrationStopped
 from shakebot_tui.calibration.record import IntrinsicsFit
 from shakebot_tui.perception.displacement import DisplacementEstimator
+from shakebot_tui.perception.sharpness import Focus, focus_of
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 from shakebot_tui.perception.tags import TagTracker
 
@@ -69,7 +70,10 @@ class TagView:
                 if f.t < t_still:               # a USB burst or a busy host delivering old frames
                     continue
                 seen += 1
-                out.append(self.tracker.detect(f.image, f.t))
+                det = self.tracker.detect(f.image, f.t)
+                out.append(det)
+                if det:
+                    self._last_image = (f.image, det)
         if seen == 0:
             raise CalibrationError("the camera delivered no frames: check that it is connected and not in use")
         return out
@@ -82,8 +86,12 @@ class TagView:
         self.estimator.set_reference(dets)
         model = self.estimator.model
         self.tags_used = tuple(sorted(model.corners)) if model is not None else ()
+        if self._last_image is not None:
+            self.focus = focus_of(*self._last_image)
 
     tags_used: tuple[int, ...] = ()   # the tags of the reference (the only ones a reading can use)
+    focus: Focus | None = None         # the tags' edge blur at the reference
+    _last_image: tuple[np.ndarray, dict[int, np.ndarray]] | None = None
 
     def missing_tags(self) -> tuple[int, ...]:
         """Configured tags the reference did not see."""

@@ -23,6 +23,7 @@ from shakebot_tui.engine.sensors import Recorder, Sensors, accel_axis
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
 from shakebot_tui.motion.stepgen import StepSchedule
+from shakebot_tui.perception.sharpness import Focus
 from shakebot_tui.storage.session import drive_name, timeseries_name
 from shakebot_tui.storage.space import write_error_text
 
@@ -148,6 +149,9 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
         w.mover.on_progress = None
     w.sensors.stop_perception()
     w.sensors.expect = None
+    focus = focus_warning(w.calibration_record, w.sensors.reader.focus if w.sensors.reader else None)
+    if focus is not None:
+        w.emit(Message(f"trial {n}: {focus}", "warning"))
     report = _record(w, n, row, plan, shake, steps0)
     w.session.in_flight.clear()
     w.emit(TrialCompleted(report[0], report[1]))
@@ -155,6 +159,18 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
         w.set_state(State.READY)
     else:
         w.finish_interrupted(shake.interrupted, moving=True)
+
+
+def focus_warning(calibration: CalibrationRecord, now: Focus | None) -> str | None:
+    """A warning when the tags' edge blur at this trial's reference differs from the one sigma was
+    calibrated at (the record's sigma inputs blur_px, tag_side_px) beyond sharpness.FOCUS_CHANGE_PX."""
+    fit = calibration.sigma_fit
+    if now is None or fit is None:
+        return None
+    b, side = fit.inputs.get("blur_px"), fit.inputs.get("tag_side_px")
+    if not isinstance(b, (int, float)) or not isinstance(side, (int, float)) or side <= 0:
+        return None
+    return Focus(float(b), float(side)).warning(now)
 
 
 def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:

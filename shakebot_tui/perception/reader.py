@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from drivers.base import Camera, Frame
 from shakebot_tui.perception.displacement import DisplacementEstimator
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
+from shakebot_tui.perception.sharpness import Focus, focus_of
 from shakebot_tui.perception.tags import TagTracker
 
 
@@ -60,6 +61,7 @@ class PerceptionReader:
         self._latest: Displacement | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.focus: Focus | None = None
 
     @classmethod
     def for_rig(cls, rig, *, sigma: float = 1.0, intrinsics: CameraIntrinsics | None = None,
@@ -130,6 +132,7 @@ class PerceptionReader:
                     if len(self._ref) >= self.reference_frames:
                         self.estimator.set_reference(self._ref)
                         self._ref = []
+                        self.focus = focus_of(f.image, tags)   # the edge blur at this reference
                     continue
                 x_ref = self._x_ref
                 m = self.estimator.measure(tags)
