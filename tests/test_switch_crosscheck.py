@@ -33,7 +33,7 @@ def test_trip_correction_is_the_analytic_lead():
 @pytest.mark.parametrize("seed", [81, 82, 83])
 def test_step_count_matches_the_sims_truth(seed):
     """The corrected count is the true switch distance over the true step within 0.2 step (it was
-    0.7-1.4 steps high at the 5 mm/s final approach); without the backlash it is high by b/step."""
+    0.7-2 steps high at the 5 mm/s final approach); without the backlash it is high by b/step."""
     rng = np.random.default_rng(seed)
     cfg = make_cfg(seed, truth={"right_switch_offset_m": float(rng.uniform(-0.003, 0.003)),
                                 "backlash_m": float(rng.uniform(1e-5, 9e-5)),
