@@ -90,6 +90,7 @@ class CameraConfig:
     fps: float = 100.0
     tag_size_m: float = 0.05
     tag_ids: tuple[int, ...] = (0, 1, 2, 3)
+    latency_s: float = 0.0  # frame stamp minus the instant the scene was seen (measured), s
 
 
 @dataclass(frozen=True)
@@ -235,6 +236,7 @@ def _camera(s: Section) -> CameraConfig:
         fps=s.number("fps", 1.0, 1000.0, d.fps, unit="frames/s"),
         tag_size_m=s.number("tag_size_m", 0.001, 1.0, d.tag_size_m, unit="m"),
         tag_ids=tuple(ids),
+        latency_s=s.number("latency_s", 0.0, 0.5, d.latency_s, unit="s"),
     )
     s.finish()
     return c

@@ -112,7 +112,7 @@ def test_realism_bench_rows(capsys, monkeypatch):
 
     assert "realism" in MODULES
     fake = {"clean": (5e-6, 2e-5, 5e-6), "motion_blur": (1e-4, 4e-4, 1e-4), "rolling_shutter": (3e-5, 5e-5, 3e-5),
-            "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
+            "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "latency_40ms_known": (7e-6, 2e-5, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
     monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake[name])
     assert cli.main(["bench", "--quick", "--json", "--only", "realism"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
@@ -139,3 +139,35 @@ def test_errors_metric_against_a_known_answer():
     assert aligned < 1e-6
     v = np.abs(np.gradient(bed(t), t))
     assert mx == pytest.approx(np.max(v[t >= 0.45]) * 0.04, rel=0.1)
+
+
+@pytest.mark.parametrize("latency_s", [0.025, 0.055])
+def test_a_known_camera_latency_is_removed_from_the_displacement_stamps(latency_s):
+    """The rig file's camera.latency_s: PerceptionReader stamps each displacement at the instant the
+    frame saw (its stamp minus the latency), so a moving bed's track matches the truth at those
+    stamps (hidden latency varied); without it the track trails by v x latency."""
+    from drivers.sim.camera_model import camera_truth
+    from shakebot_tui.perception.intrinsics import CameraIntrinsics
+    from shakebot_tui.perception.reader import PerceptionReader
+
+    v = 0.3
+    pos = lambda t: 0.12 + v * np.clip(np.asarray(t, float) - 0.1, 0.0, None)  # noqa: E731
+    clock = ManualClock()
+    sim = {"camera": {"max_queue": 1000}, "truth": {"camera": {"latency_s": latency_s}}}
+    cam = SimCamera(clock, pos, CameraConfig(), sim, CameraFaults())
+    clock.t = 0.4
+    frames = cam.read()
+    tr = camera_truth(CameraConfig(), sim)
+    intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
+    out = {}
+    for known in (0.0, latency_s):
+        reader = PerceptionReader(cam, intr, 0.05, (0, 1, 2, 3), sigma=tr.tag_size_m / 0.05,
+                                  x_ref_m=0.12, latency_s=known)
+        ds = reader.process(frames)
+        t = np.array([d.t for d in ds])
+        x = np.array([d.x_m for d in ds])
+        d, truth = x - 0.12, pos(t) - 0.12
+        scale = float(d @ truth / (truth @ truth))     # the detector's corner bias: sigma's job
+        out[known] = np.abs(d / scale - truth)[t > 0.15]
+    assert np.median(out[latency_s]) < 1e-4, np.median(out[latency_s])
+    assert np.median(out[0.0]) > 0.3 * v * latency_s, np.median(out[0.0])

@@ -6,7 +6,8 @@ run) and with each effect alone and all together:
 - motion blur: exposure_s = 10 ms (0.5 m/s smears 5 mm across the exposure)
 - rolling shutter: 10 ms read-out top to bottom
 - timestamp jitter: 1 ms standard deviation of the host's frame stamps
-- camera latency: the frame shows the bed 40 ms before its stamp (today's default sim: 6 ms)
+- camera latency: the frame shows the bed 40 ms before its stamp (today's default sim: 6 ms), with
+  the rig file's camera.latency_s = 0 and, in "latency_40ms_known", = 0.04 s (the reader subtracts it)
 
 The intrinsics are the true ones (so only the effect differs between rows); targets RMS <= 0.1 mm,
 max <= 0.3 mm. The effects are opt-in in the sim ([sim.camera] exposure_s, rolling_shutter_s,
@@ -25,8 +26,11 @@ EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim
     "rolling_shutter": ({"rolling_shutter_s": 0.01}, {"latency_s": 0.0}),
     "timestamp_jitter": ({"timestamp_jitter_s": 0.001}, {"latency_s": 0.0}),
     "latency_40ms": ({}, {"latency_s": 0.04}),
+    "latency_40ms_known": ({}, {"latency_s": 0.04}),
     "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001}, {"latency_s": 0.04}),
 }
+
+KNOWN_LATENCY_S = {"latency_40ms_known": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
 
 
 def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[float, float, float]:
@@ -49,14 +53,14 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[
     frames = cam.read()
     tracker = TagTracker(cam.cfg.tag_ids)
     dets = [tracker.detect(f.image, f.t) for f in frames]
-    t = np.array([f.t for f in frames])
+    t = np.array([f.t for f in frames]) - KNOWN_LATENCY_S.get(effect, 0.0)   # as PerceptionReader stamps them
     tr = cam.truth
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
     est = DisplacementEstimator(intr, cam.cfg.tag_size_m)
     est.set_reference(dets[:8])
     meas = [est.measure(det) for det in dets]
     d = np.array([m[0] if m is not None else np.nan for m in meas])
-    return errors(d, t, bed, tr.latency_s)
+    return errors(d, t, bed, tr.latency_s - KNOWN_LATENCY_S.get(effect, 0.0))
 
 
 def errors(d: np.ndarray, t: np.ndarray, bed, latency_s: float) -> tuple[float, float, float]:

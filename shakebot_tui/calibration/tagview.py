@@ -67,7 +67,7 @@ class TagView:
                 raise CalibrationStopped("stopped by the operator; nothing saved")
             rig.clock.sleep(1.0 / fps)
             for f in camera.read():
-                if f.t < t_still:               # a USB burst or a busy host delivering old frames
+                if f.t - rig.config.camera.latency_s < t_still:   # seen before the bed was still
                     continue
                 seen += 1
                 det = self.tracker.detect(f.image, f.t)

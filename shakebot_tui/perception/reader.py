@@ -45,13 +45,14 @@ class PerceptionReader:
     def __init__(self, camera: Camera, intrinsics: CameraIntrinsics, tag_size_m: float,
                  tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
-                 x_ref_m: float = 0.0) -> None:
+                 x_ref_m: float = 0.0, latency_s: float = 0.0) -> None:
         if reference_frames < 1:
             raise ValueError(f"reference_frames = {reference_frames}: must be at least 1")
         self.camera = camera
         self.tracker = TagTracker(tag_ids)
         self.estimator = DisplacementEstimator(intrinsics, tag_size_m, sigma=sigma, method=method)
         self.reference_frames = int(reference_frames)
+        self.latency_s = float(latency_s)   # displacements are stamped at the instant seen: f.t - latency
         self.poll_s = float(poll_s)
         self.stats = ReaderStats()
         self._x_ref = float(x_ref_m)
@@ -66,12 +67,14 @@ class PerceptionReader:
     @classmethod
     def for_rig(cls, rig, *, sigma: float = 1.0, intrinsics: CameraIntrinsics | None = None,
                 **kw) -> "PerceptionReader":
-        """A reader on rig.camera with the rig's tag ids and nominal tag size; intrinsics default to
-        the nominal guess (pass the calibrated ones, e.g. IntrinsicsFit.to_camera_intrinsics())."""
+        """A reader on rig.camera with the rig's tag ids, nominal tag size and camera latency
+        (camera.latency_s); intrinsics default to the nominal guess (pass the calibrated ones, e.g.
+        IntrinsicsFit.to_camera_intrinsics())."""
         if rig.camera is None:
             raise ValueError("the rig has no camera (camera.enabled = false): perception needs one")
         cam = rig.config.camera
         intr = intrinsics or CameraIntrinsics.nominal(cam.width, cam.height)
+        kw.setdefault("latency_s", cam.latency_s)
         return cls(rig.camera, intr, cam.tag_size_m, cam.tag_ids, sigma=sigma, **kw)
 
     # -- control
@@ -139,7 +142,7 @@ class PerceptionReader:
             if m is None:
                 self.stats.no_tags += 1
                 continue
-            d = Displacement(t=f.t, x_m=x_ref + m[0], n_tags=m[1])
+            d = Displacement(t=f.t - self.latency_s, x_m=x_ref + m[0], n_tags=m[1])
             new.append(d)
         if new:
             self.stats.measured += len(new)
