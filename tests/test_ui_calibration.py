@@ -31,7 +31,14 @@ def test_calibration_wizard_end_to_end(tmp_path):
                     # focus sits on this step's Run button: Enter runs it, Enter again accepts it
                     assert await wait_for(pilot, lambda: app.focused is not None
                                           and app.focused.id == f"run-{step.key}")
-                    await pilot.press("enter")           # (the quit guard mid-step: the e-stop test)
+                    # (the quit guard mid-step: the e-stop test). Right after the previous step the
+                    # polled state can still say the bed moves, which refuses a Run with a notice: the
+                    # operator presses again, and so does the test until the step has started.
+                    for _ in range(20):
+                        await pilot.press("enter")
+                        if await wait_for(pilot, lambda: scr.running == step.key
+                                          or scr.panel(step.key).run is not None, 2):
+                            break
                     assert await wait_for(pilot, lambda: scr.running is None, 60)
                     assert scr.panel(step.key).run is not None, screen_text(app)
                     assert await wait_for(pilot, lambda: app.focused is not None

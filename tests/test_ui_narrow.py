@@ -27,7 +27,7 @@ def test_the_estop_key_is_whole_in_every_footer(size, tmp_path):
                 for name in SCREENS:
                     app.open_screen(name)
                     assert await wait_for(pilot, lambda: name == "home" or type(app.screen).__name__ != "HomeScreen", 10)
-                    await wait_for(pilot, lambda: WHOLE in _footer(app), 5)   # rendered (or truncated)
+                    await wait_for(pilot, lambda: WHOLE in _footer(app), 15)   # rendered (or truncated)
                     seen[name] = _footer(app)
                     if name == "session":                # the plan view has the most keys
                         scr = app.screen

@@ -54,7 +54,8 @@ def test_full_pbr_session_writes_the_session_files(tmp_path):
                     assert "envelope passes" in text
                     await pilot.press("enter")
                     assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))
-                    assert "Place the PBR" in screen_text(app)
+                    # (pushed is not yet painted on a loaded machine: wait for its text)
+                    assert await wait_for(pilot, lambda: "Place the PBR" in screen_text(app), 10), screen_text(app)
                     await pilot.press("y")
                     assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
                     await pilot.press(key)
