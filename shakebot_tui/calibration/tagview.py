@@ -12,6 +12,7 @@ from drivers.rigtypes import Rig
 from shakebot_tui.calibration.errors import CalibrationError, CalibrationStopped
 from shakebot_tui.calibration.record import IntrinsicsFit
 from shakebot_tui.perception.displacement import DisplacementEstimator
+from shakebot_tui.perception.sharpness import Focus, focus_of
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 from shakebot_tui.perception.tags import TagTracker
 
@@ -66,10 +67,13 @@ class TagView:
                 raise CalibrationStopped("stopped by the operator; nothing saved")
             rig.clock.sleep(1.0 / fps)
             for f in camera.read():
-                if f.t < t_still:               # a USB burst or a busy host delivering old frames
+                if f.t - rig.config.camera.latency_s < t_still:   # seen before the bed was still
                     continue
                 seen += 1
-                out.append(self.tracker.detect(f.image, f.t))
+                det = self.tracker.detect(f.image, f.t)
+                out.append(det)
+                if det:
+                    self._last_image = (f.image, det)
         if seen == 0:
             raise CalibrationError("the camera delivered no frames: check that it is connected and not in use")
         return out
@@ -80,6 +84,18 @@ class TagView:
             raise CalibrationError(f"the camera sees none of the bed's tags {list(self.rig.config.camera.tag_ids)}: "
                                    f"check lighting, focus, the tag ids and that nothing covers them")
         self.estimator.set_reference(dets)
+        model = self.estimator.model
+        self.tags_used = tuple(sorted(model.corners)) if model is not None else ()
+        if self._last_image is not None:
+            self.focus = focus_of(*self._last_image)
+
+    tags_used: tuple[int, ...] = ()   # the tags of the reference (the only ones a reading can use)
+    focus: Focus | None = None         # the tags' edge blur at the reference
+    _last_image: tuple[np.ndarray, dict[int, np.ndarray]] | None = None
+
+    def missing_tags(self) -> tuple[int, ...]:
+        """Configured tags the reference did not see."""
+        return tuple(i for i in self.rig.config.camera.tag_ids if i not in self.tags_used)
 
     def read(self) -> TagReading | None:
         """Mean raw displacement over fresh frames, or None if no reference tag was seen."""
