@@ -10,7 +10,9 @@ import pytest
 from drivers.physics.rocking import cosine_pulse_acceleration, cosine_pulse_overturn_boundary, topples_cosine
 from shakebot_tui.analysis.trial_theory import trial_theory
 from shakebot_tui.cli import main
+from shakebot_tui.analysis.outcomes import read_rows
 from shakebot_tui.commands.analyze_report import per_trial_lines
+from shakebot_tui.commands.analyze_trials import measured_motion
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -67,8 +69,13 @@ def test_per_trial_theory_on_a_simulated_session_agrees_with_the_specimen(sessio
     assert rc == 0
     pt = json.loads(out)["per_trial"]
     assert pt["n"] == 8 and pt["agreement"] >= 0.8
+    assert all(x["source"] == "row" for x in pt["trials"])     # the engine stored it in each row
+    rows = {int(r["trial"]): r for r in read_rows(session)[2]}
     for x in pt["trials"]:
         assert x["theory"] == ("toppled" if x["min_topple_scale"] <= 1.0 else "balanced")
+        # recomputed from the saved trial-NNNN.csv, the stored theory is found again
+        again = trial_theory(*measured_motion(session / rows[x["trial"]]["timeseries"]), 0.02, 0.08)
+        assert again.min_scale == pytest.approx(x["min_topple_scale"], rel=0.02)
         if not x["agrees"]:
             assert abs(x["min_topple_scale"] - 1.0) < 0.06, x
     text = "\n".join(per_trial_lines(pt | {"half_width_m": 0.02, "half_height_m": 0.08}))

@@ -5,7 +5,9 @@ under the bed acceleration a trial measured, not under the ideal pulse that was 
 table that overshot, rang or lagged is judged by what it did. For each trial: the predicted
 outcome, and the smallest factor on the measured acceleration that topples the block (a scan of
 factors 0.25-3, the stretch below the first toppling factor rescanned finer for narrow windows,
-then bisection to `tol`; None when nothing up to x3 topples).
+then bisection to `tol`; None when nothing up to x3 topples). `max_evals` bounds the work: a scan
+that would integrate the block more often raises TheoryBudgetError (the engine runs this after
+every trial, on its worker).
 """
 
 from __future__ import annotations
@@ -17,6 +19,11 @@ import numpy as np
 from drivers.physics.rocking import rocking_response
 
 SCALES = tuple(np.round(np.arange(0.25, 3.01, 0.125), 6).tolist())
+MAX_EVALS = 120   # integrations of the block per trial (a typical scan needs 30-50)
+
+
+class TheoryBudgetError(ValueError):
+    """The scan needed more than max_evals integrations of the block."""
 
 
 @dataclass(frozen=True)
@@ -52,12 +59,16 @@ def _first_toppling(f, scales: tuple[float, ...], fine_div: int = 8) -> tuple[fl
 
 
 def trial_theory(t, a, b: float, h: float, e: float | None = None, *, tol: float = 0.005,
-                 scales: tuple[float, ...] = SCALES) -> TrialTheory:
+                 scales: tuple[float, ...] = SCALES, max_evals: int = MAX_EVALS) -> TrialTheory:
     """Predicted outcome and minimum toppling scale under the measured acceleration (see module)."""
     tt = np.asarray(t, dtype=float)
     aa = np.asarray(a, dtype=float)
+    evals = [0]
 
     def f(s: float) -> bool:
+        evals[0] += 1
+        if evals[0] > max_evals:
+            raise TheoryBudgetError(f"the scan needed more than {max_evals} integrations of the block")
         return topples(tt, aa, b, h, e, s)
 
     bracket = _first_toppling(f, scales)

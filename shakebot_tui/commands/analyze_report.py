@@ -157,7 +157,9 @@ def per_trial_lines(pt: dict) -> list[str]:
     """Theory under each trial's measured motion: agreement, then each trial's line."""
     out = ["", f"Rocking theory under each trial's measured bed acceleration (b = {pt['half_width_m']:g} m, "
            f"h = {pt['half_height_m']:g} m): agrees with the specimen in "
-           f"{sum(x['agrees'] for x in pt['trials'])} of {pt['n']} trials"]
+           f"{sum(x['agrees'] for x in pt['trials'])} of {pt['n']} trials "
+           f"({sum(x.get('source') == 'row' for x in pt['trials'])} stored with the trial, the rest "
+           "recomputed from its time series)"]
     for x in pt["trials"]:
         sc = x["min_topple_scale"]
         need = "no toppling up to x3" if sc is None else f"topples from x{sc:.3f} of the measured motion"

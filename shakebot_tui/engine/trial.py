@@ -103,6 +103,7 @@ def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: Speci
         "yaw_deg": specimen.yaw_deg,
         "half_width_m": specimen.half_width_m,
         "half_height_m": specimen.half_height_m,
+        "restitution": specimen.restitution,
         "start_m": plan.start_m if plan else None,
         "response": "unknown",
         "calibration_id": getattr(calibration, "id", None),

@@ -21,6 +21,7 @@ from shakebot_tui.engine.mover import Interrupted, Mover
 from shakebot_tui.engine.results import achieved_into_row, exc_text, flag_step_output, timeseries, trial_report
 from shakebot_tui.engine.sensors import Recorder, Sensors
 from shakebot_tui.engine.telemetry import Telemetry
+from shakebot_tui.engine.theory import theory_into_row
 from shakebot_tui.engine.trial import PreflightError, TrialPlan, base_row, plan_trial
 from shakebot_tui.motion.stepgen import StepSchedule
 from shakebot_tui.storage.session import drive_name, timeseries_name
@@ -240,6 +241,9 @@ def _record(w: Host, n: int, row: dict[str, Any], plan: TrialPlan, shake: _Shake
                 w.emit(Message(why, "warning"))
         except Exception as exc:  # noqa: BLE001 - reported; the row is still written
             w.emit(Message(f"trial {n}: achieved motion not computed: {exc_text(exc)}", "error"))
+        theory_into_row(row, rec, plan, t0, settle_s=w.policy.settle_s)   # never raises
+        if str(row.get("theory_note") or "").startswith("not computed"):
+            w.emit(Message(f"trial {n}: rocking theory {row['theory_note']}", "warning"))
         report = trial_report(row, perception, stats, shake.specimen_response)
         _save(w, n, row, "drive", drive_name(n), lambda: _save_drive(w, n, plan))
         _save(w, n, row, "timeseries", timeseries_name(n), lambda: w.session.write_timeseries(

@@ -44,9 +44,13 @@ class TrialRow:
     yaw_deg: float | None = None
     half_width_m: float | None = None     # specimen half-width b (rocking theory), when given
     half_height_m: float | None = None    # specimen half-height h
+    restitution: float | None = None      # specimen restitution e, when given (None: Housner's)
     start_m: float | None = None          # bed x the motion started from
     response: str = Response.UNKNOWN.value
     sim_response: str | None = None       # the simulated specimen's own outcome (simulated rig only)
+    theory_outcome: str | None = None     # rocking theory under the measured bed motion: toppled | balanced
+    theory_min_scale: float | None = None  # smallest factor on the measured motion that topples the block
+    theory_note: str | None = None        # why the theory cells are empty (or: nothing topples up to x3)
     desired_pga_g: float | None = None
     desired_pgv_mps: float | None = None
     desired_pgd_m: float | None = None
