@@ -10,5 +10,7 @@
 - trial_theory.py the rocking block under a trial's measured motion: outcome, minimum toppling scale
 - diagram.py     the response diagram as text (a reusable point -> character-grid mapping)
 - adaptive.py    next-motion suggestion along PGV/PGA lines (robust to noise and safe islands)
+- adaptive_guide.py where in a bracket to probe, from the fit's belief (never worse than bisection)
+- pga_limits.py  the largest cosine pulse a table can play on a PGV/PGA line
 - prediction.py  the Housner rocking-block boundary for cosine pulses (drivers.physics.rocking physics)
 """

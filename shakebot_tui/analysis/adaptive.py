@@ -10,7 +10,8 @@ so the search never trusts monotonicity blindly:
   there automatically;
 - the first probe on a line is where the current fit of the other lines is most uncertain (its
   p = 0.5 contour), then the bracket is found by galloping outwards from it; without a fit the
-  whole allowed range is bisected;
+  whole allowed range is bisected; inside a bracket the fit's belief (centre, spread) places the
+  probe (analysis.adaptive_guide: never more trials than bisection, fewer when the fit is right);
 - before a converged bracket is trusted both its ends are re-tested (budget permitting); a
   disagreement turns the level into a tie and the search goes on;
 - if nothing topples even at the range's top, lower untested gaps are probed (an island may cover
@@ -27,7 +28,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+from shakebot_tui.analysis.adaptive_guide import gallop_step, guided_probe
 from shakebot_tui.analysis.boundary import fit_boundary
+from shakebot_tui.analysis.pga_limits import cosine_pulse_pga_limit_g, pga_limit_for
 
 _LEVEL_DIGITS = 6  # PGA levels closer than 1e-6 g are the same level
 
@@ -221,7 +224,7 @@ def _converged(st: _LineState, t_star: float, b_star: float, retest: bool,
 def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float, pga_max_g: float,
                  tolerance_g: float = 0.02, max_trials: int = 8, prior_g: float | None = None,
                  prior_spread_g: float | None = None, retest: bool = True,
-                 island_gap_g: float | None = -1.0) -> Suggestion:
+                 island_gap_g: float | None = -1.0, guided: bool = False) -> Suggestion:
     """The next PGA (g) to test on one line given its (pga_g, toppled) history.
 
     The search stops when the bracket is narrower than 1.5 tolerance_g (so its midpoint is within
@@ -229,7 +232,8 @@ def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float
     been re-tested, or when max_trials are used. With budget left, any untested gap wider than
     island_gap_g between the balanced levels below the bracket is probed too (a toppling outcome
     there means the bracket sat on a safe island); the default (-1) is a quarter of the range,
-    None turns the check off.
+    None turns the check off. guided: a bracket is probed where the prior (prior_g, spread)
+    expects the fewest trials (adaptive_guide.guided_probe) instead of at its midpoint.
     """
     lo_lim, hi_lim = float(pga_min_g), float(pga_max_g)
     if not (0 < lo_lim < hi_lim):
@@ -242,6 +246,8 @@ def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float
     if prior_spread_g is None and prior_g is not None:
         prior_spread_g = 0.1 * prior_g
     spread = max(2.0 * tolerance_g, prior_spread_g or 0.0)
+    if guided and prior_spread_g:
+        spread = gallop_step(st.stop_w, prior_spread_g)
     t_star, b_star = st.t_star, st.b_star
     # 1. a level with a tied outcome is re-tested first (breaks noise ties near the boundary)
     ties = sorted(x for x, l in st.labels.items() if l == "?" and (b_star is None or x > b_star))
@@ -251,8 +257,10 @@ def suggest_next(observations: Sequence[tuple[float, bool]], *, pga_min_g: float
         return _before_toppling(st, prior_g, spread)
     if b_star is None:                       # 3. toppled somewhere but nothing balanced below it
         return _below_first_topple(st, t_star, prior_g, spread)
-    if st.hi - st.lo > st.stop_w:            # 4. a bracket: bisect it
-        return st.out(0.5 * (st.lo + st.hi), "bisect the bracket")
+    if st.hi - st.lo > st.stop_w:            # 4. a bracket: bisect it, or probe it where the fit says
+        mid = 0.5 * (st.lo + st.hi)
+        x = guided_probe(st.lo, st.hi, st.stop_w, prior_g, prior_spread_g) if guided else mid
+        return st.out(x, "bisect the bracket" if x == mid else "probe the bracket where the fit expects it")
     return _converged(st, t_star, b_star, retest, island_gap_g)  # 5./6. converged
 
 
@@ -281,10 +289,11 @@ class AdaptiveSearch:
 
     def __init__(self, lines: Sequence[Any], *, prior: Callable[[float], float] | None = None,
                  retest: bool = True, island_gap_g: float | None = -1.0,
-                 pga_limit_g: Callable[[float], float] | None = None) -> None:
+                 pga_limit_g: Callable[[float], float] | None = None, guided: bool = True) -> None:
         """lines: SearchLine-like objects (e.g. experiment profile adaptive lines).
         pga_limit_g(pgv_pga_s) -> the envelope's largest PGA (g) on that line (e.g. a partial of
-        pga_limit_for(mechanics, ...)): each line's pga_max_g is lowered to it."""
+        pga_limit_for(mechanics, ...)): each line's pga_max_g is lowered to it. guided: brackets
+        are probed where the fit expects the boundary (False: plain bisection)."""
         lines = [SearchLine.of(x) for x in lines]
         if not lines:
             raise ValueError("adaptive search needs at least one PGV/PGA line")
@@ -302,6 +311,7 @@ class AdaptiveSearch:
         self._retest = retest
         self._island_gap = island_gap_g
         self._current = 0
+        self._guided = guided
 
     def _prior_for(self, line: SearchLine) -> tuple[float | None, float | None]:
         if self._prior is not None:
@@ -333,7 +343,7 @@ class AdaptiveSearch:
         s = suggest_next(lr.observations, pga_min_g=lr.line.pga_min_g, pga_max_g=lr.line.pga_max_g,
                          tolerance_g=lr.line.tolerance_g, max_trials=lr.line.max_trials,
                          prior_g=prior, prior_spread_g=spread, retest=self._retest,
-                         island_gap_g=self._island_gap)
+                         island_gap_g=self._island_gap, guided=self._guided)
         lr.suggestion = s
         return s
 
@@ -375,26 +385,5 @@ class AdaptiveSearch:
         return self.results()
 
 
-def cosine_pulse_pga_limit_g(pgv_pga_s: float, *, max_velocity_mps: float,
-                             max_acceleration_mps2: float, max_displacement_m: float) -> float:
-    """Largest PGA (g) of the single cosine pulse on this PGV/PGA line the table can play:
-    PGA <= a_max, PGV = k PGA <= v_max, peak displacement 2 A = 2 PGA k^2 <= max_displacement_m
-    (the usable travel). See drivers.rigconfig.Mechanics for the numbers."""
-    from drivers.rigconfig import G
-
-    k = float(pgv_pga_s)
-    a = min(max_acceleration_mps2, max_velocity_mps / k, max_displacement_m / (2.0 * k * k))
-    return a / G
-
-
-def pga_limit_for(mechanics: Any, pgv_pga_s: float, specimen_mass_kg: float = 0.0) -> float:
-    """cosine_pulse_pga_limit_g from a drivers.rigconfig.Mechanics (travel minus both margins)."""
-    usable = mechanics.travel_between_switches_m - 2.0 * mechanics.travel_margin_m
-    return cosine_pulse_pga_limit_g(
-        pgv_pga_s, max_velocity_mps=mechanics.max_velocity_mps,
-        max_acceleration_mps2=mechanics.max_acceleration_for(specimen_mass_kg),
-        max_displacement_m=usable)
-
-
-__all__ = ["Suggestion", "SearchLine", "suggest_next", "AdaptiveSearch", "LineResult",
-           "cosine_pulse_pga_limit_g", "pga_limit_for"]
+__all__ = ["Suggestion", "SearchLine", "suggest_next", "AdaptiveSearch", "LineResult", "cosine_pulse_pga_limit_g",
+           "pga_limit_for"]

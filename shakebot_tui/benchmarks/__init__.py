@@ -27,7 +27,7 @@ class BenchResult:
 # Modules run by `shakebot bench`, in order (a module that does not exist yet is skipped): names
 # under shakebot_tui.benchmarks, except those in ELSEWHERE (the console's, which needs Textual and
 # so lives in ui/: nothing below ui imports it).
-MODULES = ("stepgen", "sim", "detection", "fusion", "engine", "rocking", "fidelity", "ui")
+MODULES = ("stepgen", "sim", "detection", "fusion", "engine", "rocking", "fidelity", "adaptive", "ui")
 ELSEWHERE = {"ui": "shakebot_tui.ui.benchmark"}
 
 
