@@ -88,3 +88,46 @@ def test_the_scan_is_bounded():
     with pytest.raises(TheoryBudgetError, match="more than 5 integrations"):
         trial_theory(t, a, 0.02, 0.08, max_evals=5)
     assert trial_theory(t, a, 0.02, 0.08).min_scale is not None   # the default budget suffices
+
+
+def _recorded(a, rate=200.0, t0=10.0):
+    """A Recorder whose accelerometer saw `a` (m/s^2) from t0 - 0.5 s, and a plan of that length."""
+    from types import SimpleNamespace
+
+    from shakebot_tui.engine.sensors import Recorder
+
+    rec = Recorder(t_begin=t0 - 1.0)
+    pad = np.zeros(int(0.5 * rate))
+    x = np.concatenate([pad, a, pad])
+    rec.acc_t.extend((t0 - 0.5 + np.arange(x.size) / rate).tolist())
+    rec.acc_x.extend(x.tolist())
+    plan = SimpleNamespace(desired=SimpleNamespace(t=np.arange(a.size) / rate))
+    return rec, plan, t0
+
+
+def test_theory_into_row_from_a_recording_and_its_limits():
+    """theory_into_row on a recorded pulse gives the ideal theory; an aborted trial, a long motion
+    and a scan over its budget leave the cells empty and say why."""
+    from shakebot_tui.engine import theory
+
+    b, h, k = 0.02, 0.08, 0.1
+    (bd,) = cosine_pulse_overturn_boundary(b, h, [k], pga_max_g=2.0)
+    _, a = cosine_pulse_acceleration(1.3 * bd.pga_g, k, dt=0.005)
+    rec, plan, t0 = _recorded(a)
+    row = {"half_width_m": b, "half_height_m": h, "restitution": None, "outcome": "completed"}
+    theory.theory_into_row(row, rec, plan, t0, settle_s=0.3)
+    assert row["theory_outcome"] == "toppled" and row["theory_min_scale"] == pytest.approx(1 / 1.3, rel=0.03)
+    aborted = dict(row, outcome="aborted", theory_outcome=None, theory_min_scale=None)
+    theory.theory_into_row(aborted, rec, plan, t0, settle_s=0.3)
+    assert aborted["theory_outcome"] is None and "did not complete" in aborted["theory_note"]
+    long_rec, long_plan, t0 = _recorded(np.zeros(int(250 * 200)))
+    long_row = {"half_width_m": b, "half_height_m": h, "outcome": "completed"}
+    theory.theory_into_row(long_row, long_rec, long_plan, t0, settle_s=0.3)
+    assert long_row.get("theory_outcome") is None and "longer than 240 s" in long_row["theory_note"]
+    tight = {"half_width_m": b, "half_height_m": h, "outcome": "completed"}
+    import unittest.mock as mock
+
+    dur = float(theory.measured_bed_motion(rec, plan, t0, 0.3)[0][-1])
+    with mock.patch.object(theory, "MOTION_BUDGET_S", 6.5 * dur):   # 6 integrations of this series
+        theory.theory_into_row(tight, rec, plan, t0, settle_s=0.3)
+    assert tight.get("theory_outcome") is None and "more than 6 integrations" in tight["theory_note"]

@@ -22,6 +22,7 @@ LOWPASS_HZ = 25.0      # the run-quality figures' low-pass
 GRID_DT = 0.005        # s, the trial-NNNN.csv grid
 LEAD_S = 0.25          # s of rest kept before the motion
 MAX_SECONDS = 240.0    # longest measured motion integrated (s); longer records are not judged
+MOTION_BUDGET_S = 2400.0   # s of motion integrated per trial at most (integrations x duration)
 MIN_SAMPLES = 32
 
 
@@ -67,7 +68,8 @@ def theory_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: flo
         if motion[0][-1] > MAX_SECONDS:
             row["theory_note"] = f"not computed: the motion is longer than {MAX_SECONDS:g} s"
             return
-        th = trial_theory(*motion, float(b), float(h), None if e is None else float(e), max_evals=MAX_EVALS)
+        evals = min(MAX_EVALS, int(MOTION_BUDGET_S / max(float(motion[0][-1]), 1.0)))
+        th = trial_theory(*motion, float(b), float(h), None if e is None else float(e), max_evals=evals)
     except Exception as exc:  # noqa: BLE001 - the row is written whatever the theory does
         row["theory_note"] = f"not computed: {exc_text(exc)}"
         return
