@@ -131,3 +131,16 @@ def test_theory_into_row_from_a_recording_and_its_limits():
     with mock.patch.object(theory, "MOTION_BUDGET_S", 6.5 * dur):   # 6 integrations of this series
         theory.theory_into_row(tight, rec, plan, t0, settle_s=0.3)
     assert tight.get("theory_outcome") is None and "more than 6 integrations" in tight["theory_note"]
+
+
+def test_a_trial_without_accelerometer_samples_says_so():
+    from types import SimpleNamespace
+
+    from shakebot_tui.engine import theory
+    from shakebot_tui.engine.sensors import Recorder
+
+    row = {"half_width_m": 0.02, "half_height_m": 0.08, "outcome": "completed"}
+    plan = SimpleNamespace(desired=SimpleNamespace(t=np.arange(100) * 0.005))
+    theory.theory_into_row(row, Recorder(t_begin=0.0), plan, 1.0, settle_s=0.3)
+    assert row.get("theory_outcome") is None
+    assert row["theory_note"] == "not computed: fewer than 32 accelerometer samples"
