@@ -101,6 +101,8 @@ def _recorded(a, rate=200.0, t0=10.0):
     x = np.concatenate([pad, a, pad])
     rec.acc_t.extend((t0 - 0.5 + np.arange(x.size) / rate).tolist())
     rec.acc_x.extend(x.tolist())
+    rec.acc_y.extend([0.0] * x.size)      # the recorder projects all three axes onto the bed axis
+    rec.acc_z.extend([0.0] * x.size)
     plan = SimpleNamespace(desired=SimpleNamespace(t=np.arange(a.size) / rate))
     return rec, plan, t0
 
