@@ -19,11 +19,10 @@ import pytest
 from drivers.rigconfig import PROFILES_DIR
 from shakebot_tui.ui.feed import FeedClient, FeedServer, decode_board, encode_board, feed_path
 from shakebot_tui.ui.projector import ProjectorApp, diagram_data, status_line
-from shakebot_tui.ui.screens.classroom import ClassroomScreen
 from shakebot_tui.ui.screens.fault import FaultScreen
-from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.serve import OneTimeToken, is_loopback, make_server
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, lesson_first_vote, on_screen, quick_rig_file, sim_app,
+                                     vote_to_shake_dialog, wait_for)
 from shakebot_tui.ui.widgets.bigboard import BigBoard, ResultBanner
 
 
@@ -138,14 +137,8 @@ def test_the_running_console_publishes_the_classroom_countdown_and_the_estop(tmp
         client = FeedClient(feed_path(tmp_path)).start()
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                app.open_screen("classroom")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.press("n")
-                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
-                scr.query_one("#votes-t").focus()
-                await pilot.press("2", "enter", "1", "enter")
-                assert await on_screen(pilot, ConfirmScreen, 5)
+                scr = await lesson_first_vote(pilot)
+                await vote_to_shake_dialog(pilot, scr, "2", "1")
                 await pilot.press("y")
                 assert await wait_for(pilot, lambda: (client.latest or {}).get("big") == "3", 10)
                 b = client.latest

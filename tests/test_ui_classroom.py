@@ -19,7 +19,8 @@ from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_vote
 from shakebot_tui.ui.screens.classroom import ClassroomScreen
 from shakebot_tui.ui.screens.fault import FaultScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, lesson_first_vote, on_screen, quick_rig_file, screen_text,
+                                     sim_app, vote_to_shake_dialog, wait_for)
 from shakebot_tui.ui.widgets.bigboard import BigBoard, ResultBanner
 
 
@@ -129,13 +130,8 @@ def test_an_estop_or_abort_in_the_countdown_cancels_the_shake_before_anything_mo
         app.countdown_tick_s = 600.0       # the countdown stays at 3 until the test stops it
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await pilot.press("l")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.press("n")
-                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
-                await _type_votes(pilot, scr, "2", "1")
-                assert await on_screen(pilot, ConfirmScreen, 10)
+                scr = await lesson_first_vote(pilot)
+                await vote_to_shake_dialog(pilot, scr, "2", "1")
                 emitted = app.rig.steps.steps_emitted()
                 await pilot.press("y")
                 assert await wait_for(pilot, lambda: scr.stage == "countdown", 5)
@@ -166,13 +162,8 @@ def test_a_running_countdown_never_shakes_after_an_estop_a_palette_or_esc(tmp_pa
         app.countdown_tick_s = 1.0               # 3 s: time to interrupt it even on a busy machine
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await pilot.press("l")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.press("n")
-                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
-                await _type_votes(pilot, scr, "3", "4")
-                assert await on_screen(pilot, ConfirmScreen, 10)
+                scr = await lesson_first_vote(pilot)
+                await vote_to_shake_dialog(pilot, scr, "3", "4")
                 emitted = app.rig.steps.steps_emitted()
                 await pilot.press("y")
                 assert await wait_for(pilot, lambda: scr.stage == "countdown", 5)
@@ -204,13 +195,8 @@ def test_an_estop_with_the_palette_over_the_shake_dialog_answers_it_no(tmp_path)
         app.countdown_tick_s = 0.05
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                await pilot.press("l")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.press("n")
-                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
-                await _type_votes(pilot, scr, "3", "4")
-                assert await on_screen(pilot, ConfirmScreen, 10)
+                scr = await lesson_first_vote(pilot)
+                await vote_to_shake_dialog(pilot, scr, "3", "4")
                 await pilot.press("ctrl+p")
                 await pilot.pause(0.3)
                 await pilot.press("f1")

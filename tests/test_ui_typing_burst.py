@@ -9,10 +9,10 @@ import asyncio
 import shutil
 
 from drivers.rigconfig import PROFILES_DIR
-from shakebot_tui.ui.screens.classroom import ClassroomScreen
 from shakebot_tui.ui.screens.modals import ConfirmScreen
 from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, key_burst, on_screen, quick_rig_file, sim_app, wait_for
+from shakebot_tui.ui.testing import (close_sim_app, key_burst, lesson_first_vote, on_screen, quick_rig_file,
+                                     sim_app, wait_for)
 
 
 def test_a_burst_across_the_specimen_fields_fills_each_field(tmp_path):
@@ -48,11 +48,7 @@ def test_a_burst_of_votes_with_enter_between_fills_both_tallies(tmp_path):
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(80, 24)) as pilot:
-                app.open_screen("classroom")
-                scr = await on_screen(pilot, ClassroomScreen)
-                scr.open_lesson(scr.files[0])
-                await pilot.press("n")
-                assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
+                scr = await lesson_first_vote(pilot)
                 key_burst(app, ["1", "4", "enter", "1", "1", "enter"])
                 assert await on_screen(pilot, ConfirmScreen, 5)
                 votes = scr.votes

@@ -231,3 +231,24 @@ def key_burst(app: ShakebotApp, keys: str | list[str]) -> None:
     for k in (list(keys) if isinstance(keys, str) else keys):
         char = k if len(k) == 1 else {"enter": "\r", "tab": "\t"}.get(k)
         app.post_message(events.Key(k, char))
+
+
+async def lesson_first_vote(pilot: Any) -> Any:
+    """Classroom open on its first lesson, at the first step that asks for the class's votes."""
+    from shakebot_tui.ui.screens.classroom import ClassroomScreen
+
+    pilot.app.open_screen("classroom")
+    scr = await on_screen(pilot, ClassroomScreen)
+    scr.open_lesson(scr.files[0])
+    await pilot.press("n")
+    assert await wait_for(pilot, lambda: scr.stage == "predict", 5)
+    return scr
+
+
+async def vote_to_shake_dialog(pilot: Any, scr: Any, toppled: str, balanced: str) -> None:
+    """Type the tally into the vote fields (Enter after each) and wait for the Shake dialog."""
+    from shakebot_tui.ui.screens.modals import ConfirmScreen
+
+    scr.query_one("#votes-t").focus()
+    await pilot.press(*toppled, "enter", *balanced, "enter")
+    assert await on_screen(pilot, ConfirmScreen, 10)
