@@ -230,3 +230,38 @@ def test_board_state_from_a_snapshot():
     assert b["acceleration_g"] == pytest.approx(2.0) and b["fault"] == Fault("estop", "pressed").describe()
     assert b["big"] == "3" and "nonsense" not in b and b["state"] == "faulted"
     assert b["acceleration_limit_g"] == pytest.approx(m.max_acceleration_for(0.0) / G)
+
+
+def test_a_head_request_does_not_spend_the_token_and_a_burst_stays_within_the_client_limit(tmp_path):
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from shakebot_tui.ui.feed import MAX_CLIENTS
+
+    guard = OneTimeToken()
+    token = guard.token
+
+    async def go():
+        web_app = await make_server("true", host="127.0.0.1", port=1, guard=guard)._make_app()
+        async with TestClient(TestServer(web_app)) as c:
+            assert (await c.head(f"/?token={token}")).status != 403      # a link preview's probe
+            assert guard.token == token                                   # ... spends nothing
+            assert (await c.get(f"/?token={token}")).status == 200
+
+    asyncio.run(go())
+    assert guard.token is None
+
+    path = feed_path(tmp_path)
+    server = FeedServer(path).start()
+    socks = []
+    try:
+        for _ in range(MAX_CLIENTS + 4):
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.connect(str(path))
+            socks.append(s)
+        assert _wait(lambda: server.clients == MAX_CLIENTS)
+        time.sleep(0.2)
+        assert server.clients == MAX_CLIENTS
+    finally:
+        for s in socks:
+            s.close()
+        server.close()

@@ -132,14 +132,16 @@ class FeedServer:
                 conn, _ = sock.accept()
             except OSError:
                 return
-            if self._clients >= MAX_CLIENTS:
+            with self._cv:
+                full = self._clients >= MAX_CLIENTS
+                if not full:
+                    self._clients += 1     # counted here, before the next accept (a burst cannot pass 8)
+            if full:
                 conn.close()
                 continue
             threading.Thread(target=self._serve, args=(conn,), name="projector-client", daemon=True).start()
 
     def _serve(self, conn: socket.socket) -> None:
-        with self._cv:
-            self._clients += 1
         try:
             conn.shutdown(socket.SHUT_RD)    # read-only: nothing a client sends is ever read
             conn.settimeout(2.0)

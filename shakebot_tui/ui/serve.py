@@ -32,10 +32,13 @@ class OneTimeToken:
         self.token: str | None = token or secrets.token_urlsafe(16)
         self.sessions: set[str] = set()
 
-    def check(self, query_token: str | None, cookie: str | None) -> tuple[bool, str | None]:
+    def check(self, query_token: str | None, cookie: str | None, *, spend: bool = True) -> tuple[bool, str | None]:
+        """spend=False (a HEAD, a link preview's probe): the token is right but stays unspent."""
         if cookie and any(secrets.compare_digest(cookie, s) for s in self.sessions):
             return True, None
         if self.token is not None and query_token and secrets.compare_digest(query_token, self.token):
+            if not spend:
+                return True, None
             self.token = None                       # spent: one projector per printed link
             session = secrets.token_urlsafe(24)
             self.sessions.add(session)
@@ -52,7 +55,8 @@ def token_middleware(guard: OneTimeToken) -> Any:
                     ) -> web.StreamResponse:
         if request.path.startswith(OPEN) and ".." not in request.path:
             return await handler(request)
-        ok, new_cookie = guard.check(request.query.get("token"), request.cookies.get(COOKIE))
+        ok, new_cookie = guard.check(request.query.get("token"), request.cookies.get(COOKIE),
+                                     spend=request.method == "GET")
         if not ok:
             return web.Response(status=403, text="shakebot projector: this link needs its one-time token "
                                 "(printed by `shakebot projector --serve --public`); a used token "
