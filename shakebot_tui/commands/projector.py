@@ -36,7 +36,7 @@ def _feed(args: argparse.Namespace) -> Path:
 
 
 def _serve(args: argparse.Namespace, feed: Path) -> int:
-    from shakebot_tui.ui.serve import OneTimeToken, is_loopback, make_server
+    from shakebot_tui.ui.serve import OneTimeToken, is_loopback, make_server, missing_server
 
     host = args.host or ("0.0.0.0" if args.public else "127.0.0.1")
     if not is_loopback(host) and not args.public:
@@ -46,10 +46,9 @@ def _serve(args: argparse.Namespace, feed: Path) -> int:
     if not 1 <= args.port <= 65535:
         print(f"shakebot: --port {args.port}: must be 1 to 65535", file=sys.stderr)
         return 1
-    try:
-        import textual_serve  # noqa: F401
-    except ImportError:
-        print("shakebot: --serve needs textual-serve: pip install 'shakebot[projector]'", file=sys.stderr)
+    missing = missing_server()
+    if missing:
+        print(f"shakebot: {missing}", file=sys.stderr)
         return 1
     guard = OneTimeToken() if args.public else None
     command = shlex.join([sys.executable, "-m", "shakebot_tui", "projector", "--feed", str(feed)])

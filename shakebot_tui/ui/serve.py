@@ -16,6 +16,15 @@ COOKIE = "shakebot_projector"
 OPEN = "/static/"          # the page's JS/CSS; every other path is guarded
 
 
+def missing_server() -> str | None:
+    """Why --serve cannot run here (textual-serve not installed), or None."""
+    import importlib.util
+
+    if importlib.util.find_spec("textual_serve") is None:
+        return "--serve needs textual-serve: pip install 'shakebot[projector]'"
+    return None
+
+
 def is_loopback(host: str) -> bool:
     if host in ("localhost", ""):
         return True

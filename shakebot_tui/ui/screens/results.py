@@ -72,6 +72,8 @@ class ResultsScreen(ConsoleScreen):
         self.fit: tuple[list[float], list[float]] | None = None
         self.theory = ""         # what theory says of the session ("computing ..." meanwhile)
         self.generation = 0      # each open_session: a theory worker's result counts for its own only
+        self.fit_text = ""       # the fit's accuracy and the lines' fragility, in words
+        self.fragility_text = ""
 
     def body(self) -> ComposeResult:
         with Horizontal(id="results-body"):
@@ -125,6 +127,10 @@ class ResultsScreen(ConsoleScreen):
             table.add_row(*(result_of(r) if k == "result" else cell(r.get(k)) for k, _ in TABLE_COLUMNS))
         pts = diagram_points(self.rows)
         self.fit = fit_boundary(pts)
+        right, n = fit_accuracy(pts, self.fit)     # the session's fixed lines, made once per open
+        self.fit_text = (f"fit: {right} of {n} answered trials on their side ({100 * right / n:.0f} %)"
+                         if self.fit and n else "fit: once both outcomes are seen (4 answered trials)")
+        self.fragility_text = "".join(f"\nfragility (lognormal, 90 %), {ln}" for ln in fragility_lines(pts))
         self.query_one(ResponseDiagram).set_data(pts, boundary=self.fit)
         b, h = specimen_bh(self.rows)
         self.theory = "computing ..." if b and h and pts else ""
@@ -137,14 +143,10 @@ class ResultsScreen(ConsoleScreen):
         """The session's counts, the fit's accuracy and theory's, and where it lives."""
         path = self.opened
         assert path is not None   # called once a session is open
-        pts = diagram_points(self.rows)
-        right, n = fit_accuracy(pts, self.fit)
-        fit = (f"fit: {right} of {n} answered trials on their side ({100 * right / n:.0f} %)" if self.fit and n
-               else "fit: once both outcomes are seen (4 answered trials)")
         theory = f"  │ theory (Housner): {self.theory}" if self.theory else ""
-        frag = "".join(f"\nfragility (lognormal, 90 %), {ln}" for ln in fragility_lines(pts))
         self.query_one("#results-info", Static).update(
-            f"{path.name}: {counts_text(self.rows)}\n{fit}{theory}{frag}\n{path}  (Enter on a trial: its report)")
+            f"{path.name}: {counts_text(self.rows)}\n{self.fit_text}{theory}{self.fragility_text}\n{path}"
+            "  (Enter on a trial: its report)")
 
     @work(thread=True, exclusive=True, group="results-theory")
     def _compute_theory(self, gen: int, b: float, h: float, pts: list) -> None:
