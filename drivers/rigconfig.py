@@ -91,6 +91,7 @@ class CameraConfig:
     tag_size_m: float = 0.05
     tag_ids: tuple[int, ...] = (0, 1, 2, 3)
     latency_s: float = 0.0  # frame stamp minus the instant the scene was seen (measured), s
+    rolling_shutter_s: float = 0.0  # sensor read-out, first row to last (the sensor's datasheet), s; 0 = global
 
 
 @dataclass(frozen=True)
@@ -237,6 +238,7 @@ def _camera(s: Section) -> CameraConfig:
         tag_size_m=s.number("tag_size_m", 0.001, 1.0, d.tag_size_m, unit="m"),
         tag_ids=tuple(ids),
         latency_s=s.number("latency_s", 0.0, 0.5, d.latency_s, unit="s"),
+        rolling_shutter_s=s.number("rolling_shutter_s", 0.0, 0.1, d.rolling_shutter_s, unit="s"),
     )
     s.finish()
     return c

@@ -53,14 +53,17 @@ def _true_intrinsics(cam):
 def test_tracker_finds_all_tags_with_rois_where_truth_puts_them(trial):
     cam, tracker, dets, t, truth = trial
     assert all(sorted(d) == [0, 1, 2, 3] for d in dets)
-    # one full frame at the start and one after each of the 6 instantaneous jumps; none in the motion
-    assert tracker.stats.full_frames <= 7 and tracker.stats.roi_detections >= 4 * (len(dets) - 7)
+    # one full frame at the start and one after each of the 6 instantaneous jumps; none in the motion,
+    # where the tags are measured from their edges alone but for one decoding per tag every 0.5 s
+    st = tracker.stats
+    assert st.full_frames <= 7 and st.roi_detections + st.edge_tracked >= 4 * (len(dets) - 7)
+    assert st.edge_tracked >= 4 * (len(dets) - 7) - st.roi_detections and st.roi_detections <= 4 * 7 + 8
     # corners of the last frame against the true projection
     tr = cam.truth
     for i, c in dets[-1].items():
         ab = cam.scene.tag_corners_bed(i) + np.array([truth[-1] - tr.centre_position_m, 0])
         p, _ = cv2.projectPoints(np.column_stack([ab, np.zeros(4)]), cv2.Rodrigues(tr.R)[0], tr.t, tr.K, tr.dist)
-        assert np.abs(c - p.reshape(4, 2)).max() < 0.35
+        assert np.abs(c - p.reshape(4, 2)).max() < 0.1   # edge fitting; cornerSubPix was within 0.35
 
 
 def test_tracker_falls_back_to_full_frame_when_a_tag_disappears():

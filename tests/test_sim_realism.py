@@ -105,22 +105,25 @@ def test_the_position_interlock_does_not_trip_at_60_ms_latency_with_every_effect
 
 
 def test_realism_bench_rows(capsys, monkeypatch):
-    """The rows' structure (a small stand-in for the rendering keeps it quick): one per effect and
-    all together, each against the clean simulator of the same run."""
+    """The rows' structure (a stand-in for the rendering keeps it quick): one per effect and all
+    together, each the new pipeline against the one before it (cornerSubPix) under the same effect."""
     from shakebot_tui import cli
     from shakebot_tui.benchmarks import MODULES, realism
 
     assert "realism" in MODULES
-    fake = {"clean": (5e-6, 2e-5, 5e-6), "motion_blur": (1e-4, 4e-4, 1e-4), "rolling_shutter": (3e-5, 5e-5, 3e-5),
-            "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "latency_40ms_known": (7e-6, 2e-5, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
-    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake[name])
+    names = list(realism.EFFECTS)
+    new = {n: (5e-6 * (k + 1), 2e-5 * (k + 1), 4e-6) for k, n in enumerate(names)}
+    new["motion_blur"] = (1e-4, 4e-4, 1e-4)
+    old = {n: (3e-5 * (k + 1), 2e-4 * (k + 1), 3e-5) for k, n in enumerate(names)}
+    monkeypatch.setattr(realism, "accuracy", lambda name, refine="edges", **kw: (new if refine == "edges" else old)[name])
     assert cli.main(["bench", "--quick", "--json", "--only", "realism"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
-    assert set(rows) == {f"realism.{n}_rms_mm" for n in realism.EFFECTS}
-    for n, (rms, mx, aligned) in fake.items():
+    assert set(rows) == {f"realism.{n}_rms_mm" for n in names} and {"clean", "all"} <= set(names)
+    for n in names:
         r = rows[f"realism.{n}_rms_mm"]
-        assert r["value"] == pytest.approx(rms * 1e3) and r["baseline_value"] == pytest.approx(5e-3)
-        assert f"max {mx * 1e3:.3f} mm" in r["note"]
+        assert r["value"] == pytest.approx(new[n][0] * 1e3) and r["baseline_value"] == pytest.approx(old[n][0] * 1e3)
+        assert r["ratio"] == pytest.approx(old[n][0] / new[n][0])
+        assert f"max {new[n][1] * 1e3:.3f} mm" in r["note"] and f"max {old[n][1] * 1e3:.3f}" in r["note"]
     assert "misses" in rows["realism.motion_blur_rms_mm"]["note"]
     assert "meets" in rows["realism.rolling_shutter_rms_mm"]["note"]
 

@@ -1,17 +1,19 @@
-"""Perception under the simulator's realism effects (issue 16 item 3, in part): displacement RMS /
-max of today's pipeline (ROI tracker, cornerSubPix corners, the in-plane solve, sigma fitted on held
-positions) against the true bed at each frame's stamp, on the clean simulator (the baseline, same
-run) and with each effect alone and all together:
+"""Perception under the simulator's realism effects (issue 16 item 3): displacement RMS / max
+against the true bed at each frame's instant, of the pipeline (edge-fitted corners, perception.edges;
+the rolling-shutter-aware in-plane solve; sigma fitted on held positions) against the pipeline before
+it (cornerSubPix corners, the global-shutter solve) in the same run, on the clean simulator and with
+each effect alone and all together:
 
 - motion blur: exposure_s = 10 ms (0.5 m/s smears 5 mm across the exposure)
-- rolling shutter: 10 ms read-out top to bottom
+- rolling shutter: 10 ms read-out top to bottom (and with tag 1 occluded: the tags' rows no longer
+  balance); the rig file's camera.rolling_shutter_s = 0.01 s for the new pipeline
 - timestamp jitter: 1 ms standard deviation of the host's frame stamps
 - camera latency: the frame shows the bed 40 ms before its stamp (today's default sim: 6 ms), with
-  the rig file's camera.latency_s = 0 and, in "latency_40ms_known", = 0.04 s (the reader subtracts it)
+  the rig file's camera.latency_s = 0 and, in "latency_40ms_known" and "all", = 0.04 s (the reader
+  subtracts it: a latency must be measured, nothing in a frame reveals it)
 
 The intrinsics are the true ones (so only the effect differs between rows); targets RMS <= 0.1 mm,
-max <= 0.3 mm. The effects are opt-in in the sim ([sim.camera] exposure_s, rolling_shutter_s,
-timestamp_jitter_s, [sim.truth.camera] latency_s) until the pipeline meets the targets under them.
+max <= 0.3 mm.
 """
 
 from __future__ import annotations
@@ -24,18 +26,35 @@ EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim
     "clean": ({}, {"latency_s": 0.0}),
     "motion_blur": ({"exposure_s": 0.01}, {"latency_s": 0.0}),
     "rolling_shutter": ({"rolling_shutter_s": 0.01}, {"latency_s": 0.0}),
+    "rolling_shutter_occluded": ({"rolling_shutter_s": 0.01}, {"latency_s": 0.0}),
     "timestamp_jitter": ({"timestamp_jitter_s": 0.001}, {"latency_s": 0.0}),
     "latency_40ms": ({}, {"latency_s": 0.04}),
     "latency_40ms_known": ({}, {"latency_s": 0.04}),
     "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001}, {"latency_s": 0.04}),
 }
 
-KNOWN_LATENCY_S = {"latency_40ms_known": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
+KNOWN_LATENCY_S = {"latency_40ms_known": 0.04, "all": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
+OCCLUDED = {"rolling_shutter_occluded": {1}}   # tags hidden for the whole run
 
 
-def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[float, float, float]:
-    """(RMS, max, RMS after the best time shift) displacement error, m, of today's pipeline under
-    one EFFECTS entry."""
+def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0, refine: str = "edges"
+             ) -> tuple[float, float, float]:
+    """(RMS, max, RMS after the best time shift) displacement error, m, of the pipeline under one
+    EFFECTS entry, with the tracker's corner refinement `refine` ("subpix": the pipeline before
+    edge fitting, which also solved as if the shutter were global)."""
+    render, truth_cam = EFFECTS[effect]
+    readout = float(render.get("rolling_shutter_s", 0.0)) if refine == "edges" else 0.0
+    return pipeline_error(render, truth_cam, refine=refine, pulse_s=pulse_s, fps=fps,
+                          known_latency_s=KNOWN_LATENCY_S.get(effect, 0.0), known_readout_s=readout,
+                          occluded=OCCLUDED.get(effect, set()))
+
+
+def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", pulse_s: float = 2.0,
+                   fps: float = 100.0, known_latency_s: float = 0.0, known_readout_s: float = 0.0,
+                   occluded: set[int] | frozenset[int] = frozenset(), seed: int = 0) -> tuple[float, float, float]:
+    """errors() of the tag pipeline on SimCamera frames of detection._bed (holds, then a 0.28 m
+    cosine stroke in pulse_s): render / truth_cam are [sim.camera] / [sim.truth.camera] keys (the
+    hidden truths); known_latency_s / known_readout_s what the rig file tells the pipeline."""
     from drivers.rigconfig import CameraConfig
     from drivers.sim.camera import CameraFaults, SimCamera
     from drivers.sim.clock import SimClock
@@ -44,23 +63,22 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[
     from shakebot_tui.perception.intrinsics import CameraIntrinsics
     from shakebot_tui.perception.tags import TagTracker
 
-    render, truth_cam = EFFECTS[effect]
     clock = SimClock()
     bed = _bed(pulse_s)
-    sim = {"camera": {"max_queue": 10_000, **render}, "truth": {"camera": dict(truth_cam)}}
-    cam = SimCamera(clock, bed, CameraConfig(fps=fps), sim, CameraFaults())
+    sim = {"seed": seed, "camera": {"max_queue": 10_000, **render}, "truth": {"camera": dict(truth_cam)}}
+    cam = SimCamera(clock, bed, CameraConfig(fps=fps), sim, CameraFaults(occluded=set(occluded)))
     clock.advance_to(0.4 + pulse_s)
     frames = cam.read()
-    tracker = TagTracker(cam.cfg.tag_ids)
-    dets = [tracker.detect(f.image, f.t) for f in frames]
-    t = np.array([f.t for f in frames]) - KNOWN_LATENCY_S.get(effect, 0.0)   # as PerceptionReader stamps them
     tr = cam.truth
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
-    est = DisplacementEstimator(intr, cam.cfg.tag_size_m)
+    tracker = TagTracker(cam.cfg.tag_ids, refine=refine, intrinsics=intr)
+    dets = [tracker.detect(f.image, f.t) for f in frames]
+    t = np.array([f.t for f in frames]) - known_latency_s   # as PerceptionReader stamps them
+    est = DisplacementEstimator(intr, cam.cfg.tag_size_m, rolling_shutter_s=known_readout_s)
     est.set_reference(dets[:8])
-    meas = [est.measure(det) for det in dets]
+    meas = [est.measure(det, f.t) for det, f in zip(dets, frames)]
     d = np.array([m[0] if m is not None else np.nan for m in meas])
-    return errors(d, t, bed, tr.latency_s - KNOWN_LATENCY_S.get(effect, 0.0))
+    return errors(d, t, bed, tr.latency_s - known_latency_s)
 
 
 def errors(d: np.ndarray, t: np.ndarray, bed, latency_s: float) -> tuple[float, float, float]:
@@ -91,18 +109,13 @@ def errors(d: np.ndarray, t: np.ndarray, bed, latency_s: float) -> tuple[float, 
 def run(quick: bool = False) -> list[BenchResult]:
     fps = 50.0 if quick else 100.0
     with one_cv_thread():
-        acc = {name: accuracy(name, fps=fps) for name in EFFECTS}
-    clean_rms, clean_max, _ = acc["clean"]
+        acc = {name: (accuracy(name, fps=fps), accuracy(name, fps=fps, refine="subpix")) for name in EFFECTS}
     out = []
-    for name, (rms, mx, aligned) in acc.items():
+    for name, ((rms, mx, aligned), (old_rms, old_max, _)) in acc.items():
         ok = rms <= 1e-4 and mx <= 3e-4
-        verdict = f"{'meets' if ok else 'misses'} the targets RMS <= 0.1 mm, max <= 0.3 mm"
-        if name == "clean":
-            note = f"the easy simulator (no blur, global shutter, exact stamps, no latency); max {mx * 1e3:.3f} mm"
-        else:
-            note = f"max {mx * 1e3:.3f} mm (clean {clean_max * 1e3:.3f}); {verdict}"
-        note += (f"; RMS {aligned * 1e3:.3f} mm after the best constant time shift (what a known latency "
-                 f"removes); 0.28 m cosine stroke in 2.0 s at {fps:.0f} fps, true intrinsics")
-        out.append(BenchResult(f"realism.{name}_rms_mm", rms * 1e3, "mm", "clean simulator, same pipeline",
-                               clean_rms * 1e3, clean_rms / rms if rms > 0 else None, note))
+        note = (f"max {mx * 1e3:.3f} mm (before: RMS {old_rms * 1e3:.3f}, max {old_max * 1e3:.3f}); "
+                f"{'meets' if ok else 'misses'} the targets RMS <= 0.1 mm, max <= 0.3 mm; RMS {aligned * 1e3:.3f} mm "
+                f"after the best constant time shift; 0.28 m cosine stroke in 2.0 s at {fps:.0f} fps, true intrinsics")
+        out.append(BenchResult(f"realism.{name}_rms_mm", rms * 1e3, "mm", "cornerSubPix + global-shutter solve",
+                               old_rms * 1e3, old_rms / rms if rms > 0 else None, note))
     return out

@@ -166,7 +166,7 @@ def calibrate_gamma(rig: Rig, *, step_m: float, sigma: float | None = None, samp
                     intrinsics: CameraIntrinsics | IntrinsicsFit | None = None, seed: int | None = None,
                     command_gamma: float = 1.0, home_first: bool = True, settle_s: float = 0.3, frames: int = 4,
                     min_samples: int = MIN_SAMPLES, tolerance_m: float = GAMMA_TOLERANCE_M,
-                    refine: str = "subpix", progress: Progress | None = None,
+                    refine: str = "edges", progress: Progress | None = None,
                     stop_event: threading.Event | None = None) -> GammaResult:
     """Measure gamma on the rig with the calibrated step_m (m) and sigma (both required: gamma is
     the ratio of tag-measured to commanded displacement, so it needs the tag scale)."""

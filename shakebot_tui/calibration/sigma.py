@@ -158,7 +158,7 @@ def calibrate_sigma(rig: Rig, *, step_m: float, samples: int = 10,
                     intrinsics: CameraIntrinsics | IntrinsicsFit | None = None, seed: int | None = None,
                     home_first: bool = True, settle_s: float = 0.25, frames: int = 4,
                     min_samples: int = MIN_SAMPLES, tolerance_m: float = SIGMA_TOLERANCE_M,
-                    margin_m: float | None = None, refine: str = "subpix", progress: Progress | None = None,
+                    margin_m: float | None = None, refine: str = "edges", progress: Progress | None = None,
                     stop_event: threading.Event | None = None) -> SigmaResult:
     """Measure sigma on the rig. step_m: the calibrated step size (m); samples: bed positions
     (besides the reference); home_first: home before starting (else the rig must be homed);

@@ -40,15 +40,16 @@ class TagView:
     """Tag displacement of the still bed, in raw tag metres (the nominal tag size)."""
 
     def __init__(self, rig: Rig, intrinsics: CameraIntrinsics | IntrinsicsFit | None = None, *,
-                 frames: int = 4, stop_event: threading.Event | None = None, refine: str = "subpix") -> None:
+                 frames: int = 4, stop_event: threading.Event | None = None, refine: str = "edges") -> None:
         if rig.camera is None:
             raise CalibrationError("the rig has no camera (camera.enabled = false): tag calibrations need one")
         self.rig = rig
         self.frames = max(1, int(frames))
         self.stop_event = stop_event
         cam = rig.config.camera
-        self.tracker = TagTracker(cam.tag_ids, refine=refine)
-        self.estimator = DisplacementEstimator(camera_intrinsics(rig, intrinsics), cam.tag_size_m, sigma=1.0)
+        intr = camera_intrinsics(rig, intrinsics)
+        self.tracker = TagTracker(cam.tag_ids, refine=refine, intrinsics=intr)
+        self.estimator = DisplacementEstimator(intr, cam.tag_size_m, sigma=1.0)
 
     def grab(self) -> list[dict[int, np.ndarray]]:
         """Tag detections of ``frames`` fresh frames (bounded wait: 1 s + 3 frame periods each)."""

@@ -15,11 +15,19 @@ Three estimators, all starting from the same reference (corners averaged over st
 The bed layout (tag positions on the plate, coplanar) is fitted once, jointly, from the averaged
 reference corners (scipy least_squares over the plane pose and each tag's in-plane pose).
 The perception scale sigma multiplies every output: x = sigma * d (calibrated: D = sigma d).
+
+A rolling shutter (``rolling_shutter_s`` > 0, the plane method, frame times given) reads row y
+at tau = (y / (height - 1) - 0.5) * rolling_shutter_s after the frame's instant, so each corner
+sits where the bed was at its own row's instant. The plane solve then places every corner at
+d + v tau, with v the bed's velocity at the frame from a parabola through the two previous
+displacements and a first solve of this one: the displacement is the bed at the frame's mid-row
+instant, whichever tags are visible.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import cv2
@@ -29,6 +37,11 @@ from scipy.optimize import least_squares
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 
 METHODS = ("plane", "joint", "per_tag")
+HISTORY_GAP_S = 0.05      # a previous displacement older than this says nothing of the velocity now
+JUMP_M = 0.002            # a displacement this far from the history's extrapolation (plus what
+JUMP_ACCEL = 30.0         # an acceleration of this many m/s^2 adds over the gap): a new start
+MAX_SPEED = 2.0           # m/s (the belt-driven bed tops out near 1 m/s): a faster apparent bed is
+                          # frames across a jump (or a frame torn by the read-out), not a velocity
 _FLIP = np.diag([1.0, -1.0, -1.0])  # aruco tag frame (y up, z to camera) <-> plane frame (y down, z away)
 
 
@@ -127,7 +140,8 @@ class DisplacementEstimator:
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, tag_size_m: float, *, sigma: float = 1.0,
-                 method: str = "plane", axis: tuple[float, float] = (1.0, 0.0)) -> None:
+                 method: str = "plane", axis: tuple[float, float] = (1.0, 0.0),
+                 rolling_shutter_s: float = 0.0) -> None:
         if method not in METHODS:
             raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
         if not (math.isfinite(sigma) and sigma != 0):
@@ -138,7 +152,11 @@ class DisplacementEstimator:
         self.method = method
         a = np.asarray(axis, float)
         self.axis = a / np.linalg.norm(a)
+        if not (math.isfinite(rolling_shutter_s) and rolling_shutter_s >= 0):
+            raise ValueError(f"rolling_shutter_s = {rolling_shutter_s!r}: must be a finite read-out time >= 0 s")
+        self.rolling_shutter_s = float(rolling_shutter_s)
         self.model: BedModel | None = None
+        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=3)   # (t, d) of the last frames
         self._ref_tag_H: dict[int, np.ndarray] = {}
         self._rt: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -149,13 +167,15 @@ class DisplacementEstimator:
     def set_reference(self, detections: list[dict[int, np.ndarray]]) -> BedModel:
         """Reference pose from still frames (each a {id: corners} dict)."""
         ref = average_corners(detections)
+        self._history.clear()
         self.model = fit_bed_model(ref, self.intr, self.size)
         self._ref_tag_H = {i: tag_pose(c, self.intr, self.size) for i, c in ref.items()}
         self._rt = (cv2.Rodrigues(self.model.R)[0], self.model.t.copy())
         return self.model
 
-    def measure(self, tags: dict[int, np.ndarray]) -> tuple[float, int] | None:
-        """(sigma * displacement along the axis in m, number of tags used), or None if no known tag."""
+    def measure(self, tags: dict[int, np.ndarray], t: float | None = None) -> tuple[float, int] | None:
+        """(sigma * displacement along the axis in m, number of tags used), or None if no known tag.
+        t: the frame's time (s), which a rolling shutter needs (the frames' order gives the velocity)."""
         model = self.model
         if model is None:
             raise RuntimeError("set_reference() must be called before measure()")
@@ -167,6 +187,8 @@ class DisplacementEstimator:
             d = self._per_tag(tags, ids)
         elif self.method == "joint":
             d = self._joint(model, tags, ids)
+        elif self.rolling_shutter_s > 0 and t is not None:
+            d = self._plane_rolling(model, tags, ids, float(t))
         else:
             d = self._plane(model, tags, ids)
         if d is None:
@@ -194,9 +216,60 @@ class DisplacementEstimator:
         d = model.R.T @ (tvec.reshape(3) - model.t)
         return d[:2]
 
-    def _plane(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray:
+    def _velocity(self, t: float, d_now: np.ndarray | None) -> np.ndarray:
+        """The bed's in-plane velocity (m/s) at t: the slope at t of the parabola through the last
+        three of the previous displacements (each within HISTORY_GAP_S of the next and of t) and
+        d_now (or of the line through two); zero without a recent history, or when the points ask
+        for more than JUMP_ACCEL or MAX_SPEED (frames across a jump are no motion)."""
+        pts: list[tuple[float, np.ndarray]] = []
+        later = t
+        for ti, di in reversed(self._history):
+            if not (0 < later - ti <= HISTORY_GAP_S):
+                break
+            pts.insert(0, (ti - t, di))
+            later = ti
+        if d_now is not None:
+            pts.append((0.0, d_now))
+        if len(pts) < 2:
+            return np.zeros(2)
+        if len(pts) == 2:
+            v = (pts[1][1] - pts[0][1]) / (pts[1][0] - pts[0][0])
+            return v if float(np.linalg.norm(v)) <= MAX_SPEED else np.zeros(2)
+        (x0, y0), (x1, y1), (x2, y2) = pts[-3:]
+        w0, w1, w2 = (x1 - x0) * (x2 - x0), (x0 - x1) * (x2 - x1), (x0 - x2) * (x1 - x2)
+        accel = 2.0 * (y0 / w0 + y1 / w1 + y2 / w2)
+        if float(np.linalg.norm(accel)) > JUMP_ACCEL:
+            return np.zeros(2)            # no bed accelerates so: frames across a move, or a torn frame
+        # derivative at 0 of the Lagrange parabola through (x0, y0), (x1, y1), (x2 = 0, y2)
+        v = ((-x1 - x2) / ((x0 - x1) * (x0 - x2)) * y0 + (-x0 - x2) / ((x1 - x0) * (x1 - x2)) * y1
+             + (-x0 - x1) / ((x2 - x0) * (x2 - x1)) * y2)
+        return v if float(np.linalg.norm(v)) <= MAX_SPEED else np.zeros(2)
+
+    def _plane_rolling(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int], t: float) -> np.ndarray:
+        """_plane with each corner at its row's read-out instant (see the module docstring)."""
+        px = np.concatenate([np.asarray(tags[i], float) for i in ids])
+        tau = (px[:, 1] / max(self.intr.height - 1, 1) - 0.5) * self.rolling_shutter_s
+        d = self._plane(model, tags, ids, self._velocity(t, None)[None, :] * tau[:, None])
+        if len(self._history) >= 2:
+            t0, d0 = self._history[-1]
+            off = float(np.linalg.norm(d - d0 - self._velocity(t, None) * (t - t0)))
+            if off > JUMP_M + 0.5 * JUMP_ACCEL * (t - t0) ** 2:
+                # the bed was moved (or re-seen) between frames, or this frame is torn across a
+                # jump by the read-out: measured as if global, and no history starts from it
+                self._history.clear()
+                return self._plane(model, tags, ids)
+        d = self._plane(model, tags, ids, self._velocity(t, d)[None, :] * tau[:, None])
+        self._history.append((t, d))
+        return d
+
+    def _plane(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int],
+               shift: np.ndarray | None = None) -> np.ndarray:
+        """In-plane translation (2,) m; shift (corners, 2) m: where each corner's bed was, relative
+        to the frame's instant (the rolling shutter)."""
         R, t = model.R, model.t
         P = np.concatenate([model.corners[i] for i in ids])
+        if shift is not None:
+            P = P + shift
         n = self.intr.undistort_points(np.concatenate([np.asarray(tags[i], float) for i in ids]))
         X0 = P[:, :1] * R[:, 0] + P[:, 1:2] * R[:, 1] + t
         r1, r2 = R[:, 0], R[:, 1]

@@ -45,12 +45,13 @@ class PerceptionReader:
     def __init__(self, camera: Camera, intrinsics: CameraIntrinsics, tag_size_m: float,
                  tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
-                 x_ref_m: float = 0.0, latency_s: float = 0.0) -> None:
+                 x_ref_m: float = 0.0, latency_s: float = 0.0, rolling_shutter_s: float = 0.0) -> None:
         if reference_frames < 1:
             raise ValueError(f"reference_frames = {reference_frames}: must be at least 1")
         self.camera = camera
-        self.tracker = TagTracker(tag_ids)
-        self.estimator = DisplacementEstimator(intrinsics, tag_size_m, sigma=sigma, method=method)
+        self.tracker = TagTracker(tag_ids, intrinsics=intrinsics)
+        self.estimator = DisplacementEstimator(intrinsics, tag_size_m, sigma=sigma, method=method,
+                                               rolling_shutter_s=rolling_shutter_s)
         self.reference_frames = int(reference_frames)
         self.latency_s = float(latency_s)   # displacements are stamped at the instant seen: f.t - latency
         self.poll_s = float(poll_s)
@@ -67,14 +68,15 @@ class PerceptionReader:
     @classmethod
     def for_rig(cls, rig, *, sigma: float = 1.0, intrinsics: CameraIntrinsics | None = None,
                 **kw) -> "PerceptionReader":
-        """A reader on rig.camera with the rig's tag ids, nominal tag size and camera latency
-        (camera.latency_s); intrinsics default to the nominal guess (pass the calibrated ones, e.g.
+        """A reader on rig.camera with the rig's tag ids, nominal tag size, camera latency
+        (camera.latency_s) and read-out time (camera.rolling_shutter_s); intrinsics default to the nominal guess (pass the calibrated ones, e.g.
         IntrinsicsFit.to_camera_intrinsics())."""
         if rig.camera is None:
             raise ValueError("the rig has no camera (camera.enabled = false): perception needs one")
         cam = rig.config.camera
         intr = intrinsics or CameraIntrinsics.nominal(cam.width, cam.height)
         kw.setdefault("latency_s", cam.latency_s)
+        kw.setdefault("rolling_shutter_s", cam.rolling_shutter_s)
         return cls(rig.camera, intr, cam.tag_size_m, cam.tag_ids, sigma=sigma, **kw)
 
     # -- control
@@ -138,7 +140,7 @@ class PerceptionReader:
                         self.focus = focus_of(f.image, tags)   # the edge blur at this reference
                     continue
                 x_ref = self._x_ref
-                m = self.estimator.measure(tags)
+                m = self.estimator.measure(tags, f.t)
             if m is None:
                 self.stats.no_tags += 1
                 continue

@@ -2,10 +2,19 @@
 
 ``TagTracker.detect(image, t)`` returns {tag id: corners (4, 2) px} in the aruco corner order
 (top-left, top-right, bottom-right, bottom-left of the printed tag).  After one full-frame
-detection it predicts each tag's corners at the next frame time (constant velocity in pixels),
-detects only inside a region of interest around each prediction, and falls back to a full-frame
-detection when a tracked tag is lost (at most once every ``full_retry_s`` while a tag stays away,
-so a permanently occluded tag does not cost a full frame every time).
+detection it predicts each tag's corners at the next frame time (constant velocity in pixels) and
+falls back to a full-frame detection when a tracked tag is lost (at most once every
+``full_retry_s`` while a tag stays away, so a permanently occluded tag does not cost a full frame
+every time).
+
+With ``refine="edges"`` (the default) the corners are the intersections of the black square's
+four fitted edges (perception.edges: no blur-dependent bias, unbiased under motion blur), and a
+tracked tag is re-measured from its predicted quad alone, without decoding it: about half the
+CPU of an aruco detection in its region of interest. The edges must then pass checks (contrast
+against the tag's own at detection, the edge points' scatter, a jump within a third of a cell)
+or the tag is detected in its region of interest; each tag is also decoded there every
+``verify_s``, so a wrong or vanished tag cannot be followed for long. Other refine methods
+("subpix", "apriltag", "none") use aruco's own corners and detect in the region every frame.
 """
 
 from __future__ import annotations
@@ -17,17 +26,25 @@ from typing import AbstractSet
 import cv2
 import numpy as np
 
+from shakebot_tui.perception.edges import EdgeFit, refine_quads
+from shakebot_tui.perception.intrinsics import CameraIntrinsics
+
+REFINE_METHODS = ("edges", "subpix", "apriltag", "none")
+EDGE_MAX_RMS_PX = 0.6          # edge points' scatter about their lines beyond which edges are not trusted
+EDGE_MIN_CONTRAST = 0.5        # of the tag's contrast when it was last decoded
+EDGE_MAX_JUMP_CELLS = 0.35     # refined corners this far from the prediction: not the same square
 TAG_DICTIONARY = cv2.aruco.DICT_APRILTAG_36h11
 
 
 def make_detector(*, refine: str = "subpix", single_window: int | None = None) -> cv2.aruco.ArucoDetector:
     """An ArucoDetector for tag36h11 with sub-pixel corner refinement.
 
-    refine: "subpix" (cornerSubPix, fast) or "apriltag" (AprilTag's edge refinement, slower).
+    refine: "subpix" (cornerSubPix, fast) or "apriltag" (AprilTag's edge refinement, slower);
+    "edges" detects with "subpix" (the tracker then refits the edges, perception.edges).
     single_window: one adaptive-threshold window (px) instead of OpenCV's 3..23 sweep (for ROIs).
     """
     p = cv2.aruco.DetectorParameters()
-    if refine == "subpix":
+    if refine in ("subpix", "edges"):
         p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         p.cornerRefinementWinSize = 4
         p.cornerRefinementMaxIterations = 40
@@ -35,7 +52,7 @@ def make_detector(*, refine: str = "subpix", single_window: int | None = None) -
     elif refine == "apriltag":
         p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
     elif refine != "none":
-        raise ValueError(f"refine = {refine!r}: must be 'subpix', 'apriltag' or 'none'")
+        raise ValueError(f"refine = {refine!r}: must be one of {', '.join(REFINE_METHODS)}")
     if single_window is not None:
         p.adaptiveThreshWinSizeMin = int(single_window)
         p.adaptiveThreshWinSizeMax = int(single_window)
@@ -62,6 +79,8 @@ class _Track:
     corners: np.ndarray          # (4, 2) px at time t
     t: float
     vel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # px/s of the centre
+    contrast: float = 0.0        # grey levels, at the last decoding (edges only)
+    decoded_t: float = -math.inf  # when it was last decoded by aruco
 
 
 @dataclass
@@ -70,25 +89,38 @@ class TrackerStats:
     full_frames: int = 0
     roi_detections: int = 0
     lost: int = 0
+    edge_tracked: int = 0        # tags measured from their edges alone (no decoding)
+    edge_rejected: int = 0       # edge fits that failed a check (the tag was detected instead)
+    edge_fallbacks: int = 0      # decoded tags whose edges could not be fitted (aruco's corners used)
 
 
 class TagTracker:
     """Detect the bed's tags frame after frame, cheaply.
 
     tag_ids: the tags to look for.  roi_margin: ROI half-size as a multiple of the tag's size in
-    pixels (plus the predicted motion uncertainty).
+    pixels (plus the predicted motion uncertainty).  refine: "edges" (default) or an aruco corner
+    refinement (make_detector).  intrinsics: with them, edges are fitted as straight lines in the
+    undistorted image (without, in pixels: about 0.05 px of lens curvature).  verify_s: how often
+    an edge-tracked tag is decoded again (s).
     """
 
-    def __init__(self, tag_ids: tuple[int, ...] | list[int], *, refine: str = "subpix",
-                 roi_margin: float = 0.45, full_retry_s: float = 0.1, tracking: bool = True) -> None:
+    def __init__(self, tag_ids: tuple[int, ...] | list[int], *, refine: str = "edges",
+                 roi_margin: float = 0.45, full_retry_s: float = 0.1, tracking: bool = True,
+                 intrinsics: CameraIntrinsics | None = None, verify_s: float = 0.5) -> None:
         self.tag_ids = tuple(int(i) for i in tag_ids)
         if not self.tag_ids:
             raise ValueError("tag_ids: must name at least one tag")
+        if refine not in REFINE_METHODS:
+            raise ValueError(f"refine = {refine!r}: must be one of {', '.join(REFINE_METHODS)}")
         self.wanted = set(self.tag_ids)
+        self.refine = refine
+        self.edges = refine == "edges"
+        self.intrinsics = intrinsics
         self.full = make_detector(refine=refine)
         self.roi = make_detector(refine=refine, single_window=13)
         self.roi_margin = float(roi_margin)
         self.full_retry_s = float(full_retry_s)
+        self.verify_s = float(verify_s)
         self.tracking = bool(tracking)
         self.tracks: dict[int, _Track] = {}
         self.stats = TrackerStats()
@@ -101,7 +133,10 @@ class TagTracker:
     def _predict(self, tr: _Track, t: float) -> np.ndarray:
         return tr.corners + tr.vel * (t - tr.t)
 
-    def _update(self, found: dict[int, np.ndarray], t: float, reacquired: AbstractSet[int] = frozenset()) -> None:
+    def _update(self, found: dict[int, np.ndarray], t: float, reacquired: AbstractSet[int] = frozenset(),
+                decoded: dict[int, float] | None = None) -> None:
+        """New tracks from this frame's corners; decoded: {id: contrast} of the tags aruco decoded."""
+        decoded = decoded or {}
         for i, c in found.items():
             old = self.tracks.get(i)
             if old is not None and t > old.t and i not in reacquired:
@@ -112,7 +147,11 @@ class TagTracker:
                 vel = step / (t - old.t) if ok else np.zeros(2)
             else:
                 vel = np.zeros(2)
-            self.tracks[i] = _Track(c, t, vel)
+            if i in decoded:
+                self.tracks[i] = _Track(c, t, vel, decoded[i], t)
+            else:
+                assert old is not None  # only a tracked tag is measured without decoding
+                self.tracks[i] = _Track(c, t, vel, old.contrast, old.decoded_t)
         for i in list(self.tracks):
             if i not in found:
                 del self.tracks[i]
@@ -122,17 +161,52 @@ class TagTracker:
         self._last_full_t = t
         return detect_tags(self.full, image, self.wanted)
 
-    def detect(self, image: np.ndarray, t: float) -> dict[int, np.ndarray]:
-        """Tags visible in `image` (grey uint8) taken at time t (s)."""
-        self.stats.frames += 1
-        if not self.tracking or not self.tracks:
-            full = self._full(image, t)
-            self._update(full, t)
-            return full
+    def _refit(self, image: np.ndarray, tags: dict[int, np.ndarray]) -> tuple[dict[int, np.ndarray], dict[int, float]]:
+        """Decoded tags' corners from their edges (aruco's where the edges fail) and contrasts."""
+        if not self.edges or not tags:
+            return tags, {i: 0.0 for i in tags}
+        ids = list(tags)
+        fits = refine_quads(image, np.array([tags[i] for i in ids]), self.intrinsics)
+        out, contrast = {}, {}
+        for i, fit in zip(ids, fits):
+            if fit is None:
+                self.stats.edge_fallbacks += 1
+            out[i] = fit.corners if fit is not None else tags[i]
+            contrast[i] = fit.contrast if fit is not None else 0.0
+        return out, contrast
+
+    def _edge_ok(self, tr: _Track, pred: np.ndarray, fit: EdgeFit | None) -> bool:
+        if fit is None or fit.rms_px > EDGE_MAX_RMS_PX or fit.contrast < EDGE_MIN_CONTRAST * tr.contrast:
+            return False
+        cell = float(np.abs(pred[2] - pred[0]).sum() + np.abs(pred[3] - pred[1]).sum()) / (4 * 8)  # ~ side / 8
+        return float(np.abs(fit.corners - pred).max()) <= EDGE_MAX_JUMP_CELLS * cell
+
+    def _edge_track(self, image: np.ndarray, t: float) -> tuple[dict[int, np.ndarray], list[int]]:
+        """Tracked tags measured from their edges at the prediction, and the ids to detect in
+        their ROI instead (a failed check, or the one most due for decoding again)."""
+        due = [i for i, tr in self.tracks.items() if t - tr.decoded_t >= self.verify_s]
+        verify = min(due, key=lambda i: self.tracks[i].decoded_t) if due else None
+        ids = [i for i in self.tracks if i != verify]
+        preds = {i: self._predict(self.tracks[i], t) for i in ids}
+        fits = refine_quads(image, np.array([preds[i] for i in ids]), self.intrinsics) if ids else []
+        found: dict[int, np.ndarray] = {}
+        roi = [] if verify is None else [verify]
+        for i, fit in zip(ids, fits):
+            if fit is not None and self._edge_ok(self.tracks[i], preds[i], fit):
+                found[i] = fit.corners
+                self.stats.edge_tracked += 1
+            else:
+                self.stats.edge_rejected += 1
+                roi.append(i)
+        return found, roi
+
+    def _roi(self, image: np.ndarray, t: float, ids: list[int]) -> tuple[dict[int, np.ndarray], bool]:
+        """Detect each of ids inside its predicted region: (found corners, whether one was lost)."""
         h, w = image.shape[:2]
         found: dict[int, np.ndarray] = {}
         lost = False
-        for i, tr in list(self.tracks.items()):
+        for i in ids:
+            tr = self.tracks[i]
             pred = self._predict(tr, t)
             size = float(np.linalg.norm(pred[0] - pred[2]))  # diagonal, px
             motion = float(np.linalg.norm(tr.vel)) * max(t - tr.t, 0.0) * 0.5
@@ -150,15 +224,31 @@ class TagTracker:
                 found[i] = got[i] + np.array([x0, y0], dtype=np.float64)
             else:
                 lost = True
+        return found, lost
+
+    def detect(self, image: np.ndarray, t: float) -> dict[int, np.ndarray]:
+        """Tags visible in `image` (grey uint8) taken at time t (s)."""
+        self.stats.frames += 1
+        if not self.tracking or not self.tracks:
+            full, contrast = self._refit(image, self._full(image, t))
+            self._update(full, t, decoded=contrast)
+            return full
+        found: dict[int, np.ndarray] = {}
+        roi_ids = list(self.tracks)
+        if self.edges:
+            found, roi_ids = self._edge_track(image, t)
+        got, lost = self._roi(image, t, roi_ids)
+        got, decoded = self._refit(image, got)
+        found.update(got)
         missing = len(found) < len(self.tag_ids)
         if lost or (missing and t - self._last_full_t >= self.full_retry_s):
             if lost:
                 self.stats.lost += 1
-            full = self._full(image, t)
-            reacquired = {i for i in full if i not in found}
+            full, contrast = self._refit(image, {i: c for i, c in self._full(image, t).items() if i not in found})
             for i, c in full.items():
-                found.setdefault(i, c)
-            self._update(found, t, reacquired)
+                found[i] = c
+                decoded[i] = contrast[i]
+            self._update(found, t, set(full), decoded)
             return found
-        self._update(found, t)
+        self._update(found, t, decoded=decoded)
         return found
