@@ -36,8 +36,10 @@ class CameraFaults:
 class SimCamera(Camera):
     """drivers.base.Camera rendering the simulated bed.
 
-    bed_position(t_array) -> bed x (m, bed coordinate) at the given clock times.  Frame k is stamped
-    t_k = phase_s + k/fps (available once clock.now() >= t_k) and shows the bed at t_k - latency_s.
+    bed_position(t_array) -> bed x (m, bed coordinate) at the given clock times.  Frame k's true
+    instant is t_k = phase_s + k/fps; it shows the bed at t_k - latency_s and carries index k. It is
+    stamped t_k (plus the stamp jitter, if set), available once clock.now() >= t_k; with USB bursts
+    of N frames it arrives, and is stamped, with its burst's last frame (k rounded up to N*m + N-1).
     """
 
     def __init__(self, clock: Clock, bed_position: Callable[[np.ndarray], np.ndarray],
@@ -85,7 +87,9 @@ class SimCamera(Camera):
             if self._closed:
                 return []
             now = self.clock.now()
+            burst = self.render_cfg.usb_burst_frames
             k_last = math.floor((now - self.render_cfg.phase_s) * self.fps + 1e-9)
+            k_last = (k_last + 1) // burst * burst - 1   # the last frame of the last burst that arrived
             if k_last < self._next_k:
                 return []
             ks = np.arange(self._next_k, k_last + 1)
@@ -103,8 +107,7 @@ class SimCamera(Camera):
                 return []
             ts = self.render_cfg.phase_s + ks / self.fps
             picks = [self._noise_pick() for _ in ks]
-            jit = self.render_cfg.timestamp_jitter_s
-            stamps = ts + (np.clip(self._rng.normal(0.0, jit, ks.size), -3 * jit, 3 * jit) if jit > 0 else 0.0)
+            stamps = self._stamps(ks)
             occl = frozenset(self.faults.occluded)
             self._last_t = float(stamps[-1])
         xs = self._positions(ts - self.truth.latency_s)
@@ -117,6 +120,18 @@ class SimCamera(Camera):
                 img = ((np.sum([m.astype(np.uint16) for m in imgs], axis=0) + len(imgs) // 2) // len(imgs)).astype(np.uint8)
             frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick)))
         return frames
+
+    def _stamps(self, ks: np.ndarray) -> np.ndarray:
+        """Host stamps of frames ks (sorted; whole bursts): the arrival of each frame's burst (its last
+        frame's true instant) plus that arrival's jitter (drawn per frame, the burst's last one used)."""
+        burst = self.render_cfg.usb_burst_frames
+        jit = self.render_cfg.timestamp_jitter_s
+        j = np.clip(self._rng.normal(0.0, jit, ks.size), -3 * jit, 3 * jit) if jit > 0 else np.zeros(ks.size)
+        if burst == 1:
+            return self.render_cfg.phase_s + ks / self.fps + j
+        group = ks // burst
+        j = j[np.searchsorted(group, group, side="right") - 1]
+        return self.render_cfg.phase_s + (group * burst + burst - 1) / self.fps + j
 
     def _positions(self, seen: np.ndarray) -> np.ndarray:
         """Bed offsets from the centre (m), shape (frames, exposure slices, read-out samples): the

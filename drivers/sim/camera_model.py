@@ -21,7 +21,12 @@ Rendering, ``[sim.camera]``:
     rolling_shutter_s (row read-out: the top row is seen rolling_shutter_s / 2 before the frame's
     instant, the bottom row as much after; 0 = global shutter, the default),
     timestamp_jitter_s (standard deviation of the host's frame stamp around the true instant, clipped
-    at 3 sigma; 0 = exact stamps, the default). The camera's latency is [sim.truth.camera] latency_s.
+    at 3 sigma; 0 = exact stamps, the default),
+    usb_burst_frames (frames arrive over USB in bursts of this many, k = 0..N-1, N..2N-1, ...: every
+    frame of a burst is stamped at the arrival of its last frame, the true instant of that frame plus
+    the jitter, so the earlier ones are late by up to N-1 periods; the frame index stays the true
+    sequence number, as V4L2's; 1 = every frame on its own, the default).
+    The camera's latency is [sim.truth.camera] latency_s.
 
 ``camera_truth(camera_cfg, sim)`` parses the hidden truths (for tests that assert against them).
 """
@@ -81,6 +86,7 @@ class CameraRender:
     exposure_s: float = 0.0
     rolling_shutter_s: float = 0.0
     timestamp_jitter_s: float = 0.0
+    usb_burst_frames: int = 1
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -157,6 +163,7 @@ def camera_render(sim: Mapping[str, Any] | None, source: str = "<rig>") -> Camer
         exposure_s=s.number("exposure_s", 0.0, 0.1, d.exposure_s, unit="s"),
         rolling_shutter_s=s.number("rolling_shutter_s", 0.0, 0.1, d.rolling_shutter_s, unit="s"),
         timestamp_jitter_s=s.number("timestamp_jitter_s", 0.0, 0.01, d.timestamp_jitter_s, unit="s"),
+        usb_burst_frames=s.integer("usb_burst_frames", 1, 16, d.usb_burst_frames),
     )
     s.finish()
     return r
