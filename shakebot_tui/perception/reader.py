@@ -4,7 +4,10 @@ displacements to the engine through a thread-safe drain().
 The first ``reference_frames`` frames in which tags are visible (the bed must be still) build the
 reference pose; afterwards every frame with at least one known tag yields a Displacement.
 ``rereference()`` starts a new reference (call it with the bed still before each trial).
-Times are the camera's frame stamps on the rig clock (latency not removed: fusion estimates it).
+Times are on the rig clock: each frame's stamp put back on the camera's frame grid by
+perception.stamps (host jitter averaged out, late USB-burst stamps rejected; ``regularise_stamps=
+False`` keeps the raw stamps), minus the rig file's camera latency (``latency_s``). The stamp filter
+is not reset by rereference(): the camera's frame grid does not change with the reference.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from drivers.base import Camera, Frame
 from shakebot_tui.perception.displacement import DisplacementEstimator
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 from shakebot_tui.perception.sharpness import Focus, focus_of
+from shakebot_tui.perception.stamps import filter_for, regularised
 from shakebot_tui.perception.tags import TagTracker
 
 
@@ -45,7 +49,7 @@ class PerceptionReader:
     def __init__(self, camera: Camera, intrinsics: CameraIntrinsics, tag_size_m: float,
                  tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
-                 x_ref_m: float = 0.0, latency_s: float = 0.0) -> None:
+                 x_ref_m: float = 0.0, latency_s: float = 0.0, regularise_stamps: bool = True) -> None:
         if reference_frames < 1:
             raise ValueError(f"reference_frames = {reference_frames}: must be at least 1")
         self.camera = camera
@@ -54,6 +58,7 @@ class PerceptionReader:
         self.reference_frames = int(reference_frames)
         self.latency_s = float(latency_s)   # displacements are stamped at the instant seen: f.t - latency
         self.poll_s = float(poll_s)
+        self.stamps = filter_for(getattr(camera, "fps", None), enabled=regularise_stamps)   # None: raw stamps
         self.stats = ReaderStats()
         self._x_ref = float(x_ref_m)
         self._ref: list[dict] = []
@@ -125,6 +130,7 @@ class PerceptionReader:
         new: list[Displacement] = []
         for f in frames:
             self.stats.frames += 1
+            t = regularised(self.stamps, f.t, f.index)    # every frame feeds the grid, tags or not
             tags = self.tracker.detect(f.image, f.t)
             if not tags:
                 self.stats.no_tags += 1
@@ -142,7 +148,7 @@ class PerceptionReader:
             if m is None:
                 self.stats.no_tags += 1
                 continue
-            d = Displacement(t=f.t - self.latency_s, x_m=x_ref + m[0], n_tags=m[1])
+            d = Displacement(t=t - self.latency_s, x_m=x_ref + m[0], n_tags=m[1])
             new.append(d)
         if new:
             self.stats.measured += len(new)
