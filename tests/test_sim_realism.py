@@ -112,8 +112,10 @@ def test_realism_bench_rows(capsys, monkeypatch):
 
     assert "realism" in MODULES
     fake = {"clean": (5e-6, 2e-5, 5e-6), "motion_blur": (1e-4, 4e-4, 1e-4), "rolling_shutter": (3e-5, 5e-5, 3e-5),
-            "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "latency_40ms_known": (7e-6, 2e-5, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
-    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake[name])
+            "timestamp_jitter": (4e-5, 1e-4, 4e-5), "usb_bursts": (6e-6, 2e-5, 6e-6), "latency_40ms": (1e-2, 2e-2, 7e-6),
+            "latency_40ms_known": (7e-6, 2e-5, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
+    raw = {"timestamp_jitter": (3e-4, 1e-3), "usb_bursts": (1.6e-2, 3e-2)}
+    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: realism.Accuracy(*fake[name], *raw.get(name, fake[name][:2])))
     assert cli.main(["bench", "--quick", "--json", "--only", "realism"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
     assert set(rows) == {f"realism.{n}_rms_mm" for n in realism.EFFECTS}
@@ -121,6 +123,8 @@ def test_realism_bench_rows(capsys, monkeypatch):
         r = rows[f"realism.{n}_rms_mm"]
         assert r["value"] == pytest.approx(rms * 1e3) and r["baseline_value"] == pytest.approx(5e-3)
         assert f"max {mx * 1e3:.3f} mm" in r["note"]
+        raw_rms, raw_max = raw.get(n, (rms, mx))
+        assert f"raw camera stamps (no stamp filter): RMS {raw_rms * 1e3:.3f} mm, max {raw_max * 1e3:.3f} mm" in r["note"]
     assert "misses" in rows["realism.motion_blur_rms_mm"]["note"]
     assert "meets" in rows["realism.rolling_shutter_rms_mm"]["note"]
 
