@@ -49,7 +49,7 @@ class GridFit:
 
 
 def fit_grid(k: np.ndarray, t: np.ndarray, period_s: float, *, fit_period: bool = True,
-             iterations: int = 4) -> GridFit:
+             prior: tuple[float, float] | None = None, iterations: int = 4) -> GridFit:
     """Fit t ~ t_ref + T*(k - k[-1]) to the on-time frames (k: frame numbers, t: stamps, s; period_s:
     the period guess, s, used to detrend and to bound the on-time cluster at half a period).
 
@@ -57,18 +57,26 @@ def fit_grid(k: np.ndarray, t: np.ndarray, period_s: float, *, fit_period: bool 
     stamps (the lower envelope; the minimum when there are fewer than 20), then alternates a least-
     squares line on the cluster with a symmetric +/- 3 sigma trim around it (sigma from the median
     absolute residual), so symmetric jitter averages and late (burst) stamps stay out.
-    With fit_period False (or fewer than 3 on-time frames) the period stays period_s."""
+    prior = (nominal period, its standard deviation), s: the fitted period is pulled toward it as
+    far as the data cannot tell it apart (a ridge on T: decisive over the first frames, negligible
+    after a few seconds). With fit_period False (or fewer than 3 on-time frames) T stays period_s."""
     k_ref = int(k[-1])
     x = (k - k_ref).astype(float)
     r = t - period_s * x
     lo = float(np.quantile(r, 0.05)) if r.size >= 20 else float(r.min())
     sel = r <= lo + 0.5 * period_s
-    T, a, s = period_s, float(np.mean(r[sel])), 0.0
+    T, a = period_s, float(np.mean(r[sel]))
+    s = max(1.4826 * float(np.median(np.abs(r[sel] - a))), 1e-6)
     for _ in range(iterations):
         xs, ts = x[sel], t[sel]
         if fit_period and xs.size >= 3 and np.ptp(xs) > 0:
             xm, tm = float(xs.mean()), float(ts.mean())
-            T = float(np.sum((xs - xm) * (ts - tm)) / np.sum((xs - xm) ** 2))
+            sxx, sxt = float(np.sum((xs - xm) ** 2)), float(np.sum((xs - xm) * (ts - tm)))
+            if prior is not None:
+                w = (s / prior[1]) ** 2            # the prior as that many frames' worth of sxx
+                T = (sxt + w * prior[0]) / (sxx + w)
+            else:
+                T = sxt / sxx
             a = tm - T * xm
         else:
             a = float(np.mean(ts - T * xs))
@@ -86,30 +94,41 @@ class FrameStampFilter:
     """Online regulariser of one camera's frame stamps (all times in s on the rig clock).
 
     nominal_fps: the camera's configured rate (frames/s), or None to take the period from the first
-    frames; window: frames in the sliding fit (500 = 5 s at 100 fps: 1 ms jitter -> ~0.1 ms at the
-    newest frame); refit_every: frames between refits once the period is fitted (between them the
-    grid is extrapolated); min_period_fit: frames before the period itself is fitted (until then only
-    the phase, on the nominal period); max_gap_s: a silence (or an index jump) longer than this is a
-    camera restart; late_run: frames in a row late by more than half a period that mean a frame was
-    lost without an index gap (long enough that bursts with dropped frames do not fake it)."""
+    frames. The period is fitted on the last ``history`` frames (3000 = 30 s at 100 fps; refitted every
+    ``period_every`` frames), the phase on the last ``window`` frames with that period (refitted every
+    ``refit_every`` frames; extrapolated between): a long baseline makes the period precise, so the
+    newest frame's stamp is as good as the window's mean (1 ms jitter, 500 frames -> ~0.05 ms) and
+    a short window follows a slowly drifting oscillator. min_period_fit: frames before the period is
+    fitted at all (until then the nominal one); max_gap_s: a silence (or an index jump) longer than
+    this is a camera restart; late_run: frames in a row late by more than half a period that mean a
+    frame was lost without an index gap (long enough that bursts with dropped frames do not fake it);
+    rate_sd: the relative standard deviation of the true rate around nominal_fps (1e-4: a crystal's
+    100 ppm) that the period fit starts from (a camera further off, e.g. 29.97 against 30 fps, should
+    have its real rate in the rig file; the fit still finds it, after a few seconds more)."""
 
     nominal_fps: float | None = None
     window: int = 500
+    history: int = 3000
     refit_every: int = 4
-    min_period_fit: int = 30
+    period_every: int = 50
+    min_period_fit: int = 10
     max_gap_s: float = 1.0
     late_run: int = 25
+    rate_sd: float = 1e-4
     fit: GridFit | None = field(default=None, init=False)
     resets: int = field(default=0, init=False)
     shifts: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
-        if self.window < 2 or self.refit_every < 1 or self.late_run < 2 or self.max_gap_s <= 0:
-            raise ValueError(f"FrameStampFilter: window >= 2, refit_every >= 1, late_run >= 2 and "
-                             f"max_gap_s > 0 required (got {self.window}, {self.refit_every}, "
-                             f"{self.late_run}, {self.max_gap_s})")
-        self._kb = np.zeros(2 * self.window, dtype=np.int64)
-        self._tb = np.zeros(2 * self.window)
+        if (self.window < 2 or self.history < self.window or min(self.refit_every, self.period_every) < 1
+                or self.late_run < 2 or self.max_gap_s <= 0 or self.rate_sd <= 0):
+            raise ValueError(f"FrameStampFilter: needs window >= 2, history >= window, refit_every >= 1, "
+                             f"period_every >= 1, late_run >= 2, max_gap_s > 0, rate_sd > 0 (got {self!r})")
+        self._kb = np.zeros(2 * self.history, dtype=np.int64)
+        self._tb = np.zeros(2 * self.history)
+        self._period: float | None = None
+        self._prior = (1.0 / self.nominal_fps, self.rate_sd / self.nominal_fps) if self.nominal_fps else None
+        self._since_period = 0
         self._i0 = self._n = 0
         self._index: int | None = None
         self._late = 0
@@ -119,7 +138,7 @@ class FrameStampFilter:
     def reset(self) -> None:
         """Forget the grid (the camera restarted); the output stays monotonic."""
         self._i0 = self._n = 0
-        self._index, self._late, self.fit = None, 0, None
+        self._index, self._late, self.fit, self._period = None, 0, None, None
 
     @property
     def period_s(self) -> float | None:
@@ -135,7 +154,7 @@ class FrameStampFilter:
         return self._tb[self._i0:self._i0 + self._n]
 
     def _push(self, k: int, t: float) -> None:
-        if self._n == self.window:
+        if self._n == self.history:
             self._i0 += 1
             self._n -= 1
         if self._i0 + self._n == self._kb.size:      # compact: the window back to the front
@@ -219,12 +238,18 @@ class FrameStampFilter:
             self.nominal_fps = span / dt
         if self._n < 2:
             return t
-        fitted = self._n >= self.min_period_fit
         self._since_fit += 1
-        if self.fit is None or not fitted or self._since_fit >= self.refit_every:
+        self._since_period += 1
+        if self.fit is None or self._n < self.min_period_fit or self._since_fit >= self.refit_every:
             guess = self.period_s
             assert guess is not None
-            self.fit = fit_grid(self._ks(), self._ts(), guess, fit_period=fitted)
+            ks, ts = self._ks(), self._ts()
+            if self._n >= self.min_period_fit and (
+                    self._period is None or self._since_period >= min(self.period_every, self._n // 10)):
+                self._period = fit_grid(ks, ts, guess, prior=self._prior).period_s
+                self._since_period = 0
+            period = self._period if self._period is not None else guess
+            self.fit = fit_grid(ks[-self.window:], ts[-self.window:], period, fit_period=False)
             self._since_fit = 0
         return self.fit.at(k)
 
