@@ -12,10 +12,14 @@ fps). The host's stamp of that frame carries two kinds of error, and each needs 
 ``fit_grid`` does both: it picks the lowest cluster of residuals (the frames that arrived on time:
 stamps within half a period of the lower envelope), then fits the line by least squares on that
 cluster only, trimming it symmetrically (+/- 3 robust sigma) so the jitter still averages. The slope
-is fitted too (a 99.97 fps camera drifts 0.3 ms per 100 frames against a 100 fps grid).
+is fitted too (a 99.97 fps camera drifts 0.3 ms per 100 frames against a 100 fps grid), with a
+100 ppm prior on the nominal rate so a handful of frames cannot tilt it.
 
-``FrameStampFilter`` runs it online over a sliding window: ``stamp(t, index)`` -> the regularised
-stamp of that frame (s, rig clock). Frame numbers k come from the camera's index (gaps = dropped
+``FrameStampFilter`` runs it online: ``stamp(t, index)`` -> the regularised stamp of that frame (s,
+rig clock), the period from a long history (30 s), the phase from a shorter window (5 s). The first
+frame is its raw stamp; until the first on-time frame of a burst arrives, a burst's stamps stay late
+(nothing earlier is known). Steady state at 100 fps: 1 ms jitter -> ~0.07 ms; about 0.1 ms of CPU
+per frame on a desktop core (the fits are refitted every few frames). Frame numbers k come from the camera's index (gaps = dropped
 frames; V4L2 sequence numbers and the simulator's index are true sequence numbers; drivers.cv_camera's
 index counts host grabs, so a frame lost inside the device is invisible to it) or, with
 ``index=None``, by rounding the stamp to the fitted grid (right for drops, wrong for bursts: without an
