@@ -59,6 +59,26 @@ def _sim_stamps(fps: float, jitter_s: float, burst: int, drop: float, *, seed: i
     return Stamps(k, np.array([f.t for f in fr]), phase_s + k / fps)
 
 
+@pytest.mark.parametrize("burst,jitter_s", [(2, 0.0), (4, 0.001)])
+def test_sim_usb_bursts_stamp_each_frame_at_its_bursts_last_arrival(burst, jitter_s):
+    """[sim.camera] usb_burst_frames: the index stays the true sequence; a frame is stamped (and
+    becomes readable) with its burst's last frame, whose true instant plus one jitter draw is the
+    stamp of the whole burst; the images are those of the frames' own instants."""
+    s = _sim_stamps(100.0, jitter_s, burst, 0.0, seed=71, phase_s=0.0031, duration_s=1.0)
+    assert np.array_equal(s.index, np.arange(s.index.size))
+    last = s.index // burst * burst + burst - 1
+    late = s.raw - (0.0031 + last / 100.0)
+    assert np.all(np.abs(late) <= 3 * jitter_s + 1e-12) and (jitter_s == 0 or np.std(late) > 0.3 * jitter_s)
+    for b in range(s.index.size // burst):
+        assert np.ptp(s.raw[b * burst:(b + 1) * burst]) == 0     # one arrival, one stamp
+    clock = SimClock()
+    cam = _blank_camera(clock, 100.0, 72, usb_burst_frames=burst, phase_s=0.0031)
+    clock.advance_to(0.0031 + (burst - 1.5) / 100.0)               # the burst's last frame not yet due
+    assert cam.read() == []
+    clock.advance_to(0.0031 + (burst - 1) / 100.0)
+    assert [f.index for f in cam.read()] == list(range(burst))
+
+
 def _filtered(s: Stamps, flt: FrameStampFilter, index: bool = True) -> np.ndarray:
     return np.array([flt.stamp(t, int(k) if index else None) for t, k in zip(s.raw, s.index)])
 

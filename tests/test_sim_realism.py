@@ -69,7 +69,8 @@ def test_timestamp_jitter_moves_the_stamps_not_the_images(jitter_s):
 
 
 def test_realism_keys_are_validated():
-    for key, bad in (("rolling_shutter_s", 0.5), ("timestamp_jitter_s", -0.001)):
+    for key, bad in (("rolling_shutter_s", 0.5), ("timestamp_jitter_s", -0.001), ("usb_burst_frames", 0),
+                     ("usb_burst_frames", 2.5)):
         with pytest.raises(ConfigError, match=f"sim.camera.{key}"):
             _cam(lambda t: np.zeros_like(np.asarray(t, float)), **{key: bad})
 
