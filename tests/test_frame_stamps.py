@@ -112,7 +112,7 @@ def test_filtered_stamps_land_on_the_true_frame_instants(fps, jitter_s, burst, d
     err = (out - s.true)[SETTLE:]
     assert _within(err, rms, mx), (np.sqrt(np.mean(err ** 2)), np.abs(err).max(), rms, mx)
     assert not _within((s.raw - s.true)[SETTLE:], rms, mx)        # the raw stamps do not
-    assert np.all(np.diff(out) >= 0) and flt.resets == 0 and flt.shifts == 0
+    assert np.all(np.diff(out) > 0) and flt.resets == 0 and flt.shifts == 0
     assert flt.period_s == pytest.approx(1.0 / fps, abs=1e-6)    # 0.01 %: the 0.03 % off-nominal rate found
 
 
@@ -141,7 +141,7 @@ def test_a_camera_restart_resets_the_grid():
     flt = FrameStampFilter(nominal_fps=100.0)
     out_a, out_b = _filtered(a, flt), _filtered(b, flt)
     assert flt.resets == 1 and kb[0] == 0
-    assert np.all(np.diff(np.concatenate([out_a, out_b])) >= 0)
+    assert np.all(np.diff(np.concatenate([out_a, out_b])) > 0)
     rms, mx = _tolerance(0.001, 1)
     assert _within((out_b - b.true)[SETTLE:], rms, mx)
     never_reset = FrameStampFilter(nominal_fps=100.0, max_gap_s=1e9)
@@ -186,7 +186,7 @@ def test_filter_for_and_the_first_frames():
     assert flt is not None and flt.period_s is None
     s = _sim_stamps(100.0, 0.0, 3, 0.0, seed=51, phase_s=0.0)
     out = _filtered(s, flt)
-    assert out[0] == s.raw[0] and np.all(np.diff(out) >= 0)
+    assert out[0] == s.raw[0] and np.all(np.diff(out) > 0)
     assert flt.period_s == pytest.approx(0.01, rel=1e-6)
     assert np.max(np.abs(out - s.true)[SETTLE:]) < 1e-6
     with pytest.raises(ValueError, match="window"):

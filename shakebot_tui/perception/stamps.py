@@ -26,7 +26,8 @@ index counts host grabs, so a frame lost inside the device is invisible to it) o
 index the frames of a burst are indistinguishable). A frame lost where its index cannot show it makes
 every later frame look late by a whole period; ``late_run`` such frames in a row shift k by the
 periods they are late. An index going backwards, a jump or a silence longer than ``max_gap_s`` (a
-camera restart) resets the fit. Outputs never go backwards.
+camera restart) resets the fit. Outputs never go backwards: each is at least MIN_STEP_S after the
+previous one (np.gradient downstream divides by the stamp differences).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+MIN_STEP_S = 1e-6   # the least step between two output stamps, s (strictly increasing)
 
 @dataclass(frozen=True)
 class GridFit:
@@ -171,11 +173,11 @@ class FrameStampFilter:
 
     def stamp(self, t: float, index: int | None = None) -> float:
         """The regularised stamp of the frame stamped t (s) by the host, with camera index `index`
-        (None: no trustworthy index). Never earlier than the previous output."""
+        (None: no trustworthy index). At least MIN_STEP_S after the previous output."""
         t = float(t)
         k = self._frame_number(t, index)
         self._push(k, t)
-        out = max(self._grid_stamp(t, k), self._last_out)
+        out = max(self._grid_stamp(t, k), self._last_out + MIN_STEP_S)
         self._last_out = out
         return out
 
