@@ -161,21 +161,24 @@ def test_without_an_index_the_frame_number_comes_from_the_grid():
     assert not _within((_filtered(seq, blind) - s.true)[SETTLE:], rms, mx)
 
 
-def test_a_drop_the_index_cannot_show_shifts_the_frame_numbers():
+@pytest.mark.parametrize("burst,lost,threshold", [(1, 450, 3), (3, 452, 5), (3, 451, 5)])
+def test_a_drop_the_index_cannot_show_shifts_the_frame_numbers(burst, lost, threshold):
     """drivers.cv_camera counts host grabs: a frame lost in the device leaves no index gap. Every
-    later frame then looks a period late; after late_run such frames the filter shifts k and is on
-    the grid again (only those late_run frames are a period off)."""
-    s = _sim_stamps(100.0, 0.001, 1, 0.0, seed=41, phase_s=0.002, duration_s=8.0)
-    lost = 450
+    later frame then looks a period late; once the run of late frames is longer than any the bursts
+    made (2 x the longest + 1: 3 frames without bursts, 5 with bursts of 3), the filter shifts k and is
+    on the grid again: only the frames of that run are a period off."""
+    s = _sim_stamps(100.0, 0.001, burst, 0.0, seed=41 + lost, phase_s=0.002, duration_s=8.0)
     keep = np.arange(s.index.size) != lost
     grabs = Stamps(np.arange(keep.sum()), s.raw[keep], s.true[keep])   # the index counts arrivals
     flt = FrameStampFilter(nominal_fps=100.0)
     err = _filtered(grabs, flt) - grabs.true
-    rms, mx = _tolerance(0.001, 1)
-    assert flt.shifts == 1
-    off = slice(lost, lost + flt.late_run - 1)
-    assert np.all(np.abs(err[off] + 0.01) < 1e-3)                    # a period early while unresolved
-    assert _within(np.concatenate([err[SETTLE:lost], err[lost + flt.late_run - 1:]]), rms, mx)
+    rms, mx = _tolerance(0.001, burst)
+    assert flt.shifts == 1 and flt.late_threshold == threshold
+    off = np.abs(err + 0.01) < 1e-3                                  # a period early while unresolved
+    assert 1 <= off.sum() < threshold and np.all(np.flatnonzero(off) >= lost)
+    assert _within(err[SETTLE:][~off[SETTLE:]], rms, mx)
+    late = FrameStampFilter(nominal_fps=100.0, learn_frames=10 ** 6)   # the fixed 25-frame run instead
+    assert (np.abs(_filtered(grabs, late) - grabs.true + 0.01) < 1e-3).sum() >= threshold
 
 
 def test_filter_for_and_the_first_frames():
@@ -226,3 +229,18 @@ def test_reader_displacements_meet_the_targets_under_jitter_and_bursts(render, s
     assert rms <= 1e-4 and mx <= 3e-4, (rms, mx)
     raw_rms, raw_max = result[False]
     assert raw_rms > 1e-4 or raw_max > 3e-4, (raw_rms, raw_max)
+
+
+def test_a_host_stall_is_not_taken_for_a_lost_frame():
+    """A camera without bursts whose host stalls 35 ms: the backlog arrives 30, 20, 10 ms late and
+    then on time, a staircase, not the flat lateness of a lost frame: no shift, stamps on the grid."""
+    s = _sim_stamps(100.0, 0.0005, 1, 0.0, seed=81, phase_s=0.001, duration_s=6.0)
+    raw = s.raw.copy()
+    stall = 400
+    raw[stall:stall + 3] = s.true[stall + 3] + 0.0001              # grabbed together after the stall
+    flt = FrameStampFilter(nominal_fps=100.0)
+    out = _filtered(Stamps(s.index, raw, s.true), flt)
+    assert flt.shifts == 0
+    rms, mx = _tolerance(0.0005, 1)
+    assert _within((out - s.true)[SETTLE:], rms, mx)
+    assert not _within((raw - s.true)[SETTLE:], rms, mx)

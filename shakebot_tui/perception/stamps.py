@@ -24,8 +24,8 @@ frames; V4L2 sequence numbers and the simulator's index are true sequence number
 index counts host grabs, so a frame lost inside the device is invisible to it) or, with
 ``index=None``, by rounding the stamp to the fitted grid (right for drops, wrong for bursts: without an
 index the frames of a burst are indistinguishable). A frame lost where its index cannot show it makes
-every later frame look late by a whole period; ``late_run`` such frames in a row shift k by the
-periods they are late. An index going backwards, a jump or a silence longer than ``max_gap_s`` (a
+every later frame look late by a whole period; a run of such frames longer than any a burst made
+(``late_threshold``) shifts k by the periods they are late. An index going backwards, a jump or a silence longer than ``max_gap_s`` (a
 camera restart) resets the fit. Outputs never go backwards: each is at least MIN_STEP_S after the
 previous one (np.gradient downstream divides by the stamp differences).
 """
@@ -107,7 +107,9 @@ class FrameStampFilter:
     a short window follows a slowly drifting oscillator. min_period_fit: frames before the period is
     fitted at all (until then the nominal one); max_gap_s: a silence (or an index jump) longer than
     this is a camera restart; late_run: frames in a row late by more than half a period that mean a
-    frame was lost without an index gap (long enough that bursts with dropped frames do not fake it);
+    frame was lost without an index gap (long enough that bursts with dropped frames do not fake it),
+    for the first ``learn_frames`` frames; after them 2 x the longest late run seen + 1 (at least 3,
+    at most late_run), so a camera without bursts recovers from an invisible drop in 3 frames;
     rate_sd: the relative standard deviation of the true rate around nominal_fps (1e-4: a crystal's
     100 ppm) that the period fit starts from (a camera further off, e.g. 29.97 against 30 fps, should
     have its real rate in the rig file; the fit still finds it, after a few seconds more)."""
@@ -120,6 +122,7 @@ class FrameStampFilter:
     min_period_fit: int = 10
     max_gap_s: float = 1.0
     late_run: int = 25
+    learn_frames: int = 200
     rate_sd: float = 1e-4
     fit: GridFit | None = field(default=None, init=False)
     resets: int = field(default=0, init=False)
@@ -138,6 +141,8 @@ class FrameStampFilter:
         self._i0 = self._n = 0
         self._index: int | None = None
         self._late = 0
+        self._longest_late = 0   # the longest late run that ended on an on-time frame (bursts)
+        self._seen = 0
         self._since_fit = 0
         self._last_out = -np.inf
 
@@ -175,6 +180,7 @@ class FrameStampFilter:
         """The regularised stamp of the frame stamped t (s) by the host, with camera index `index`
         (None: no trustworthy index). At least MIN_STEP_S after the previous output."""
         t = float(t)
+        self._seen += 1
         k = self._frame_number(t, index)
         self._push(k, t)
         out = max(self._grid_stamp(t, k), self._last_out + MIN_STEP_S)
@@ -212,19 +218,37 @@ class FrameStampFilter:
             k = k_last + (max(1, int(round(dt / T))) if T else 1)
         return self._check_late(t, k)
 
+    @property
+    def late_threshold(self) -> int:
+        """Late frames in a row that mean an invisible drop (see late_run, learn_frames)."""
+        if self._seen < self.learn_frames:
+            return self.late_run
+        return min(self.late_run, max(3, 2 * self._longest_late + 1))
+
     def _check_late(self, t: float, k: int) -> int:
-        """Shift k (and the late frames already in the window) after late_run frames in a row that are
-        all late by whole periods: a frame was lost where the index could not show it."""
+        """Shift k (and the run's frames already in the window) when the last late_threshold frames
+        were all late by more than half a period AND their lower envelope is flat (a lost frame: all
+        later frames late by the same whole periods), not a staircase (a burst, or a host stall whose
+        backlog arrives 30, 20, 10 ms late and then on time)."""
         if self.fit is None:
             return k
         T = self.fit.period_s
         late = t - self.fit.at(k)
-        self._late = self._late + 1 if late > 0.5 * T else 0
-        if self._late < self.late_run:
+        if late <= 0.5 * T:
+            self._longest_late = max(self._longest_late, self._late)
+            self._late = 0
             return k
-        n = min(self._late - 1, self._n)
+        self._late += 1
+        need = self.late_threshold
+        if self._late < need:
+            return k
+        n = min(need - 1, self._n)
         ks, ts = self._ks()[self._n - n:], self._ts()[self._n - n:]
         lates = np.append(ts - (self.fit.t_ref + T * (ks - self.fit.k_ref)), late)
+        w = min(self._longest_late + 1, lates.size)
+        envelope = np.lib.stride_tricks.sliding_window_view(lates, w).min(axis=1)
+        if float(np.ptp(envelope)) >= 0.5 * T:
+            return k                             # a staircase: keep counting, no shift
         m = int(round(float(lates.min()) / T))
         if m >= 1:
             self._kb[self._i0 + self._n - n:self._i0 + self._n] += m
