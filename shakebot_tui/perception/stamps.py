@@ -38,6 +38,7 @@ import numpy as np
 
 MIN_STEP_S = 1e-6   # the least step between two output stamps, s (strictly increasing)
 
+
 @dataclass(frozen=True)
 class GridFit:
     """A frame grid t = t_ref + period_s * (k - k_ref): t_ref (s) is the fitted instant of frame
@@ -103,7 +104,7 @@ class FrameStampFilter:
     frames. The period is fitted on the last ``history`` frames (3000 = 30 s at 100 fps; refitted every
     ``period_every`` frames), the phase on the last ``window`` frames with that period (refitted every
     ``refit_every`` frames; extrapolated between): a long baseline makes the period precise, so the
-    newest frame's stamp is as good as the window's mean (1 ms jitter, 500 frames -> ~0.05 ms) and
+    newest frame's stamp is nearly as good as the window's mean (1 ms jitter -> ~0.07 ms) and
     a short window follows a slowly drifting oscillator. min_period_fit: frames before the period is
     fitted at all (until then the nominal one); max_gap_s: a silence (or an index jump) longer than
     this is a camera restart; late_run: frames in a row late by more than half a period that mean a
@@ -147,7 +148,8 @@ class FrameStampFilter:
         self._last_out = -np.inf
 
     def reset(self) -> None:
-        """Forget the grid (the camera restarted); the output stays monotonic."""
+        """Forget the grid (the camera restarted); the output stays monotonic and what the bursts
+        taught (the longest late run) is kept: it is the same USB path."""
         self._i0 = self._n = 0
         self._index, self._late, self.fit, self._period = None, 0, None, None
 
