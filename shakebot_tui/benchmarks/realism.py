@@ -71,12 +71,12 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> Accura
     cam = SimCamera(clock, bed, CameraConfig(fps=fps), sim, CameraFaults())
     clock.advance_to(0.4 + pulse_s)
     frames = cam.read()
-    tracker = TagTracker(cam.cfg.tag_ids)
-    dets = [tracker.detect(f.image, f.t) for f in frames]
     known = KNOWN_LATENCY_S.get(effect, 0.0)
     flt = filter_for(cam.fps)
-    t = np.array([regularised(flt, f.t, f.index) for f in frames]) - known   # as PerceptionReader stamps them
-    t_raw = np.array([f.t for f in frames]) - known
+    stamps = np.array([regularised(flt, f.t, f.index) for f in frames])   # as PerceptionReader stamps them
+    tracker = TagTracker(cam.cfg.tag_ids)
+    dets = [tracker.detect(f.image, float(s)) for f, s in zip(frames, stamps)]
+    t, t_raw = stamps - known, np.array([f.t for f in frames]) - known
     tr = cam.truth
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
     est = DisplacementEstimator(intr, cam.cfg.tag_size_m)

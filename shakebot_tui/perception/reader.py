@@ -56,7 +56,7 @@ class PerceptionReader:
         self.tracker = TagTracker(tag_ids)
         self.estimator = DisplacementEstimator(intrinsics, tag_size_m, sigma=sigma, method=method)
         self.reference_frames = int(reference_frames)
-        self.latency_s = float(latency_s)   # displacements are stamped at the instant seen: f.t - latency
+        self.latency_s = float(latency_s)   # displacements are stamped at the instant seen: stamp - latency
         self.poll_s = float(poll_s)
         self.stamps = filter_for(getattr(camera, "fps", None), enabled=regularise_stamps)   # None: raw stamps
         self.stats = ReaderStats()
@@ -131,7 +131,7 @@ class PerceptionReader:
         for f in frames:
             self.stats.frames += 1
             t = regularised(self.stamps, f.t, f.index)    # every frame feeds the grid, tags or not
-            tags = self.tracker.detect(f.image, f.t)
+            tags = self.tracker.detect(f.image, t)        # (its motion prediction needs true intervals)
             if not tags:
                 self.stats.no_tags += 1
                 continue
