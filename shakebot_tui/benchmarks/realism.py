@@ -8,10 +8,14 @@ each effect alone and all together:
 - rolling shutter: 10 ms read-out top to bottom (and with tag 1 occluded: the tags' rows no longer
   balance); the rig file's camera.rolling_shutter_s = 0.01 s for the new pipeline
 - timestamp jitter: 1 ms standard deviation of the host's frame stamps
+- USB bursts: frames arrive 4 at a time, each stamped at the arrival of its burst's last frame (the
+  first of a burst 3 periods late)
 - camera latency: the frame shows the bed 40 ms before its stamp (today's default sim: 6 ms), with
   the rig file's camera.latency_s = 0 and, in "latency_40ms_known" and "all", = 0.04 s (the reader
   subtracts it: a latency must be measured, nothing in a frame reveals it)
 
+The new pipeline's stamps go through the frame-stamp filter exactly as PerceptionReader applies it
+(perception.stamps.filter_for / regularised); the pipeline before it used the camera's raw stamps.
 The intrinsics are the true ones (so only the effect differs between rows); targets RMS <= 0.1 mm,
 max <= 0.3 mm.
 """
@@ -28,9 +32,11 @@ EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim
     "rolling_shutter": ({"rolling_shutter_s": 0.01}, {"latency_s": 0.0}),
     "rolling_shutter_occluded": ({"rolling_shutter_s": 0.01}, {"latency_s": 0.0}),
     "timestamp_jitter": ({"timestamp_jitter_s": 0.001}, {"latency_s": 0.0}),
+    "usb_bursts": ({"usb_burst_frames": 4}, {"latency_s": 0.0}),
     "latency_40ms": ({}, {"latency_s": 0.04}),
     "latency_40ms_known": ({}, {"latency_s": 0.04}),
-    "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001}, {"latency_s": 0.04}),
+    "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001, "usb_burst_frames": 4},
+            {"latency_s": 0.04}),
 }
 
 KNOWN_LATENCY_S = {"latency_40ms_known": 0.04, "all": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
@@ -41,26 +47,30 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0, refine: s
              ) -> tuple[float, float, float]:
     """(RMS, max, RMS after the best time shift) displacement error, m, of the pipeline under one
     EFFECTS entry, with the tracker's corner refinement `refine` ("subpix": the pipeline before
-    edge fitting, which also solved as if the shutter were global)."""
+    edge fitting, which also solved as if the shutter were global and took the raw stamps)."""
     render, truth_cam = EFFECTS[effect]
-    readout = float(render.get("rolling_shutter_s", 0.0)) if refine == "edges" else 0.0
+    new = refine == "edges"
+    readout = float(render.get("rolling_shutter_s", 0.0)) if new else 0.0
     return pipeline_error(render, truth_cam, refine=refine, pulse_s=pulse_s, fps=fps,
                           known_latency_s=KNOWN_LATENCY_S.get(effect, 0.0), known_readout_s=readout,
-                          occluded=OCCLUDED.get(effect, set()))
+                          occluded=OCCLUDED.get(effect, set()), filter_stamps=new)
 
 
 def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", pulse_s: float = 2.0,
                    fps: float = 100.0, known_latency_s: float = 0.0, known_readout_s: float = 0.0,
-                   occluded: set[int] | frozenset[int] = frozenset(), seed: int = 0) -> tuple[float, float, float]:
+                   occluded: set[int] | frozenset[int] = frozenset(), seed: int = 0,
+                   filter_stamps: bool = True) -> tuple[float, float, float]:
     """errors() of the tag pipeline on SimCamera frames of detection._bed (holds, then a 0.28 m
     cosine stroke in pulse_s): render / truth_cam are [sim.camera] / [sim.truth.camera] keys (the
-    hidden truths); known_latency_s / known_readout_s what the rig file tells the pipeline."""
+    hidden truths); known_latency_s / known_readout_s what the rig file tells the pipeline;
+    filter_stamps: the reader's frame-stamp filter (else the camera's raw stamps)."""
     from drivers.rigconfig import CameraConfig
     from drivers.sim.camera import CameraFaults, SimCamera
     from drivers.sim.clock import SimClock
     from shakebot_tui.benchmarks.detection import _bed
     from shakebot_tui.perception.displacement import DisplacementEstimator
     from shakebot_tui.perception.intrinsics import CameraIntrinsics
+    from shakebot_tui.perception.stamps import filter_for, regularised
     from shakebot_tui.perception.tags import TagTracker
 
     clock = SimClock()
@@ -71,12 +81,14 @@ def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", puls
     frames = cam.read()
     tr = cam.truth
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
+    flt = filter_for(cam.fps, enabled=filter_stamps)
+    stamps = np.array([regularised(flt, f.t, f.index) for f in frames])   # as PerceptionReader stamps them
     tracker = TagTracker(cam.cfg.tag_ids, refine=refine, intrinsics=intr)
-    dets = [tracker.detect(f.image, f.t) for f in frames]
-    t = np.array([f.t for f in frames]) - known_latency_s   # as PerceptionReader stamps them
+    dets = [tracker.detect(f.image, float(s)) for f, s in zip(frames, stamps)]
+    t = stamps - known_latency_s
     est = DisplacementEstimator(intr, cam.cfg.tag_size_m, rolling_shutter_s=known_readout_s)
     est.set_reference(dets[:8])
-    meas = [est.measure(det, f.t) for det, f in zip(dets, frames)]
+    meas = [est.measure(det, float(s)) for det, s in zip(dets, stamps)]
     d = np.array([m[0] if m is not None else np.nan for m in meas])
     return errors(d, t, bed, tr.latency_s - known_latency_s)
 
@@ -90,8 +102,9 @@ def errors(d: np.ndarray, t: np.ndarray, bed, latency_s: float) -> tuple[float, 
     seen = t - latency_s
     hold = [(seen >= 0.115 + 0.05 * k) & (seen < 0.145 + 0.05 * k) for k in range(len(HOLD))]
     ref = float(bed(np.array([0.0]))[0])
-    dm = np.array([np.nanmean(d[h]) for h in hold])
-    Dm = np.array([HOLD[k] - ref for k in range(len(HOLD))])
+    used = [k for k, h in enumerate(hold) if np.isfinite(d[h]).any()]   # raw burst stamps can skip one
+    dm = np.array([np.nanmean(d[hold[k]]) for k in used])
+    Dm = np.array([HOLD[k] - ref for k in used])
     A = np.column_stack([dm, np.ones_like(dm)])
     sigma, c = np.linalg.lstsq(A, Dm, rcond=None)[0]
     m = (t >= 0.45) & np.isfinite(d)      # a frame without a tag is no measurement
@@ -116,6 +129,6 @@ def run(quick: bool = False) -> list[BenchResult]:
         note = (f"max {mx * 1e3:.3f} mm (before: RMS {old_rms * 1e3:.3f}, max {old_max * 1e3:.3f}); "
                 f"{'meets' if ok else 'misses'} the targets RMS <= 0.1 mm, max <= 0.3 mm; RMS {aligned * 1e3:.3f} mm "
                 f"after the best constant time shift; 0.28 m cosine stroke in 2.0 s at {fps:.0f} fps, true intrinsics")
-        out.append(BenchResult(f"realism.{name}_rms_mm", rms * 1e3, "mm", "cornerSubPix + global-shutter solve",
+        out.append(BenchResult(f"realism.{name}_rms_mm", rms * 1e3, "mm", "cornerSubPix, global shutter, raw stamps",
                                old_rms * 1e3, old_rms / rms if rms > 0 else None, note))
     return out
