@@ -6,6 +6,8 @@ the bed only translates along its axis, so the map from every (distorted) image 
 plane is computed once (exact inverse distortion with ``cv2.undistortPointsIter``, then the
 plane's homography); per frame only the texture column shifts by the bed position.  This is the
 warp-a-texture approach (``warpPerspective`` + a distortion remap) fused into one exact pass.
+When the bed leaves its plane (``pose``: heave, pitch, roll; drivers.sim.bed_pose) the map of the
+bed's bounding box is recomputed for that frame's plane instead (the cached rays, a new homography).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drivers.sim.camera_model import CameraRender, CameraTruth, pixel_rays, plane_coords
+from drivers.sim.camera_model import CameraRender, CameraTruth, pixel_rays, plane_coords, rot_x, rot_y
 
 TAG_DICT = cv2.aruco.DICT_APRILTAG_36h11
 TAG_CELLS = 8  # tag36h11: 6x6 data cells + the black border ring; the tag side is the black square
@@ -79,6 +81,7 @@ class BedScene:
             self.tag_centres[tid] = (self._a0 + (c0 - 0.5 + n_px / 2) / s, self._b0 + (r0 - 0.5 + n_px / 2) / s)
         self._textures: dict[frozenset, _Texture] = {}
         rays = pixel_rays(truth.K, truth.dist, truth.width, truth.height)
+        self._rays = rays
         u, v = plane_coords(rays, truth.R, truth.t)
         # Texture coordinates at bed offset 0 (bed at centre_position_m); NaN -> far outside.
         mx = (u - self._a0) * s
@@ -146,10 +149,27 @@ class BedScene:
             return None
         return y0, y1, x0, x1
 
+    def _tilted_map(self, box: tuple[int, int, int, int], offset_m: float,
+                    pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Texture coordinates (map_x, map_y) over box for the bed at offset_m out of its plane by
+        pose = (heave m along the plane normal, pitch rad about the across axis, roll rad about the
+        bed axis), rotated about the bed centre."""
+        y0, y1, x0, x1 = box
+        heave, pitch, roll = pose
+        R = self.truth.R
+        Rb = R @ rot_x(roll) @ rot_y(pitch)
+        tb = self.truth.t + R @ np.array([offset_m, 0.0, heave])
+        u, v = plane_coords(self._rays[y0:y1, x0:x1], Rb, tb)
+        mx, my = (u - self._a0) * self.px_per_m, (v - self._b0) * self.px_per_m
+        mx[~np.isfinite(mx)] = -1e6
+        my[~np.isfinite(my)] = -1e6
+        return mx.astype(np.float32), my.astype(np.float32)
+
     def render(self, offset_m: float, occluded: frozenset = frozenset(),
-               rows_m: np.ndarray | None = None) -> np.ndarray:
+               rows_m: np.ndarray | None = None, pose: tuple[float, float, float] | None = None) -> np.ndarray:
         """Noise-free grey image with the bed displaced offset_m along its axis from the centre
-        (rows_m: per image row, the offset of that row instead - a rolling shutter's read-out).
+        (rows_m: per image row, the offset of that row instead - a rolling shutter's read-out;
+        pose: the bed's (heave m, pitch rad, roll rad) out of its plane, None = in the plane).
 
         Only the bed's bounding box is remapped; the rest is the static background.
         """
@@ -164,11 +184,15 @@ class BedScene:
         if box is None:
             return out
         y0, y1, x0, x1 = box
-        if rows_m is None:
-            mx = self._map_x[y0:y1, x0:x1] - np.float32(offset_m * self.px_per_m)
+        if pose is not None:
+            mx, my = self._tilted_map(box, offset_m, pose)
+            if rows_m is not None:   # the read-out's in-plane shifts about the pose's offset
+                mx -= ((rows_m[y0:y1] - offset_m) * self.px_per_m).astype(np.float32)[:, None]
+        elif rows_m is None:
+            mx, my = self._map_x[y0:y1, x0:x1] - np.float32(offset_m * self.px_per_m), self._map_y[y0:y1, x0:x1]
         else:
             shift = (rows_m[y0:y1] * self.px_per_m).astype(np.float32)[:, None]
-            mx = self._map_x[y0:y1, x0:x1] - shift
-        out[y0:y1, x0:x1] = cv2.remap(tex.image, mx, self._map_y[y0:y1, x0:x1], cv2.INTER_LINEAR,
+            mx, my = self._map_x[y0:y1, x0:x1] - shift, self._map_y[y0:y1, x0:x1]
+        out[y0:y1, x0:x1] = cv2.remap(tex.image, mx, my, cv2.INTER_LINEAR,
                                       borderMode=cv2.BORDER_CONSTANT, borderValue=self.rcfg.background_level)
         return out

@@ -1,6 +1,8 @@
 """Simulated top-down camera: renders the bed with its tag36h11 markers (drivers.sim.bed_scene)
 through a true pinhole model with lens distortion, blur, noise, frame rate and latency (the hidden
-truths live in the rig TOML; drivers.sim.camera_model parses them and lists the keys).
+truths live in the rig TOML; drivers.sim.camera_model parses them and lists the keys), optionally
+with lighting drift and MJPEG artefacts (drivers.sim.image_effects) and the bed's small
+out-of-plane motion (drivers.sim.bed_pose).
 
 Calibration-board photos for the intrinsics calibration are in drivers.sim.boards.
 """
@@ -17,8 +19,10 @@ import numpy as np
 
 from drivers.base import Camera, Clock, Frame, SensorHealth
 from drivers.rigconfig import CameraConfig
+from drivers.sim.bed_pose import ACCEL_STEP_S, bed_pose, out_of_plane_truth
 from drivers.sim.bed_scene import BedScene
 from drivers.sim.camera_model import camera_render, camera_truth, sim_seed
+from drivers.sim.image_effects import apply_light, jpeg_roundtrip, light_gain, light_ramp
 
 
 ROW_SAMPLES = 33   # read-out instants sampled down the image (rows between them interpolated)
@@ -31,6 +35,10 @@ class CameraFaults:
     lost: bool = False
     drop_rate: float = 0.0
     occluded: set[int] = field(default_factory=set)
+
+
+def _pose(p: np.ndarray) -> tuple[float, float, float]:
+    return float(p[0]), float(p[1]), float(p[2])
 
 
 class SimCamera(Camera):
@@ -50,6 +58,9 @@ class SimCamera(Camera):
         self.faults = faults if faults is not None else CameraFaults()
         self.truth = camera_truth(camera_cfg, sim, source)
         self.render_cfg = camera_render(sim, source)
+        self.out_of_plane = out_of_plane_truth(sim, source)
+        r = self.render_cfg
+        self._ramp = light_ramp(self.width, self.height, r.light_gradient) if r.light_gradient > 0 else None
         self.scene = BedScene(self.truth, self.render_cfg, camera_cfg.tag_ids)
         self._rng = np.random.default_rng(sim_seed(sim) + 7919)
         self._lock = threading.Lock()
@@ -72,11 +83,16 @@ class SimCamera(Camera):
         dy, dx = (int(v) for v in self._rng.integers(0, 64, 2))
         return bank, dy, dx
 
-    def _finish(self, img: np.ndarray, pick: tuple[int, int, int] | None) -> np.ndarray:
-        if pick is None:
-            return img
-        bank, dy, dx = pick
-        return cv2.add(img, self._noise[bank][dy:dy + self.height, dx:dx + self.width], dtype=cv2.CV_8U)
+    def _finish(self, img: np.ndarray, pick: tuple[int, int, int] | None, t: float) -> np.ndarray:
+        """The sensor and the link after the optics: lighting at the frame's instant t (s), sensor
+        noise, the MJPEG encoder."""
+        r = self.render_cfg
+        if r.gain_drift > 0 or self._ramp is not None:
+            img = apply_light(img, light_gain(t, r.gain_drift, r.gain_period_s), self._ramp)
+        if pick is not None:
+            bank, dy, dx = pick
+            img = cv2.add(img, self._noise[bank][dy:dy + self.height, dx:dx + self.width], dtype=cv2.CV_8U)
+        return jpeg_roundtrip(img, r.jpeg_quality) if r.jpeg_quality > 0 else img
 
     def read(self) -> list[Frame]:
         """Frames due since the last call. Which frames (and their noise) is decided under the lock;
@@ -108,33 +124,56 @@ class SimCamera(Camera):
             occl = frozenset(self.faults.occluded)
             self._last_t = float(stamps[-1])
         xs = self._positions(ts - self.truth.latency_s)
+        poses = self._poses(ts - self.truth.latency_s)
         frames = []
         for i, (k, t, pick) in enumerate(zip(ks, stamps, picks)):
-            imgs = [self._render_at(xs[i, j], occl) for j in range(xs.shape[1])]
+            imgs = [self._render_at(xs[i, j], occl, None if poses is None else _pose(poses[i, j]))
+                    for j in range(xs.shape[1])]
             if len(imgs) == 1:
                 img = imgs[0]
             else:
                 img = ((np.sum([m.astype(np.uint16) for m in imgs], axis=0) + len(imgs) // 2) // len(imgs)).astype(np.uint8)
-            frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick)))
+            frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick, float(ts[i]))))
         return frames
 
     def _positions(self, seen: np.ndarray) -> np.ndarray:
         """Bed offsets from the centre (m), shape (frames, exposure slices, read-out samples): the
         exposure's three slice mid-points (motion blur) and the rows' read-out instants (rolling
         shutter), around each frame's seen instant."""
-        exp, ro = self.render_cfg.exposure_s, self.render_cfg.rolling_shutter_s
-        subs = np.array([-exp / 3, 0.0, exp / 3]) if exp > 0 else np.zeros(1)
+        ro = self.render_cfg.rolling_shutter_s
+        subs = self._slices()
         rows = np.linspace(-ro / 2, ro / 2, ROW_SAMPLES) if ro > 0 else np.zeros(1)
         times = seen[:, None, None] + subs[None, :, None] + rows[None, None, :]
         x = np.asarray(self.bed_position(times.ravel()), dtype=float).reshape(times.shape)
         return x - self.truth.centre_position_m
 
-    def _render_at(self, x: np.ndarray, occl: frozenset) -> np.ndarray:
-        """One exposure slice: a global shutter's single offset, or the read-out's per-row offsets."""
-        if x.size == 1:
-            return self.scene.render(float(x[0]), occl)
-        rows = np.interp(np.arange(self.height), np.linspace(0, self.height - 1, x.size), x)
-        return self.scene.render(float(x[x.size // 2]), occl, rows_m=rows)
+    def _slices(self) -> np.ndarray:
+        """Offsets (s) of the exposure slices' mid-points from the seen instant."""
+        exp = self.render_cfg.exposure_s
+        return np.array([-exp / 3, 0.0, exp / 3]) if exp > 0 else np.zeros(1)
+
+    def _poses(self, seen: np.ndarray) -> np.ndarray | None:
+        """The bed's out-of-plane pose (heave m, pitch rad, roll rad), shape (frames, slices, 3), at
+        each exposure slice's mid-point (None when the bed stays in its plane: the fast path)."""
+        oop = self.out_of_plane
+        if not oop.enabled:
+            return None
+        times = seen[:, None] + self._slices()[None, :]
+        h = ACCEL_STEP_S
+        # backward difference (the sim never asks the plant about times after its clock)
+        around = np.stack([times, times - h, times - 2 * h]) if oop.needs_acceleration else times[None]
+        x = np.asarray(self.bed_position(around.ravel()), dtype=float).reshape(around.shape)
+        acc = (x[0] - 2 * x[1] + x[2]) / h ** 2 if oop.needs_acceleration else None
+        return np.stack(bed_pose(oop, x[0] - self.truth.centre_position_m, acc), axis=-1)
+
+    def _render_at(self, x: np.ndarray, occl: frozenset, pose: tuple[float, float, float] | None = None) -> np.ndarray:
+        """One exposure slice: a global shutter's single offset, or the read-out's per-row offsets
+        (pose: the slice's out-of-plane pose, None = in the plane)."""
+        rows = None if x.size == 1 else np.interp(np.arange(self.height), np.linspace(0, self.height - 1, x.size), x)
+        mid = float(x[0]) if x.size == 1 else float(x[x.size // 2])
+        if pose is not None:
+            return self.scene.render(mid, occl, rows_m=rows, pose=pose)
+        return self.scene.render(mid, occl) if rows is None else self.scene.render(mid, occl, rows_m=rows)
 
     def health(self) -> SensorHealth:
         with self._lock:

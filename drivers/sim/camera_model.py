@@ -22,6 +22,13 @@ Rendering, ``[sim.camera]``:
     instant, the bottom row as much after; 0 = global shutter, the default),
     timestamp_jitter_s (standard deviation of the host's frame stamp around the true instant, clipped
     at 3 sigma; 0 = exact stamps, the default). The camera's latency is [sim.truth.camera] latency_s.
+    jpeg_quality (MJPEG: every frame JPEG-encoded at this quality, 1-100, and decoded, after the
+    noise; 0 = off, the default), gain_drift (fractional amplitude of the exposure gain's slow
+    swing, 1 + gain_drift sin(2 pi t / gain_period_s); 0 = off, the default), gain_period_s (s),
+    light_gradient (fractional illumination ramp left to right across the image, 1 -/+ g/2; 0 = off,
+    the default). drivers.sim.image_effects holds the maths.
+The bed's small out-of-plane motion (heave, pitch, roll) is ``[sim.truth.out_of_plane]``, parsed
+by drivers.sim.bed_pose, which lists its keys.
 
 ``camera_truth(camera_cfg, sim)`` parses the hidden truths (for tests that assert against them).
 """
@@ -81,6 +88,10 @@ class CameraRender:
     exposure_s: float = 0.0
     rolling_shutter_s: float = 0.0
     timestamp_jitter_s: float = 0.0
+    jpeg_quality: int = 0
+    gain_drift: float = 0.0
+    gain_period_s: float = 2.0
+    light_gradient: float = 0.0
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -157,6 +168,10 @@ def camera_render(sim: Mapping[str, Any] | None, source: str = "<rig>") -> Camer
         exposure_s=s.number("exposure_s", 0.0, 0.1, d.exposure_s, unit="s"),
         rolling_shutter_s=s.number("rolling_shutter_s", 0.0, 0.1, d.rolling_shutter_s, unit="s"),
         timestamp_jitter_s=s.number("timestamp_jitter_s", 0.0, 0.01, d.timestamp_jitter_s, unit="s"),
+        jpeg_quality=s.integer("jpeg_quality", 0, 100, d.jpeg_quality),
+        gain_drift=s.number("gain_drift", 0.0, 0.9, d.gain_drift),
+        gain_period_s=s.number("gain_period_s", 0.01, 1000.0, d.gain_period_s, unit="s"),
+        light_gradient=s.number("light_gradient", 0.0, 1.5, d.light_gradient),
     )
     s.finish()
     return r

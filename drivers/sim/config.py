@@ -1,8 +1,9 @@
 """The `[sim]` table of a sim rig TOML parsed into frozen dataclasses (hidden truths included).
 
 Only the tables this module owns are validated here: `[sim]` scalars, `[sim.truth]` (plant),
-`[sim.truth.accelerometer]`, `[sim.faults]`. `[sim.camera]`, `[sim.truth.camera]` and
-`[sim.specimen]` belong to drivers/sim/camera_model.py and drivers/sim/specimen.py and are passed through.
+`[sim.truth.accelerometer]`, `[sim.faults]`. `[sim.camera]`, `[sim.truth.camera]`,
+`[sim.truth.out_of_plane]` and `[sim.specimen]` belong to drivers/sim/camera_model.py,
+drivers/sim/bed_pose.py and drivers/sim/specimen.py and are passed through.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from drivers.validate import ConfigError, Section
 
 # sub-tables parsed by other modules of drivers/sim
 _FOREIGN_SIM = ("camera", "specimen")
-_FOREIGN_TRUTH = ("camera",)
+_FOREIGN_TRUTH = ("camera", "out_of_plane")
 ACCEL_FRAMES = ("time", "acc", "gyro", "angle", "mag")
 
 
