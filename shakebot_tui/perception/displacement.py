@@ -1,6 +1,6 @@
 """Bed displacement from tag corners (metres along the bed axis, relative to a reference pose).
 
-Three estimators, all starting from the same reference (corners averaged over still frames):
+Four estimators, all starting from the same reference (corners averaged over still frames):
 
 * ``per_tag`` (the Shakebot paper): each tag's pose H_i^c by cv2.solvePnP(SOLVEPNP_IPPE_SQUARE)
   with the nominal tag size; the relative transform to the reference pose of the same tag,
@@ -11,6 +11,11 @@ Three estimators, all starting from the same reference (corners averaged over st
 * ``plane`` (default, most accurate): the bed only slides in its plane, so with the reference plane
   pose fixed the two in-plane translations are the only unknowns; they follow from all corners by
   linear least squares (two reweighted passes = minimum reprojection error), no iteration.
+* ``plane_tilt``: the same solve with the bed's small out-of-plane motion as three more unknowns
+  (heave along the plane normal, the two tilts about the in-plane axes, linearised: a point (a, b)
+  of the plane moves by (tilt_x b - tilt_y a) along the normal), still linear least squares, for a
+  rail that is not straight or a carriage that rocks on its bearings. With a single tag in view it
+  falls back to the in-plane solve (one tag's corners separate tilt from translation poorly).
 
 The bed layout (tag positions on the plate, coplanar) is fitted once, jointly, from the averaged
 reference corners (scipy least_squares over the plane pose and each tag's in-plane pose).
@@ -28,7 +33,7 @@ from scipy.optimize import least_squares
 
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 
-METHODS = ("plane", "joint", "per_tag")
+METHODS = ("plane", "joint", "per_tag", "plane_tilt")
 _FLIP = np.diag([1.0, -1.0, -1.0])  # aruco tag frame (y up, z to camera) <-> plane frame (y down, z away)
 
 
@@ -141,6 +146,7 @@ class DisplacementEstimator:
         self.model: BedModel | None = None
         self._ref_tag_H: dict[int, np.ndarray] = {}
         self._rt: tuple[np.ndarray, np.ndarray] | None = None
+        self._lin: dict[tuple[tuple[int, ...], bool], PlaneLinearisation] = {}
 
     @property
     def ready(self) -> bool:
@@ -152,6 +158,7 @@ class DisplacementEstimator:
         self.model = fit_bed_model(ref, self.intr, self.size)
         self._ref_tag_H = {i: tag_pose(c, self.intr, self.size) for i, c in ref.items()}
         self._rt = (cv2.Rodrigues(self.model.R)[0], self.model.t.copy())
+        self._lin.clear()
         return self.model
 
     def measure(self, tags: dict[int, np.ndarray]) -> tuple[float, int] | None:
@@ -195,18 +202,52 @@ class DisplacementEstimator:
         return d[:2]
 
     def _plane(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int]) -> np.ndarray:
-        R, t = model.R, model.t
-        P = np.concatenate([model.corners[i] for i in ids])
+        tilt = self.method == "plane_tilt" and len(ids) > 1
+        key = (tuple(ids), tilt)
+        lin = self._lin.get(key)
+        if lin is None:    # depends only on the model and which tags are in view: cached
+            lin = plane_linearisation(model.R, model.t, np.concatenate([model.corners[i] for i in ids]), tilt=tilt)
+            if len(self._lin) > 32:
+                self._lin.clear()
+            self._lin[key] = lin
         n = self.intr.undistort_points(np.concatenate([np.asarray(tags[i], float) for i in ids]))
-        X0 = P[:, :1] * R[:, 0] + P[:, 1:2] * R[:, 1] + t
-        r1, r2 = R[:, 0], R[:, 1]
-        z = X0[:, 2]
-        d = np.zeros(2)
-        for _ in range(2):
-            w = 1.0 / (z + d[0] * r1[2] + d[1] * r2[2])
-            A = np.concatenate([
-                np.column_stack([n[:, 0] * r1[2] - r1[0], n[:, 0] * r2[2] - r2[0]]),
-                np.column_stack([n[:, 1] * r1[2] - r1[1], n[:, 1] * r2[2] - r2[1]])]) * np.tile(w, 2)[:, None]
-            b = np.concatenate([X0[:, 0] - n[:, 0] * z, X0[:, 1] - n[:, 1] * z]) * np.tile(w, 2)
-            d = np.linalg.lstsq(A, b, rcond=None)[0]
-        return d
+        return plane_solve(lin, n)[:2]
+
+
+@dataclass(frozen=True)
+class PlaneLinearisation:
+    """What the plane solve needs of the reference: the plane points in the camera frame X0 (k, 3),
+    m, and how they move per unknown J (k, 3, dof)."""
+
+    X0: np.ndarray
+    J: np.ndarray
+
+
+def plane_linearisation(R: np.ndarray, t: np.ndarray, P: np.ndarray, *, tilt: bool = False) -> PlaneLinearisation:
+    """Reference plane pose (R, t: plane -> camera, m) and plane points P (k, 2), m, linearised for
+    the unknowns (d_x, d_y) in-plane, m, or with tilt also (heave m, tilt_x rad, tilt_y rad): the
+    point (a, b) moves by d_x r1 + d_y r2 + (heave + tilt_x b - tilt_y a) r3."""
+    r1, r2, r3 = R[:, 0], R[:, 1], R[:, 2]
+    X0 = P[:, :1] * r1 + P[:, 1:2] * r2 + t
+    ones = np.ones((len(P), 1))
+    cols = [ones * r1, ones * r2]
+    if tilt:
+        cols += [ones * r3, P[:, 1:2] * r3, -P[:, :1] * r3]
+    return PlaneLinearisation(X0=X0, J=np.stack(cols, axis=2))
+
+
+def plane_solve(lin: PlaneLinearisation, n: np.ndarray) -> np.ndarray:
+    """The unknowns of ``lin`` that best explain the observed normalised corners n (k, 2): linear
+    least squares on n * Z - X = 0 weighted by 1 / Z (two passes: the minimum reprojection error up
+    to second order), by the normal equations (dof <= 5, well conditioned)."""
+    X0, J = lin.X0, lin.J
+    z = X0[:, 2]
+    A = np.concatenate([n[:, :1] * J[:, 2] - J[:, 0], n[:, 1:2] * J[:, 2] - J[:, 1]])
+    b = np.concatenate([X0[:, 0] - n[:, 0] * z, X0[:, 1] - n[:, 1] * z])
+    q = np.zeros(J.shape[2])
+    for _ in range(2):
+        w = 1.0 / (z + J[:, 2] @ q)
+        w2 = np.concatenate([w, w]) ** 2
+        Aw = A * w2[:, None]
+        q = np.linalg.solve(Aw.T @ A, Aw.T @ b)
+    return q
