@@ -113,7 +113,7 @@ def test_realism_bench_rows(capsys, monkeypatch):
     assert "realism" in MODULES
     fake = {"clean": (5e-6, 2e-5, 5e-6), "motion_blur": (1e-4, 4e-4, 1e-4), "rolling_shutter": (3e-5, 5e-5, 3e-5),
             "timestamp_jitter": (3e-4, 1e-3, 3e-4), "latency_40ms": (1e-2, 2e-2, 7e-6), "latency_40ms_known": (7e-6, 2e-5, 7e-6), "all": (1e-2, 2e-2, 3e-4)}
-    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake[name])
+    monkeypatch.setattr(realism, "accuracy", lambda name, **kw: fake.get(name, (5e-5, 1e-4, 5e-5)))
     assert cli.main(["bench", "--quick", "--json", "--only", "realism"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
     assert set(rows) == {f"realism.{n}_rms_mm" for n in realism.EFFECTS}

@@ -9,9 +9,17 @@ run) and with each effect alone and all together:
 - camera latency: the frame shows the bed 40 ms before its stamp (today's default sim: 6 ms), with
   the rig file's camera.latency_s = 0 and, in "latency_40ms_known", = 0.04 s (the reader subtracts it)
 
+- MJPEG: every frame JPEG-encoded at quality 70 and decoded (a UVC camera's 8x8 block artefacts)
+- lighting drift: the exposure gain swings +/-25 % with a 0.7 s period over a 0.8..1.2 illumination
+  ramp across the image (the bright corner saturates the tags' white border)
+- out-of-plane bed motion: heave 0.3 mm and pitch/roll 0.08 deg along a wavy rail, pitch 0.1 deg/g
+  and roll 0.05 deg/g of carriage rocking; "out_of_plane_tilt_solve" measures the same frames with
+  the estimator's "plane_tilt" method (heave and tilts solved too), "scene_all" the three together
+
 The intrinsics are the true ones (so only the effect differs between rows); targets RMS <= 0.1 mm,
 max <= 0.3 mm. The effects are opt-in in the sim ([sim.camera] exposure_s, rolling_shutter_s,
-timestamp_jitter_s, [sim.truth.camera] latency_s) until the pipeline meets the targets under them.
+timestamp_jitter_s, jpeg_quality, gain_drift, light_gradient, [sim.truth.camera] latency_s,
+[sim.truth.out_of_plane]) until the pipeline meets the targets under them.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import numpy as np
 
 from shakebot_tui.benchmarks import BenchResult, one_cv_thread
 
+LIGHT = {"gain_drift": 0.25, "gain_period_s": 0.7, "light_gradient": 0.4}   # +/-25 % exposure, 0.8-1.2 ramp
 EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim.truth.camera] keys)
     "clean": ({}, {"latency_s": 0.0}),
     "motion_blur": ({"exposure_s": 0.01}, {"latency_s": 0.0}),
@@ -28,9 +37,20 @@ EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim
     "latency_40ms": ({}, {"latency_s": 0.04}),
     "latency_40ms_known": ({}, {"latency_s": 0.04}),
     "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001}, {"latency_s": 0.04}),
+    "mjpeg_q70": ({"jpeg_quality": 70}, {"latency_s": 0.0}),
+    "light_drift": (dict(LIGHT), {"latency_s": 0.0}),
+    "out_of_plane": ({}, {"latency_s": 0.0}),
+    "out_of_plane_tilt_solve": ({}, {"latency_s": 0.0}),
+    "scene_all": ({"jpeg_quality": 70, **LIGHT}, {"latency_s": 0.0}),
 }
 
 KNOWN_LATENCY_S = {"latency_40ms_known": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
+# [sim.truth.out_of_plane]: a rail 0.3 mm out of straight with 0.08 deg pitch and roll over a 0.3 m
+# wave, and a carriage rocking 0.1 deg/g pitch, 0.05 deg/g roll
+RAIL = {"heave_m": 0.0003, "pitch_deg": 0.08, "roll_deg": 0.08, "wavelength_m": 0.3,
+        "pitch_per_g_deg": 0.1, "roll_per_g_deg": 0.05}
+OUT_OF_PLANE = {"out_of_plane": RAIL, "out_of_plane_tilt_solve": RAIL, "scene_all": RAIL}
+METHOD = {"out_of_plane_tilt_solve": "plane_tilt", "scene_all": "plane_tilt"}   # default: "plane"
 
 
 def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[float, float, float]:
@@ -47,7 +67,8 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[
     render, truth_cam = EFFECTS[effect]
     clock = SimClock()
     bed = _bed(pulse_s)
-    sim = {"camera": {"max_queue": 10_000, **render}, "truth": {"camera": dict(truth_cam)}}
+    sim = {"camera": {"max_queue": 10_000, **render},
+           "truth": {"camera": dict(truth_cam), "out_of_plane": OUT_OF_PLANE.get(effect, {})}}
     cam = SimCamera(clock, bed, CameraConfig(fps=fps), sim, CameraFaults())
     clock.advance_to(0.4 + pulse_s)
     frames = cam.read()
@@ -56,7 +77,7 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0) -> tuple[
     t = np.array([f.t for f in frames]) - KNOWN_LATENCY_S.get(effect, 0.0)   # as PerceptionReader stamps them
     tr = cam.truth
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
-    est = DisplacementEstimator(intr, cam.cfg.tag_size_m)
+    est = DisplacementEstimator(intr, cam.cfg.tag_size_m, method=METHOD.get(effect, "plane"))
     est.set_reference(dets[:8])
     meas = [est.measure(det) for det in dets]
     d = np.array([m[0] if m is not None else np.nan for m in meas])
