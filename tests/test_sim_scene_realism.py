@@ -226,3 +226,28 @@ def test_everything_together_with_plane_tilt():
                                {"heave_m": 0.0003, "pitch_deg": 0.1, "roll_deg": 0.1, "pitch_per_g_deg": 0.2}),
                         "plane_tilt")
     assert _meets(rms, mx), (rms, mx)
+
+
+@pytest.mark.parametrize("tilt", [False, True])
+def test_plane_solve_recovers_a_known_motion_from_exact_projections(tilt):
+    """Pure maths: corners of a plane 0.62 m away shifted (12 mm, -3 mm) in-plane, and with tilt
+    also heaved 0.4 mm and tilted 0.2 / -0.3 deg: the in-plane solve is exact without out-of-plane
+    motion, plane_tilt recovers all five unknowns with it (in-plane linearisation error < 1 um)."""
+    from shakebot_tui.perception.displacement import plane_linearisation, plane_solve
+
+    R = rot_x(math.radians(0.6)) @ rot_y(math.radians(-0.4))
+    t = np.array([0.004, -0.003, 0.62])
+    P = np.array([[a + da, b + db] for a in (-0.13, 0.13) for b in (-0.1, 0.1)
+                  for da, db in ((-0.025, -0.025), (0.025, -0.025), (0.025, 0.025), (-0.025, 0.025))])
+    q_true = np.array([0.012, -0.003, 0.0004, math.radians(0.2), math.radians(-0.3)]) if tilt else \
+        np.array([0.012, -0.003])
+    heave, tx, ty = (q_true[2], q_true[3], q_true[4]) if tilt else (0.0, 0.0, 0.0)
+    Rb = R @ rot_x(tx) @ rot_y(ty)                    # bed rotated about the plane origin
+    X = np.column_stack([P, np.zeros(len(P))]) @ Rb.T + t + R @ np.array([q_true[0], q_true[1], heave])
+    n = X[:, :2] / X[:, 2:3]
+    q = plane_solve(plane_linearisation(R, t, P, tilt=tilt), n)
+    assert np.abs(q[:2] - q_true[:2]).max() < 1e-6
+    if tilt:
+        # the tilts' second-order in-plane shrink (a ty^2 / 2, ~2 um) looks like a few um of heave
+        assert q[2] == pytest.approx(heave, abs=1e-5) and q[3:] == pytest.approx(q_true[3:], abs=2e-5)
+        assert np.abs(plane_solve(plane_linearisation(R, t, P), n)[:2] - q_true[:2]).max() > 2e-5  # the old solve
