@@ -35,7 +35,7 @@ def _blank_camera(clock: SimClock, fps: float, seed: int, drop: float = 0.0, **r
     cam = SimCamera(clock, lambda t: np.full_like(np.asarray(t, float), 0.19), CameraConfig(fps=fps), sim,
                     CameraFaults(drop_rate=drop))
     blank = np.zeros((cam.height, cam.width), np.uint8)
-    cam._render_at = lambda x, occl: blank   # type: ignore[method-assign]
+    cam._render_at = lambda x, occl, pose=None: blank   # type: ignore[method-assign]
     return cam
 
 

@@ -117,11 +117,16 @@ def test_displacement_with_intrinsics_calibrated_from_board_views(trial):
 
 
 def test_nominal_intrinsics_are_measurably_worse(trial):
-    """The uncalibrated guess misses the lens distortion: the error is position-dependent."""
+    """The uncalibrated guess misses the lens distortion: the error is position-dependent (the tilt
+    solve absorbs some of it as a seeming tilt of the bed, the in-plane solve none)."""
     cam, _, dets, t, truth = trial
-    est = DisplacementEstimator(CameraIntrinsics.nominal(cam.width, cam.height), CameraConfig().tag_size_m)
-    _, rms, _ = displacement_accuracy(est, dets, t, truth)
-    assert rms > 0.2e-3
+    _, true_rms, _ = displacement_accuracy(DisplacementEstimator(_true_intrinsics(cam), CameraConfig().tag_size_m),
+                                           dets, t, truth)
+    for method, worse in (("plane", 0.2e-3), ("plane_tilt", 0.05e-3)):
+        est = DisplacementEstimator(CameraIntrinsics.nominal(cam.width, cam.height), CameraConfig().tag_size_m,
+                                    method=method)
+        _, rms, _ = displacement_accuracy(est, dets, t, truth)
+        assert rms > worse and rms > 5 * true_rms, (method, rms, true_rms)
 
 
 def test_bad_inputs_are_refused():

@@ -14,6 +14,13 @@ each effect alone and all together:
   the rig file's camera.latency_s = 0 and, in "latency_40ms_known" and "all", = 0.04 s (the reader
   subtracts it: a latency must be measured, nothing in a frame reveals it)
 
+- MJPEG: every frame JPEG-encoded at quality 70 and decoded (a UVC camera's 8x8 block artefacts)
+- lighting drift: the exposure gain swings +/-25 % with a 0.7 s period over a 0.8..1.2 illumination
+  ramp across the image (the bright corner saturates the tags' white border)
+- out-of-plane bed motion: heave 0.3 mm and pitch/roll 0.08 deg along a wavy rail, pitch 0.1 deg/g
+  and roll 0.05 deg/g of carriage rocking  (the new pipeline solves heave and tilts too, the estimator's default "plane_tilt"; before, "plane")
+- all: every effect above at once (the latency known, the read-out known)
+
 The new pipeline's stamps go through the frame-stamp filter exactly as PerceptionReader applies it
 (perception.stamps.filter_for / regularised); the pipeline before it used the camera's raw stamps.
 The intrinsics are the true ones (so only the effect differs between rows); targets RMS <= 0.1 mm,
@@ -26,6 +33,7 @@ import numpy as np
 
 from shakebot_tui.benchmarks import BenchResult, one_cv_thread
 
+LIGHT = {"gain_drift": 0.25, "gain_period_s": 0.7, "light_gradient": 0.4}   # +/-25 % exposure, 0.8-1.2 ramp
 EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim.truth.camera] keys)
     "clean": ({}, {"latency_s": 0.0}),
     "motion_blur": ({"exposure_s": 0.01}, {"latency_s": 0.0}),
@@ -35,35 +43,47 @@ EFFECTS: dict[str, tuple[dict, dict]] = {     # name -> ([sim.camera] keys, [sim
     "usb_bursts": ({"usb_burst_frames": 4}, {"latency_s": 0.0}),
     "latency_40ms": ({}, {"latency_s": 0.04}),
     "latency_40ms_known": ({}, {"latency_s": 0.04}),
-    "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001, "usb_burst_frames": 4},
-            {"latency_s": 0.04}),
+    "mjpeg_q70": ({"jpeg_quality": 70}, {"latency_s": 0.0}),
+    "light_drift": (dict(LIGHT), {"latency_s": 0.0}),
+    "out_of_plane": ({}, {"latency_s": 0.0}),
+    "all": ({"exposure_s": 0.01, "rolling_shutter_s": 0.01, "timestamp_jitter_s": 0.001, "usb_burst_frames": 4,
+             "jpeg_quality": 70, **LIGHT}, {"latency_s": 0.04}),
 }
 
 KNOWN_LATENCY_S = {"latency_40ms_known": 0.04, "all": 0.04}   # the rig file's camera.latency_s (the reader subtracts it)
 OCCLUDED = {"rolling_shutter_occluded": {1}}   # tags hidden for the whole run
+# [sim.truth.out_of_plane]: a rail 0.3 mm out of straight with 0.08 deg pitch and roll over a 0.3 m
+# wave, and a carriage rocking 0.1 deg/g pitch, 0.05 deg/g roll
+RAIL = {"heave_m": 0.0003, "pitch_deg": 0.08, "roll_deg": 0.08, "wavelength_m": 0.3,
+        "pitch_per_g_deg": 0.1, "roll_per_g_deg": 0.05}
+OUT_OF_PLANE = {"out_of_plane": RAIL, "all": RAIL}
 
 
 def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0, refine: str = "edges"
              ) -> tuple[float, float, float]:
     """(RMS, max, RMS after the best time shift) displacement error, m, of the pipeline under one
     EFFECTS entry, with the tracker's corner refinement `refine` ("subpix": the pipeline before
-    edge fitting, which also solved as if the shutter were global and took the raw stamps)."""
+    edge fitting, which also solved as if the shutter were global and the bed flat, and took the
+    raw stamps)."""
     render, truth_cam = EFFECTS[effect]
     new = refine == "edges"
     readout = float(render.get("rolling_shutter_s", 0.0)) if new else 0.0
     return pipeline_error(render, truth_cam, refine=refine, pulse_s=pulse_s, fps=fps,
                           known_latency_s=KNOWN_LATENCY_S.get(effect, 0.0), known_readout_s=readout,
-                          occluded=OCCLUDED.get(effect, set()), filter_stamps=new)
+                          occluded=OCCLUDED.get(effect, set()), filter_stamps=new,
+                          out_of_plane=OUT_OF_PLANE.get(effect, {}), method=None if new else "plane")
 
 
 def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", pulse_s: float = 2.0,
                    fps: float = 100.0, known_latency_s: float = 0.0, known_readout_s: float = 0.0,
                    occluded: set[int] | frozenset[int] = frozenset(), seed: int = 0,
-                   filter_stamps: bool = True) -> tuple[float, float, float]:
+                   filter_stamps: bool = True, out_of_plane: dict | None = None,
+                   method: str | None = None) -> tuple[float, float, float]:
     """errors() of the tag pipeline on SimCamera frames of detection._bed (holds, then a 0.28 m
     cosine stroke in pulse_s): render / truth_cam are [sim.camera] / [sim.truth.camera] keys (the
     hidden truths); known_latency_s / known_readout_s what the rig file tells the pipeline;
-    filter_stamps: the reader's frame-stamp filter (else the camera's raw stamps)."""
+    filter_stamps: the reader's frame-stamp filter (else the camera's raw stamps); out_of_plane: the
+    [sim.truth.out_of_plane] keys; method: the estimator's (None: its default)."""
     from drivers.rigconfig import CameraConfig
     from drivers.sim.camera import CameraFaults, SimCamera
     from drivers.sim.clock import SimClock
@@ -75,7 +95,8 @@ def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", puls
 
     clock = SimClock()
     bed = _bed(pulse_s)
-    sim = {"seed": seed, "camera": {"max_queue": 10_000, **render}, "truth": {"camera": dict(truth_cam)}}
+    sim = {"seed": seed, "camera": {"max_queue": 10_000, **render},
+           "truth": {"camera": dict(truth_cam), "out_of_plane": dict(out_of_plane or {})}}
     cam = SimCamera(clock, bed, CameraConfig(fps=fps), sim, CameraFaults(occluded=set(occluded)))
     clock.advance_to(0.4 + pulse_s)
     frames = cam.read()
@@ -87,7 +108,9 @@ def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", puls
     dets = [tracker.detect(f.image, float(s)) for f, s in zip(frames, stamps)]
     t = stamps - known_latency_s
     est = DisplacementEstimator(intr, cam.cfg.tag_size_m, rolling_shutter_s=known_readout_s)
-    est.set_reference(dets[:8])
+    if method is not None:
+        est.method = method
+    est.set_reference([det for det, s in zip(dets, stamps) if s < 0.09][:8])   # the bed still until 0.1 s
     meas = [est.measure(det, float(s)) for det, s in zip(dets, stamps)]
     d = np.array([m[0] if m is not None else np.nan for m in meas])
     return errors(d, t, bed, tr.latency_s - known_latency_s)

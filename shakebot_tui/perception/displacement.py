@@ -1,6 +1,6 @@
 """Bed displacement from tag corners (metres along the bed axis, relative to a reference pose).
 
-Three estimators, all starting from the same reference (corners averaged over still frames):
+Four estimators, all starting from the same reference (corners averaged over still frames):
 
 * ``per_tag`` (the Shakebot paper): each tag's pose H_i^c by cv2.solvePnP(SOLVEPNP_IPPE_SQUARE)
   with the nominal tag size; the relative transform to the reference pose of the same tag,
@@ -8,18 +8,23 @@ Three estimators, all starting from the same reference (corners averaged over st
 * ``joint``: the tags are rigidly fixed to the bed, so one rigid bed pose is solved from all
   visible corners (cv2.solvePnP ITERATIVE from the previous pose) against the bed layout measured
   at the reference; the displacement is R_ref^T (t - t_ref) along the axis.
-* ``plane`` (default, most accurate): the bed only slides in its plane, so with the reference plane
+* ``plane``: the bed only slides in its plane, so with the reference plane
   pose fixed the two in-plane translations are the only unknowns; they follow from all corners by
   linear least squares (two reweighted passes = minimum reprojection error), no iteration.
+* ``plane_tilt`` (default): the same solve with the bed's small out-of-plane motion as three more unknowns
+  (heave along the plane normal, the two tilts about the in-plane axes, linearised: a point (a, b)
+  of the plane moves by (tilt_x b - tilt_y a) along the normal), still linear least squares, for a
+  rail that is not straight or a carriage that rocks on its bearings. With a single tag in view it
+  falls back to the in-plane solve (one tag's corners separate tilt from translation poorly).
 
 The bed layout (tag positions on the plate, coplanar) is fitted once, jointly, from the averaged
 reference corners (scipy least_squares over the plane pose and each tag's in-plane pose).
 The perception scale sigma multiplies every output: x = sigma * d (calibrated: D = sigma d).
 
-A rolling shutter (``rolling_shutter_s`` > 0, the plane method, frame times given) reads row y
+A rolling shutter (``rolling_shutter_s`` > 0, the plane methods, frame times given) reads row y
 at tau = (y / (height - 1) - 0.5) * rolling_shutter_s after the frame's instant, so each corner
 sits where the bed was at its own row's instant. The plane solve then places every corner at
-d + v tau, with v the bed's velocity at the frame from a parabola through the two previous
+d + v tau, with v the bed's velocity at the frame from a parabola through the previous
 displacements and a first solve of this one: the displacement is the bed at the frame's mid-row
 instant, whichever tags are visible.
 """
@@ -36,7 +41,7 @@ from scipy.optimize import least_squares
 
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 
-METHODS = ("plane", "joint", "per_tag")
+METHODS = ("plane", "joint", "per_tag", "plane_tilt")
 HISTORY_GAP_S = 0.05      # a previous displacement older than this says nothing of the velocity now
 JUMP_M = 0.002            # a displacement this far from the history's extrapolation (plus what
 JUMP_ACCEL = 30.0         # an acceleration of this many m/s^2 adds over the gap): a new start
@@ -140,7 +145,7 @@ class DisplacementEstimator:
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, tag_size_m: float, *, sigma: float = 1.0,
-                 method: str = "plane", axis: tuple[float, float] = (1.0, 0.0),
+                 method: str = "plane_tilt", axis: tuple[float, float] = (1.0, 0.0),
                  rolling_shutter_s: float = 0.0) -> None:
         if method not in METHODS:
             raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
@@ -159,6 +164,7 @@ class DisplacementEstimator:
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=3)   # (t, d) of the last frames
         self._ref_tag_H: dict[int, np.ndarray] = {}
         self._rt: tuple[np.ndarray, np.ndarray] | None = None
+        self._lin: dict[tuple[tuple[int, ...], bool], PlaneLinearisation] = {}
 
     @property
     def ready(self) -> bool:
@@ -171,6 +177,7 @@ class DisplacementEstimator:
         self.model = fit_bed_model(ref, self.intr, self.size)
         self._ref_tag_H = {i: tag_pose(c, self.intr, self.size) for i, c in ref.items()}
         self._rt = (cv2.Rodrigues(self.model.R)[0], self.model.t.copy())
+        self._lin.clear()
         return self.model
 
     def measure(self, tags: dict[int, np.ndarray], t: float | None = None) -> tuple[float, int] | None:
@@ -249,7 +256,8 @@ class DisplacementEstimator:
         """_plane with each corner at its row's read-out instant (see the module docstring)."""
         px = np.concatenate([np.asarray(tags[i], float) for i in ids])
         tau = (px[:, 1] / max(self.intr.height - 1, 1) - 0.5) * self.rolling_shutter_s
-        d = self._plane(model, tags, ids, self._velocity(t, None)[None, :] * tau[:, None])
+        n = self.intr.undistort_points(px)
+        d = self._plane(model, tags, ids, self._velocity(t, None)[None, :] * tau[:, None], n)
         if len(self._history) >= 2:
             t0, d0 = self._history[-1]
             off = float(np.linalg.norm(d - d0 - self._velocity(t, None) * (t - t0)))
@@ -257,29 +265,64 @@ class DisplacementEstimator:
                 # the bed was moved (or re-seen) between frames, or this frame is torn across a
                 # jump by the read-out: measured as if global, and no history starts from it
                 self._history.clear()
-                return self._plane(model, tags, ids)
-        d = self._plane(model, tags, ids, self._velocity(t, d)[None, :] * tau[:, None])
+                return self._plane(model, tags, ids, None, n)
+        d = self._plane(model, tags, ids, self._velocity(t, d)[None, :] * tau[:, None], n)
         self._history.append((t, d))
         return d
 
     def _plane(self, model: BedModel, tags: dict[int, np.ndarray], ids: list[int],
-               shift: np.ndarray | None = None) -> np.ndarray:
+               shift: np.ndarray | None = None, n: np.ndarray | None = None) -> np.ndarray:
         """In-plane translation (2,) m; shift (corners, 2) m: where each corner's bed was, relative
-        to the frame's instant (the rolling shutter)."""
-        R, t = model.R, model.t
-        P = np.concatenate([model.corners[i] for i in ids])
+        to the frame's instant (the rolling shutter); n: the corners undistorted, when known."""
+        tilt = self.method == "plane_tilt" and len(ids) > 1
+        key = (tuple(ids), tilt)
+        lin = self._lin.get(key)
+        if lin is None:    # depends only on the model and which tags are in view: cached
+            lin = plane_linearisation(model.R, model.t, np.concatenate([model.corners[i] for i in ids]), tilt=tilt)
+            if len(self._lin) > 32:
+                self._lin.clear()
+            self._lin[key] = lin
         if shift is not None:
-            P = P + shift
-        n = self.intr.undistort_points(np.concatenate([np.asarray(tags[i], float) for i in ids]))
-        X0 = P[:, :1] * R[:, 0] + P[:, 1:2] * R[:, 1] + t
-        r1, r2 = R[:, 0], R[:, 1]
-        z = X0[:, 2]
-        d = np.zeros(2)
-        for _ in range(2):
-            w = 1.0 / (z + d[0] * r1[2] + d[1] * r2[2])
-            A = np.concatenate([
-                np.column_stack([n[:, 0] * r1[2] - r1[0], n[:, 0] * r2[2] - r2[0]]),
-                np.column_stack([n[:, 1] * r1[2] - r1[1], n[:, 1] * r2[2] - r2[1]])]) * np.tile(w, 2)[:, None]
-            b = np.concatenate([X0[:, 0] - n[:, 0] * z, X0[:, 1] - n[:, 1] * z]) * np.tile(w, 2)
-            d = np.linalg.lstsq(A, b, rcond=None)[0]
-        return d
+            lin = PlaneLinearisation(X0=lin.X0 + shift[:, :1] * model.R[:, 0] + shift[:, 1:2] * model.R[:, 1], J=lin.J)
+        if n is None:
+            n = self.intr.undistort_points(np.concatenate([np.asarray(tags[i], float) for i in ids]))
+        return plane_solve(lin, n)[:2]
+
+
+@dataclass(frozen=True)
+class PlaneLinearisation:
+    """What the plane solve needs of the reference: the plane points in the camera frame X0 (k, 3),
+    m, and how they move per unknown J (k, 3, dof)."""
+
+    X0: np.ndarray
+    J: np.ndarray
+
+
+def plane_linearisation(R: np.ndarray, t: np.ndarray, P: np.ndarray, *, tilt: bool = False) -> PlaneLinearisation:
+    """Reference plane pose (R, t: plane -> camera, m) and plane points P (k, 2), m, linearised for
+    the unknowns (d_x, d_y) in-plane, m, or with tilt also (heave m, tilt_x rad, tilt_y rad): the
+    point (a, b) moves by d_x r1 + d_y r2 + (heave + tilt_x b - tilt_y a) r3."""
+    r1, r2, r3 = R[:, 0], R[:, 1], R[:, 2]
+    X0 = P[:, :1] * r1 + P[:, 1:2] * r2 + t
+    ones = np.ones((len(P), 1))
+    cols = [ones * r1, ones * r2]
+    if tilt:
+        cols += [ones * r3, P[:, 1:2] * r3, -P[:, :1] * r3]
+    return PlaneLinearisation(X0=X0, J=np.stack(cols, axis=2))
+
+
+def plane_solve(lin: PlaneLinearisation, n: np.ndarray) -> np.ndarray:
+    """The unknowns of ``lin`` that best explain the observed normalised corners n (k, 2): linear
+    least squares on n * Z - X = 0 weighted by 1 / Z (two passes: the minimum reprojection error up
+    to second order), by the normal equations (dof <= 5, well conditioned)."""
+    X0, J = lin.X0, lin.J
+    z = X0[:, 2]
+    A = np.concatenate([n[:, :1] * J[:, 2] - J[:, 0], n[:, 1:2] * J[:, 2] - J[:, 1]])
+    b = np.concatenate([X0[:, 0] - n[:, 0] * z, X0[:, 1] - n[:, 1] * z])
+    q = np.zeros(J.shape[2])
+    for _ in range(2):
+        w = 1.0 / (z + J[:, 2] @ q)
+        w2 = np.concatenate([w, w]) ** 2
+        Aw = A * w2[:, None]
+        q = np.linalg.solve(Aw.T @ A, Aw.T @ b)
+    return q
