@@ -18,7 +18,7 @@ each effect alone and all together:
 - lighting drift: the exposure gain swings +/-25 % with a 0.7 s period over a 0.8..1.2 illumination
   ramp across the image (the bright corner saturates the tags' white border)
 - out-of-plane bed motion: heave 0.3 mm and pitch/roll 0.08 deg along a wavy rail, pitch 0.1 deg/g
-  and roll 0.05 deg/g of carriage rocking  (the new pipeline solves heave and tilts too, the estimator's default "plane_tilt"; before, "plane")
+  and roll 0.05 deg/g of carriage rocking  (the new pipeline solves heave and tilts too, the estimator's "plane_tilt" method; before, "plane")
 - all: every effect above at once (the latency known, the read-out known)
 
 The new pipeline's stamps go through the frame-stamp filter exactly as PerceptionReader applies it
@@ -71,7 +71,8 @@ def accuracy(effect: str, *, pulse_s: float = 2.0, fps: float = 100.0, refine: s
     return pipeline_error(render, truth_cam, refine=refine, pulse_s=pulse_s, fps=fps,
                           known_latency_s=KNOWN_LATENCY_S.get(effect, 0.0), known_readout_s=readout,
                           occluded=OCCLUDED.get(effect, set()), filter_stamps=new,
-                          out_of_plane=OUT_OF_PLANE.get(effect, {}), method=None if new else "plane")
+                          out_of_plane=OUT_OF_PLANE.get(effect, {}),
+                          method="plane_tilt" if new and effect in OUT_OF_PLANE else "plane")
 
 
 def pipeline_error(render: dict, truth_cam: dict, *, refine: str = "edges", pulse_s: float = 2.0,

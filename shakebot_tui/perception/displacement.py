@@ -8,14 +8,16 @@ Four estimators, all starting from the same reference (corners averaged over sti
 * ``joint``: the tags are rigidly fixed to the bed, so one rigid bed pose is solved from all
   visible corners (cv2.solvePnP ITERATIVE from the previous pose) against the bed layout measured
   at the reference; the displacement is R_ref^T (t - t_ref) along the axis.
-* ``plane``: the bed only slides in its plane, so with the reference plane
+* ``plane`` (default): the bed only slides in its plane, so with the reference plane
   pose fixed the two in-plane translations are the only unknowns; they follow from all corners by
   linear least squares (two reweighted passes = minimum reprojection error), no iteration.
-* ``plane_tilt`` (default): the same solve with the bed's small out-of-plane motion as three more unknowns
+* ``plane_tilt``: the same solve with the bed's small out-of-plane motion as three more unknowns
   (heave along the plane normal, the two tilts about the in-plane axes, linearised: a point (a, b)
   of the plane moves by (tilt_x b - tilt_y a) along the normal), still linear least squares, for a
   rail that is not straight or a carriage that rocks on its bearings. With a single tag in view it
-  falls back to the in-plane solve (one tag's corners separate tilt from translation poorly).
+  falls back to the in-plane solve (one tag's corners separate tilt from translation poorly). Not
+  the default: on a flat bed its freedom turns small intrinsics errors into a seeming heave, which
+  scales long travels (the switch distance read 0.13 % long with it, within 0.1 % without).
 
 The bed layout (tag positions on the plate, coplanar) is fitted once, jointly, from the averaged
 reference corners (scipy least_squares over the plane pose and each tag's in-plane pose).
@@ -145,7 +147,7 @@ class DisplacementEstimator:
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, tag_size_m: float, *, sigma: float = 1.0,
-                 method: str = "plane_tilt", axis: tuple[float, float] = (1.0, 0.0),
+                 method: str = "plane", axis: tuple[float, float] = (1.0, 0.0),
                  rolling_shutter_s: float = 0.0) -> None:
         if method not in METHODS:
             raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")

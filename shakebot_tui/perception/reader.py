@@ -47,7 +47,7 @@ class PerceptionReader:
     """Camera -> tags -> displacement, on its own thread (or synchronously via process())."""
 
     def __init__(self, camera: Camera, intrinsics: CameraIntrinsics, tag_size_m: float,
-                 tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane_tilt",
+                 tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
                  x_ref_m: float = 0.0, latency_s: float = 0.0, rolling_shutter_s: float = 0.0,
                  regularise_stamps: bool = True) -> None:
