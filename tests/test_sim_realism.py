@@ -70,7 +70,7 @@ def test_timestamp_jitter_moves_the_stamps_not_the_images(jitter_s):
 
 def test_realism_keys_are_validated():
     for key, bad in (("rolling_shutter_s", 0.5), ("timestamp_jitter_s", -0.001), ("usb_burst_frames", 0),
-                     ("usb_burst_frames", 2.5)):
+                     ("usb_burst_frames", 2.5), ("exposure_slices", 2), ("exposure_slices", 4)):
         with pytest.raises(ConfigError, match=f"sim.camera.{key}"):
             _cam(lambda t: np.zeros_like(np.asarray(t, float)), **{key: bad})
 
@@ -175,3 +175,30 @@ def test_a_known_camera_latency_is_removed_from_the_displacement_stamps(latency_
         out[known] = np.abs(d / scale - truth)[t > 0.15]
     assert np.median(out[latency_s]) < 1e-4, np.median(out[latency_s])
     assert np.median(out[0.0]) > 0.3 * v * latency_s, np.median(out[0.0])
+
+
+@pytest.mark.parametrize("v, exposure_s", [(0.45, 0.004), (-0.8, 0.01)])
+def test_the_smeared_render_is_the_exposure_s_time_average(v, exposure_s):
+    """exposure_slices = 1 smears one render by the bed's travel over the exposure: against the
+    true motion blur (the average of 25 renders spread over the exposure) it is within 1 grey level
+    on the bed, where the unblurred render is off by several (and three renders are coarser)."""
+    from drivers.sim.image_effects import box_kernel
+
+    pos = lambda t: 0.19 + v * (np.asarray(t, float) - 0.05)     # noqa: E731 - a steady speed
+    frames = {}
+    for slices in (1, 3):
+        clock, cam = _cam(pos, exposure_s=exposure_s, exposure_slices=slices)
+        cam.truth = type(cam.truth)(**{**cam.truth.__dict__, "latency_s": 0.0})
+        clock.t = 0.05
+        frames[slices] = cam.read()[-1].image.astype(float)
+    c = cam.truth.centre_position_m
+    ts = 0.05 + (np.arange(25) + 0.5) / 25 * exposure_s - exposure_s / 2
+    truth = np.mean([cam.scene.render(float(pos(np.array([t]))[0]) - c).astype(float) for t in ts], axis=0)
+    sharp = cam.scene.render(float(pos(np.array([0.05]))[0]) - c).astype(float)
+    box = cam.scene.bed_box(float(pos(np.array([0.05]))[0]) - c)
+    y0, y1, x0, x1 = box
+    err = {k: float(np.abs(f - truth)[y0:y1, x0:x1].mean()) for k, f in frames.items()}
+    err_sharp = float(np.abs(sharp - truth)[y0:y1, x0:x1].mean())
+    assert err[1] < 1.0 and err_sharp > 3 * err[1] and err[3] > err[1], (err, err_sharp)
+    k = box_kernel(3.4)      # 3 whole taps and 0.2 at each end, symmetric
+    assert k.sum() == pytest.approx(1.0) and np.allclose(k, k[::-1]) and k * 3.4 == pytest.approx([0.2, 1, 1, 1, 0.2])

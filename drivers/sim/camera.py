@@ -22,7 +22,7 @@ from drivers.rigconfig import CameraConfig
 from drivers.sim.bed_pose import ACCEL_STEP_S, bed_pose, out_of_plane_truth
 from drivers.sim.bed_scene import BedScene
 from drivers.sim.camera_model import camera_render, camera_truth, sim_seed
-from drivers.sim.image_effects import apply_light, jpeg_roundtrip, light_gain, light_ramp
+from drivers.sim.image_effects import apply_light, jpeg_roundtrip, light_gain, light_ramp, motion_smear
 
 
 ROW_SAMPLES = 33   # read-out instants sampled down the image (rows between them interpolated)
@@ -64,6 +64,7 @@ class SimCamera(Camera):
         r = self.render_cfg
         self._ramp = light_ramp(self.width, self.height, r.light_gradient) if r.light_gradient > 0 else None
         self.scene = BedScene(self.truth, self.render_cfg, camera_cfg.tag_ids)
+        self._px_per_m = _image_px_per_m(self.truth)
         self._rng = np.random.default_rng(sim_seed(sim) + 7919)
         self._lock = threading.Lock()
         self._next_k = max(0, math.ceil((clock.now() - self.render_cfg.phase_s) * self.fps - 1e-9))
@@ -128,6 +129,7 @@ class SimCamera(Camera):
             self._last_t = float(stamps[-1])
         xs = self._positions(ts - self.truth.latency_s)
         poses = self._poses(ts - self.truth.latency_s)
+        smears = self._smears(ts - self.truth.latency_s)
         frames = []
         for i, (k, t, pick) in enumerate(zip(ks, stamps, picks)):
             imgs = [self._render_at(xs[i, j], occl, None if poses is None else _pose(poses[i, j]))
@@ -136,6 +138,8 @@ class SimCamera(Camera):
                 img = imgs[0]
             else:
                 img = ((np.sum([m.astype(np.uint16) for m in imgs], axis=0) + len(imgs) // 2) // len(imgs)).astype(np.uint8)
+            if smears is not None:
+                img = motion_smear(img, float(smears[i]))
             frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick, float(ts[i]))))
         return frames
 
@@ -165,7 +169,17 @@ class SimCamera(Camera):
     def _slices(self) -> np.ndarray:
         """Offsets (s) of the exposure slices' mid-points from the seen instant."""
         exp = self.render_cfg.exposure_s
-        return np.array([-exp / 3, 0.0, exp / 3]) if exp > 0 else np.zeros(1)
+        return np.array([-exp / 3, 0.0, exp / 3]) if exp > 0 and self.render_cfg.exposure_slices == 3 else np.zeros(1)
+
+    def _smears(self, seen: np.ndarray) -> np.ndarray | None:
+        """Per frame, the bed's travel over the exposure in image pixels along the rows (None: no
+        smear, i.e. no exposure or the three-render blur)."""
+        exp = self.render_cfg.exposure_s
+        if exp <= 0 or self.render_cfg.exposure_slices != 1:
+            return None
+        ends = np.concatenate([seen - exp / 2, seen + exp / 2])
+        x = np.asarray(self.bed_position(ends), dtype=float).reshape(2, -1)
+        return np.abs(x[1] - x[0]) * self._px_per_m
 
     def _poses(self, seen: np.ndarray) -> np.ndarray | None:
         """The bed's out-of-plane pose (heave m, pitch rad, roll rad), shape (frames, slices, 3), at
@@ -204,3 +218,10 @@ class SimCamera(Camera):
     def close(self) -> None:
         with self._lock:
             self._closed = True
+
+
+def _image_px_per_m(truth) -> float:
+    """Image pixels per metre of bed travel along its axis, at the bed's centre."""
+    obj = np.array([[-5e-4, 0.0, 0.0], [5e-4, 0.0, 0.0]])
+    p, _ = cv2.projectPoints(obj, cv2.Rodrigues(truth.R)[0], truth.t, truth.K, truth.dist)
+    return float(np.linalg.norm(p[1, 0] - p[0, 0])) / 1e-3

@@ -16,8 +16,10 @@ Hidden truths, ``[sim.truth.camera]`` (all optional; defaults below):
 Rendering, ``[sim.camera]``:
     noise_std (grey levels), blur_px (Gaussian sigma, image px), cell_px (texture px per tag cell),
     bed_level, background_level, max_queue (frames kept between reads), phase_s (first frame time),
-    exposure_s (motion blur: the frame averages 3 renders across the exposure centred on the seen
-    instant; 0 = none, the default, which keeps rendering at one remap per frame),
+    exposure_s (motion blur over an exposure centred on the seen instant; 0 = none, the default),
+    exposure_slices (1, the default: one render smeared along the rows by the bed's travel over the
+    exposure, a box as a steady speed makes, at about the cost of one render; 3: the average of
+    three renders across the exposure, which also follows the out-of-plane pose within it),
     rolling_shutter_s (row read-out: the top row is seen rolling_shutter_s / 2 before the frame's
     instant, the bottom row as much after; 0 = global shutter, the default),
     timestamp_jitter_s (standard deviation of the host's frame stamp around the true instant, clipped
@@ -48,7 +50,7 @@ import cv2
 import numpy as np
 
 from drivers.rigconfig import CameraConfig
-from drivers.validate import Section
+from drivers.validate import ConfigError, Section
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class CameraRender:
     max_queue: int = 32
     phase_s: float = 0.0
     exposure_s: float = 0.0
+    exposure_slices: int = 1
     rolling_shutter_s: float = 0.0
     timestamp_jitter_s: float = 0.0
     usb_burst_frames: int = 1
@@ -172,6 +175,7 @@ def camera_render(sim: Mapping[str, Any] | None, source: str = "<rig>") -> Camer
         max_queue=s.integer("max_queue", 1, 10_000, d.max_queue),
         phase_s=s.number("phase_s", 0.0, 10.0, d.phase_s, unit="s"),
         exposure_s=s.number("exposure_s", 0.0, 0.1, d.exposure_s, unit="s"),
+        exposure_slices=s.integer("exposure_slices", 1, 3, d.exposure_slices),
         rolling_shutter_s=s.number("rolling_shutter_s", 0.0, 0.1, d.rolling_shutter_s, unit="s"),
         timestamp_jitter_s=s.number("timestamp_jitter_s", 0.0, 0.01, d.timestamp_jitter_s, unit="s"),
         usb_burst_frames=s.integer("usb_burst_frames", 1, 16, d.usb_burst_frames),
@@ -181,6 +185,8 @@ def camera_render(sim: Mapping[str, Any] | None, source: str = "<rig>") -> Camer
         light_gradient=s.number("light_gradient", 0.0, 1.5, d.light_gradient),
     )
     s.finish()
+    if r.exposure_slices == 2:
+        raise ConfigError(source, "sim.camera.exposure_slices", 2, "must be 1 (one smeared render) or 3 (three renders)")
     return r
 
 

@@ -40,3 +40,24 @@ def jpeg_roundtrip(img: np.ndarray, quality: int) -> np.ndarray:
     if out is None:
         raise RuntimeError("cv2.imdecode(.jpg) failed")
     return out
+
+
+def box_kernel(length_px: float) -> np.ndarray:
+    """A centred 1-D box of width length_px (> 0) sampled on whole pixels: each tap the overlap of
+    its pixel [k - 1/2, k + 1/2] with [-L/2, L/2], normalised (a fractional length keeps its exact
+    mean and variance)."""
+    half = length_px / 2.0
+    n = max(int(math.ceil(half + 0.5)) - 1, 0)
+    k = np.arange(-n, n + 1, dtype=np.float64)
+    w = np.clip(np.minimum(k + 0.5, half) - np.maximum(k - 0.5, -half), 0.0, None)
+    return w / w.sum()
+
+
+def motion_smear(img: np.ndarray, length_px: float) -> np.ndarray:
+    """The bed's travel over the exposure as a horizontal box blur of length_px pixels (the bed axis
+    runs along the image rows within a few degrees; a steady speed over the exposure smears each
+    point uniformly along it). Below 0.05 px the image is returned as is."""
+    if not (length_px >= 0.05):
+        return img
+    k = box_kernel(float(length_px)).astype(np.float32).reshape(1, -1)
+    return cv2.filter2D(img, -1, k, borderType=cv2.BORDER_REPLICATE)
