@@ -14,7 +14,11 @@ def test_cpu_budget_rows(capsys):
     assert "cpu" in MODULES
     assert cli.main(["bench", "--quick", "--json", "--only", "cpu"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
-    assert set(rows) == {"cpu.host_s_per_trial_s", "cpu.pi4_core_equivalent", "cpu.post_trial_s_per_trial_s"}
+    assert set(rows) == {"cpu.host_s_per_trial_s", "cpu.pi4_core_equivalent", "cpu.post_trial_s_per_trial_s",
+                         "cpu.reader_ms_per_frame"}
+    reader = rows["cpu.reader_ms_per_frame"]
+    assert reader["value"] > 0 and reader["baseline_value"] > 0 and "cornerSubPix" in reader["baseline"]
+    assert reader["ratio"] == pytest.approx(reader["baseline_value"] / reader["value"])
     host, pi4 = rows["cpu.host_s_per_trial_s"], rows["cpu.pi4_core_equivalent"]
     assert host["value"] > 0 and host["unit"] == "CPU s / trial s"
     assert "100 fps" in host["note"] and "200 Hz" in host["note"] and "rendering excluded" in host["note"]

@@ -147,13 +147,36 @@ def _post(inp: _Inputs, cam: tuple[np.ndarray, np.ndarray], acc: tuple[np.ndarra
     return cpu
 
 
+def tracker_comparison(inp: _Inputs) -> tuple[float, float]:
+    """CPU s per frame of the reader with the edge tracker and with cornerSubPix ROI detection in
+    every frame (the pipeline before it), on the same frames, in the same process."""
+    from drivers.rigconfig import CameraConfig
+    from drivers.sim.camera_model import camera_truth
+    from shakebot_tui.perception.intrinsics import CameraIntrinsics
+    from shakebot_tui.perception.reader import PerceptionReader
+    from shakebot_tui.perception.tags import TagTracker
+
+    cfg = CameraConfig(fps=CAMERA_FPS)
+    tr = camera_truth(cfg, {})
+    intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
+    out = []
+    for refine in ("edges", "subpix"):
+        reader = PerceptionReader(SimpleNamespace(), intr, cfg.tag_size_m, cfg.tag_ids)   # type: ignore[arg-type]
+        reader.tracker = TagTracker(cfg.tag_ids, refine=refine, intrinsics=intr)
+        cpu, _ = _time(lambda: reader.process(inp.frames))
+        out.append(cpu / max(len(inp.frames), 1))
+    return out[0], out[1]
+
+
 def measure(quick: bool = False) -> dict[str, float]:
     """CPU seconds of each host stage over one trial, and the trial's length (s)."""
     inp = _make_inputs(0.4, 0.08) if quick else _make_inputs(0.25, 0.2)
     with one_cv_thread():
         cam_cpu, cam = _tracker(inp)
+        edges, subpix = tracker_comparison(inp)
     acc_cpu, acc = _accelerometer(inp)
     return {"duration_s": inp.duration_s, "frames": float(len(inp.frames)), "tracker": cam_cpu,
+            "reader_edges": edges, "reader_subpix": subpix,
             "accelerometer": acc_cpu, "worker": _worker(inp), "post": _post(inp, cam, acc)}
 
 
@@ -180,6 +203,12 @@ def run(quick: bool = False) -> list[BenchResult]:
                     f"target <= {TARGET_PI4_CORES} of the Pi 4's 4 cores; the tracker alone "
                     f"{per_s['tracker'] * PI4_CORE_FACTOR:.2f} ({per_frame * 1e3:.2f} ms/frame here): the budget "
                     f"holds up to ~{fits_fps:.0f} fps; Textual rendering not included"),
+        BenchResult("cpu.reader_ms_per_frame", m["reader_edges"] * 1e3, "ms / frame",
+                    "cornerSubPix ROI detection every frame", m["reader_subpix"] * 1e3,
+                    m["reader_subpix"] / m["reader_edges"] if m["reader_edges"] > 0 else None,
+                    "the perception reader (tags, displacement) per 1280x1024 frame, same frames, same "
+                    "process: edge tracking (each tag decoded every 0.5 s) against decoding every tag in its "
+                    "ROI every frame (the tracker before it)"),
         BenchResult("cpu.post_trial_s_per_trial_s", per_s["post"], "CPU s / trial s", "one core of this machine",
                     1.0, 1.0 / per_s["post"] if per_s["post"] > 0 else None,
                     f"after the motion (not live): fusion, peaks, spectra of the trial; x {PI4_CORE_FACTOR} = "
