@@ -91,7 +91,7 @@ def _tracker(inp: _Inputs) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
     cfg = CameraConfig(fps=CAMERA_FPS)
     tr = camera_truth(cfg, {})
     intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
-    reader = PerceptionReader(SimpleNamespace(), intr, cfg.tag_size_m, cfg.tag_ids)   # type: ignore[arg-type]
+    reader = PerceptionReader(SimpleNamespace(), intr, cfg.tag_size_m, cfg.tag_ids, budget=None)   # type: ignore[arg-type]
     cpu, out = _time(lambda: reader.process(inp.frames))
     ds = list(out)  # type: ignore[call-overload]
     return cpu, (np.array([d.t for d in ds]), np.array([d.x_m for d in ds]))

@@ -8,6 +8,15 @@ Times are on the rig clock: each frame's stamp put back on the camera's frame gr
 perception.stamps (host jitter averaged out, late USB-burst stamps rejected; ``regularise_stamps=
 False`` keeps the raw stamps), minus the rig file's camera latency (``latency_s``). The stamp filter
 is not reset by rereference(): the camera's frame grid does not change with the reference.
+
+A CPU budget (perception.budget, ``budget``; None: track every frame) keeps the reader's own CPU load
+under a fraction of one core: it measures its CPU per frame with ``cpu_clock`` (thread CPU seconds,
+time.thread_time: the reader's thread, or the worker's when the worker calls process()) and tracks
+only every n-th frame when the tracker does not fit. A skipped frame still feeds the stamp filter
+(the grid needs every frame) and is counted (stats.skipped); the tracked ones are stamped as
+always, so the displacement stream is regular at camera_fps / n. stats.decimation,
+stats.processed_fps and stats.budget_reason (one line, '' within budget) say what it does now;
+worst_budget() the most degraded state since the last rereference().
 """
 
 from __future__ import annotations
@@ -16,8 +25,10 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Callable
 
 from drivers.base import Camera, Frame
+from shakebot_tui.perception.budget import BudgetMeter, BudgetPolicy, BudgetState
 from shakebot_tui.perception.displacement import DisplacementEstimator
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 from shakebot_tui.perception.sharpness import Focus, focus_of
@@ -41,6 +52,13 @@ class ReaderStats:
     no_tags: int = 0
     errors: int = 0
     last_error: str = ""
+    skipped: int = 0             # frames not tracked for the CPU budget (their stamps still filtered)
+    decimation: int = 1          # tracking every n-th frame now
+    processed_fps: float = 0.0   # the tracked frame rate, frames/s (0 until the first budget window)
+    budget_reason: str = ""      # why frames are skipped ('' within budget)
+
+
+_DEFAULT_BUDGET = BudgetPolicy()
 
 
 class PerceptionReader:
@@ -50,7 +68,8 @@ class PerceptionReader:
                  tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane_tilt",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
                  x_ref_m: float = 0.0, latency_s: float = 0.0, rolling_shutter_s: float = 0.0,
-                 regularise_stamps: bool = True) -> None:
+                 regularise_stamps: bool = True, budget: BudgetPolicy | None = _DEFAULT_BUDGET,
+                 cpu_clock: Callable[[], float] = time.thread_time) -> None:
         if reference_frames < 1:
             raise ValueError(f"reference_frames = {reference_frames}: must be at least 1")
         self.camera = camera
@@ -62,6 +81,8 @@ class PerceptionReader:
         self.poll_s = float(poll_s)
         self.stamps = filter_for(getattr(camera, "fps", None), enabled=regularise_stamps)   # None: raw stamps
         self.stats = ReaderStats()
+        self.budget = BudgetMeter(budget) if budget is not None else None
+        self.cpu_clock = cpu_clock   # CPU s of the calling thread (tests script it)
         self._x_ref = float(x_ref_m)
         self._ref: list[dict] = []
         self._lock = threading.Lock()
@@ -110,6 +131,16 @@ class PerceptionReader:
             self.estimator.model = None
             if x_ref_m is not None:
                 self._x_ref = float(x_ref_m)
+        if self.budget is not None:
+            self.budget.reset_worst()
+
+    def budget_state(self) -> BudgetState | None:
+        """The CPU budget's current decision (None: no budget, every frame tracked)."""
+        return self.budget.state if self.budget is not None else None
+
+    def worst_budget(self) -> BudgetState | None:
+        """The most degraded budget state since the last rereference() (None: no budget)."""
+        return self.budget.worst if self.budget is not None else None
 
     @property
     def referenced(self) -> bool:
@@ -131,34 +162,52 @@ class PerceptionReader:
     def process(self, frames: list[Frame]) -> list[Displacement]:
         """Track and measure frames synchronously (the thread calls this); returns the new ones."""
         new: list[Displacement] = []
+        cpu, meter = self.cpu_clock, self.budget
         for f in frames:
             self.stats.frames += 1
+            c0 = cpu()
             t = regularised(self.stamps, f.t, f.index)    # every frame feeds the grid, tags or not
-            tags = self.tracker.detect(f.image, t)        # (its motion prediction needs true intervals)
-            if not tags:
-                self.stats.no_tags += 1
+            if meter is not None and not meter.take():
+                self.stats.skipped += 1
+                meter.add(t, cpu() - c0, None)
                 continue
-            with self._lock:
-                if not self.estimator.ready:
-                    self._ref.append(tags)
-                    if len(self._ref) >= self.reference_frames:
-                        self.estimator.set_reference(self._ref)
-                        self._ref = []
-                        self.focus = focus_of(f.image, tags)   # the edge blur at this reference
-                    continue
-                x_ref = self._x_ref
-                m = self.estimator.measure(tags, t)
-            if m is None:
-                self.stats.no_tags += 1
-                continue
-            d = Displacement(t=t - self.latency_s, x_m=x_ref + m[0], n_tags=m[1])
-            new.append(d)
+            c1 = cpu()
+            d = self._track(f, t)
+            if meter is not None:
+                meter.add(t, c1 - c0, cpu() - c1)
+            if d is not None:
+                new.append(d)
         if new:
             self.stats.measured += len(new)
             with self._lock:
                 self._out.extend(new)
                 self._latest = new[-1]
+        if meter is not None:
+            st = meter.state
+            self.stats.decimation, self.stats.budget_reason = st.decimation, st.reason
+            self.stats.processed_fps = st.processed_fps
         return new
+
+    def _track(self, f: Frame, t: float) -> Displacement | None:
+        """One frame at its regularised stamp t (s): the tags -> the reference or a displacement."""
+        tags = self.tracker.detect(f.image, t)   # regularised t: its motion prediction needs true intervals
+        if not tags:
+            self.stats.no_tags += 1
+            return None
+        with self._lock:
+            if not self.estimator.ready:
+                self._ref.append(tags)
+                if len(self._ref) >= self.reference_frames:
+                    self.estimator.set_reference(self._ref)
+                    self._ref = []
+                    self.focus = focus_of(f.image, tags)   # the edge blur at this reference
+                return None
+            x_ref = self._x_ref
+            m = self.estimator.measure(tags, t)
+        if m is None:
+            self.stats.no_tags += 1
+            return None
+        return Displacement(t=t - self.latency_s, x_m=x_ref + m[0], n_tags=m[1])
 
     def _run(self) -> None:
         while not self._stop.is_set():
