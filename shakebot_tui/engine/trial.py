@@ -142,7 +142,7 @@ def achieved_peaks(t_acc: np.ndarray, a_acc: np.ndarray, t_pos: np.ndarray, x_po
     out: dict[str, float | None] = {"achieved_pga_g": None, "achieved_pgv_mps": None, "achieved_pgd_m": None}
     if t_acc.size >= 3:
         out["achieved_pga_g"] = float(np.max(np.abs(a_acc)) / G)
-    covered = motion is None or camera_gap_s(t_pos, *motion) <= max_camera_gap_s(t_pos)
+    covered = motion is None or camera_gap_s(t_pos, *motion) <= max_camera_gap_s(t_pos, *motion)
     if t_pos.size >= 5 and covered:
         d = x_pos - x0
         out["achieved_pgd_m"] = float(np.max(np.abs(d)))
@@ -156,7 +156,9 @@ def achieved_peaks(t_acc: np.ndarray, a_acc: np.ndarray, t_pos: np.ndarray, x_po
         if dt > 0:
             grid = np.arange(tp[0], tp[-1] + 0.5 * dt, dt)
             dg = np.interp(grid, tp, dp)
-            k = max(1, int(round(0.01 / dt)))
+            # +/- 10 ms of smoothing at 100 fps; none from 33 fps down (a reader short of CPU tracks
+            # every n-th frame: three 50 ms frames averaged would cut a 1.6 Hz pulse's PGV by 12 %)
+            k = int(round(0.01 / dt))
             if dg.size > 2 * k + 2:
                 ker = np.ones(2 * k + 1) / (2 * k + 1)
                 v = np.gradient(np.convolve(dg, ker, mode="valid"), dt)

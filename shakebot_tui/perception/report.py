@@ -87,12 +87,19 @@ MAX_CAMERA_GAP_S = 0.05   # frames further apart than this during a motion canno
 GAP_FRAMES = 4            # ... or than this many of the camera's own frame intervals (slow cameras)
 
 
-def max_camera_gap_s(t_cam: np.ndarray) -> float:
+def max_camera_gap_s(t_cam: np.ndarray, t0: float | None = None, t_end: float | None = None) -> float:
     """The longest gap (s) a motion may have between frames: MAX_CAMERA_GAP_S, or GAP_FRAMES of
-    the camera's median frame interval when it runs slower than 1 / (MAX_CAMERA_GAP_S / GAP_FRAMES)."""
+    the camera's median frame interval when it runs slower than 1 / (MAX_CAMERA_GAP_S / GAP_FRAMES).
+    With the motion's [t0, t_end] (rig clock) the interval is the larger of the whole stream's and
+    the motion's own (when it holds more than GAP_FRAMES frames): a reader short of CPU tracks every
+    n-th frame (perception.budget), so a still baseline at 100 fps may precede a motion seen at 20."""
     t = np.sort(np.asarray(t_cam, float))
     t = t[np.isfinite(t)]
     dt = float(np.median(np.diff(t))) if t.size > 2 else 0.0
+    if t0 is not None and t_end is not None:
+        inside = t[(t >= t0) & (t <= t_end)]
+        if inside.size > GAP_FRAMES:
+            dt = max(dt, float(np.median(np.diff(inside))))
     return max(MAX_CAMERA_GAP_S, GAP_FRAMES * dt)
 
 
@@ -178,7 +185,7 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if t_acc.size < 8:
         raise ValueError(f"accelerometer: only {t_acc.size} samples; the report needs the trial's acceleration")
     t_end = t0 + float(t[-1])
-    gap, allowed = camera_gap_s(t_cam, t0, t_end), max_camera_gap_s(t_cam)
+    gap, allowed = camera_gap_s(t_cam, t0, t_end), max_camera_gap_s(t_cam, t0, t_end)
     if gap > allowed:
         raise ValueError(f"camera: no frame for {gap * 1000:.0f} ms of the motion (at most "
                          f"{allowed * 1000:.0f} ms): its PGV and PGD are not measured")
