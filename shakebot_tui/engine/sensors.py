@@ -229,6 +229,23 @@ class Sensors:
     def stop_perception(self) -> None:
         if self.reader is not None and self.reader.running:
             self.reader.stop()
+        self.telemetry.update(**self.perception_status(active=False))
+
+    def perception_status(self, *, active: bool) -> dict[str, int | float | str]:
+        """The tracker's CPU-budget state for the telemetry (perception.budget): decimation, tracked
+        frames/s and the reason it skips frames; the neutral values when it is not active."""
+        r = self.reader
+        if r is None or not active:
+            return {"camera_decimation": 1, "camera_processed_fps": 0.0, "perception_note": ""}
+        st = r.stats
+        return {"camera_decimation": st.decimation, "camera_processed_fps": st.processed_fps,
+                "perception_note": st.budget_reason}
+
+    def budget_note(self) -> str | None:
+        """The most degraded CPU-budget state since the trial's reference, as one line (None: every
+        frame was tracked)."""
+        worst = self.reader.worst_budget() if self.reader is not None else None
+        return worst.reason if worst is not None and worst.degraded else None
 
     def _camera(self, rec: Recorder) -> tuple[np.ndarray, np.ndarray] | None:
         """New tag displacements -> recorder; the position-deviation interlock."""
@@ -329,7 +346,8 @@ class Sensors:
             accel_rate_hz=float(health.rate_hz) if health is not None else 0.0,
             trial_progress=float(min(max(progress, 0.0), 1.0)), queued_s=float(queued_s),
             min_queued_s=min_queued, underruns=o.underruns(), homed=o.homed,
-            inputs=tuple(self.rig.inputs.state().active()), message=phase)
+            inputs=tuple(self.rig.inputs.state().active()), message=phase,
+            **self.perception_status(active=rec is not None or (self.reader is not None and self.reader.running)))
         if o.chunk_hooks:
             info = ChunkInfo(now, phase, o.trial_no, progress, self.rig.steps.steps_emitted(),
                              self.rig.steps.position_steps())

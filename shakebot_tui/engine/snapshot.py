@@ -19,7 +19,10 @@ class TelemetrySnapshot:
     rates. inputs: active input names (left_limit, right_limit, estop, alarm). trial_progress 0..1.
     queued_s: step lookahead queued now, min_queued_s: smallest lookahead seen during the current
     trial's streaming, underruns: step-queue underruns while this engine streamed trial motions
-    (late first steps of homing / positioning moves are not counted).
+    (late first steps of homing / positioning moves are not counted). camera_decimation /
+    camera_processed_fps: while the tag tracker runs, it tracks every n-th frame (frames/s tracked;
+    perception.budget), perception_note the one-line reason when that is fewer than all ('' when
+    every frame is tracked or the tracker is not running).
     """
 
     state: State = State.IDLE
@@ -32,6 +35,9 @@ class TelemetrySnapshot:
     acceleration_mps2: float = 0.0
     accel_rate_hz: float = 0.0
     camera_fps: float = 0.0
+    camera_decimation: int = 1
+    camera_processed_fps: float = 0.0
+    perception_note: str = ""
     inputs: tuple[str, ...] = ()
     fault: Fault | None = None
     trial_number: int = 0          # the running trial, else the last one (0 = none yet)

@@ -155,6 +155,9 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     focus = focus_warning(w.calibration_record, w.sensors.reader.focus if w.sensors.reader else None)
     if focus is not None:
         w.emit(Message(f"trial {n}: {focus}", "warning"))
+    short = w.sensors.budget_note()   # the tracker skipped frames: the CPU was short (perception.budget)
+    if short is not None:
+        w.emit(Message(f"trial {n}: {short}", "warning"))
     report = _record(w, n, row, plan, shake, steps0)
     w.session.in_flight.clear()
     w.emit(TrialCompleted(report[0], report[1]))
