@@ -15,7 +15,7 @@ from textual.screen import Screen
 from shakebot_tui.engine import api
 from shakebot_tui.engine.api import State, TelemetrySnapshot
 from shakebot_tui.engine.api import MOVING
-from shakebot_tui.ui import board
+from shakebot_tui.ui import board, pollrate
 
 ESTOP_KEYS = "f1,f12"
 DOUBLE_ESCAPE_S = 0.6
@@ -28,7 +28,7 @@ class ShakebotApp(App):
     it is not running yet); calibration: the CalibrationRecord the engine uses (None: nominal).
     make_engine(**kw) builds a replacement Engine on the same rig (for a new named session or a
     new calibration); by default `api.Engine(rig, data_dir=data_dir, **kw)`.
-    poll_hz: telemetry refresh rate (10-20 Hz). start_screen: "home" (or a screen name, tests).
+    poll_hz: telemetry refresh rate (10-20 Hz; halved while the tracker is short of CPU, ui.pollrate). start_screen: "home" (or a screen name, tests).
     """
 
     countdown_s = 3          # the classroom's countdown before a shake (s shown)
@@ -119,7 +119,7 @@ class ShakebotApp(App):
             self.run_worker(self._open_rig, thread=True, name="open-rig", group="rig")
         elif self.start_screen != "home":
             self.open_screen(self.start_screen)
-        self.set_interval(1.0 / self.poll_hz, self.poll)
+        pollrate.start(self)   # the telemetry timer: slower while the tracker is short of CPU
         self.call_after_refresh(self._mark_started)
         if self.projector_feed:
             self.feed = board.start_feed(self)
@@ -215,6 +215,7 @@ class ShakebotApp(App):
         except Exception as exc:  # noqa: BLE001 - the console must stay up to show it
             self.notify(f"telemetry error: {exc}", severity="error")
             return
+        pollrate.follow(self)   # half rate while the tracker is short of CPU
         for ev in events:
             self._on_engine_event(ev)
         for screen in self.screen_stack:

@@ -1,4 +1,5 @@
-"""The shell header: rig, engine state, bed position, calibration age and the e-stop key."""
+"""The shell header: rig, engine state, bed position, calibration age and the e-stop key; a second
+row while the tag tracker is short of CPU (widgets.budgetline)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ from textual.widget import Widget
 
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.text import STATE_STYLE, age_text
+from shakebot_tui.ui.widgets.budgetline import budget_text
 
 
-def header_text(rig_label: str, snap: TelemetrySnapshot, width: int, title: str = "") -> Table:
+def header_text(rig_label: str, snap: TelemetrySnapshot, width: int, title: str = "",
+                poll_hz: float | None = None) -> Table:
     left = Text()
     left.append(" SHAKEBOT ", "bold black on yellow")
     if title:
@@ -28,6 +31,8 @@ def header_text(rig_label: str, snap: TelemetrySnapshot, width: int, title: str 
     grid.add_column(ratio=1, no_wrap=True, overflow="ellipsis")
     grid.add_column(justify="right", no_wrap=True)
     grid.add_row(left, right)
+    if snap.perception_note:   # the tracker skips frames: the second row says why (poll_hz: gauges now)
+        grid.add_row(budget_text(snap, poll_hz), Text(""))
     return grid
 
 
@@ -43,8 +48,9 @@ class ShellHeader(Widget):
 
     def set_snapshot(self, snap: TelemetrySnapshot) -> None:
         self.snap = snap
+        self.styles.height = 2 if snap.perception_note else 1
         self.refresh()
 
     def render(self) -> Table:
         return header_text(getattr(self.app, "rig_label", ""), self.snap, self.size.width,
-                           self.title_text)
+                           self.title_text, getattr(self.app, "poll_now_hz", None))
