@@ -14,7 +14,8 @@ def test_cpu_budget_rows(capsys):
     assert "cpu" in MODULES
     assert cli.main(["bench", "--quick", "--json", "--only", "cpu"]) == 0
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)["benchmarks"]}
-    assert set(rows) == {"cpu.host_s_per_trial_s", "cpu.pi4_core_equivalent", "cpu.post_trial_s_per_trial_s"}
+    assert set(rows) == {"cpu.host_s_per_trial_s", "cpu.pi4_core_equivalent", "cpu.post_trial_s_per_trial_s",
+                         "cpu.pi4_tracked_fps"}
     host, pi4 = rows["cpu.host_s_per_trial_s"], rows["cpu.pi4_core_equivalent"]
     assert host["value"] > 0 and host["unit"] == "CPU s / trial s"
     assert "100 fps" in host["note"] and "200 Hz" in host["note"] and "rendering excluded" in host["note"]
@@ -24,6 +25,22 @@ def test_cpu_budget_rows(capsys):
     assert pi4["ratio"] == pytest.approx(TARGET_PI4_CORES / pi4["value"])
     assert f"x {PI4_CORE_FACTOR}" in pi4["note"]
     assert rows["cpu.post_trial_s_per_trial_s"]["value"] > 0
+    fps = rows["cpu.pi4_tracked_fps"]
+    assert fps["unit"] == "fps" and fps["baseline_value"] == 100.0 and 20.0 <= fps["value"] <= 100.0
+    assert "perception.budget" in fps["note"] and "holds up to" in fps["note"] and "1 frame in" in fps["note"]
+
+
+def test_the_budget_row_is_what_the_reader_would_choose_on_a_pi4():
+    """Scripted per-frame costs (no timing): 1.6 ms here = 7.2 ms on the Pi 4 = 0.72 core at 100 fps."""
+    from shakebot_tui.benchmarks.cpu import pi4_choice
+
+    fits, st = pi4_choice(0.0016)
+    assert fits == pytest.approx(0.35 / (0.0016 * PI4_CORE_FACTOR))    # ~49 fps fit the 0.35-core budget
+    assert st.decimation == 3 and st.processed_fps == pytest.approx(100 / 3) and not st.short
+    fits, st = pi4_choice(0.0005)                                          # 2.25 ms on the Pi: fits at 100
+    assert st.decimation == 1 and fits > 100
+    fits, st = pi4_choice(0.010)                                           # 45 ms: not even 20 fps fit
+    assert st.decimation == 5 and st.short and fits < 20
 
 
 def test_every_stage_is_measured_and_the_trial_is_at_the_stated_rates():

@@ -11,7 +11,10 @@ benchmark measures it).
 
 The Pi 4 estimate scales this machine's per-core CPU by PI4_CORE_FACTOR (a Cortex-A72 at 1.5 GHz
 is ~4-5x slower per core than a desktop x86 core on this kind of numpy/OpenCV work; 4.5 assumed):
-the target is at most 0.5 of one Pi 4 core for the host pipeline (of its four).
+the target is at most 0.5 of one Pi 4 core for the host pipeline (of its four). The last row asks
+the reader's CPU budget (perception.budget, DEFAULT_BUDGET_CORES of a core) what it would do on the
+Pi 4 with this tracker cost: the highest frame rate that fits, and the decimation the console
+chooses for the 100 fps camera.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from shakebot_tui.benchmarks import BenchResult, one_cv_thread
+from shakebot_tui.perception.budget import BudgetPolicy, BudgetState, decide
 
 PI4_CORE_FACTOR = 4.5     # Pi 4 CPU seconds per CPU second of this machine (stated, not measured)
 TARGET_PI4_CORES = 0.5    # the host pipeline's budget on the Pi 4, core-equivalents
@@ -157,6 +161,31 @@ def measure(quick: bool = False) -> dict[str, float]:
             "accelerometer": acc_cpu, "worker": _worker(inp), "post": _post(inp, cam, acc)}
 
 
+def pi4_choice(per_frame_host_s: float, policy: BudgetPolicy | None = None) -> tuple[float, BudgetState]:
+    """What the reader's budget does on a Pi 4 with this machine's per-frame tracker CPU (s):
+    (the highest frame rate that fits the budget, frames/s; the state it settles in at CAMERA_FPS
+    from every frame tracked: one 1 s window, the stamp filter counted in the per-frame cost)."""
+    pol = policy or BudgetPolicy()
+    per = per_frame_host_s * PI4_CORE_FACTOR
+    fits = pol.budget_cores / per if per > 0 else float("inf")
+    n = int(CAMERA_FPS)
+    state = decide(pol, BudgetState(budget_cores=pol.budget_cores), fixed_s=0.0, tracked_s=per * n,
+                   tracked=n, frames=n, span_s=n / CAMERA_FPS)
+    return fits, state
+
+
+def _budget_row(per_frame: float) -> BenchResult:
+    fits, st = pi4_choice(per_frame)
+    floor = "; even the 20 fps floor is over budget" if st.short else ""
+    return BenchResult(
+        "cpu.pi4_tracked_fps", st.processed_fps, "fps", f"the camera's {CAMERA_FPS:.0f} fps", CAMERA_FPS,
+        st.processed_fps / CAMERA_FPS,
+        f"a Pi 4 tracker at {per_frame * PI4_CORE_FACTOR * 1e3:.1f} ms/frame ({per_frame * 1e3:.2f} here x "
+        f"{PI4_CORE_FACTOR}): the reader's {st.budget_cores:.2f}-core budget (perception.budget) holds up to "
+        f"~{fits:.0f} fps; at {CAMERA_FPS:.0f} fps the console tracks 1 frame in {st.decimation} "
+        f"({st.processed_fps:.0f} fps, {st.per_frame_s * st.processed_fps:.2f} core){floor}")
+
+
 def run(quick: bool = False) -> list[BenchResult]:
     m = measure(quick)
     dur = m["duration_s"]
@@ -184,4 +213,5 @@ def run(quick: bool = False) -> list[BenchResult]:
                     1.0, 1.0 / per_s["post"] if per_s["post"] > 0 else None,
                     f"after the motion (not live): fusion, peaks, spectra of the trial; x {PI4_CORE_FACTOR} = "
                     f"{per_s['post'] * PI4_CORE_FACTOR * dur:.2f} Pi 4 CPU s for this trial"),
+        _budget_row(per_frame),
     ]
