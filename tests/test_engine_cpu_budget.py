@@ -1,13 +1,15 @@
 """The engine when the tag tracker is short of CPU (perception.budget): the reader's CPU clock is
 scripted so each tracked frame costs what it would on a Pi 4 (7 ms: 0.7 core at 100 fps, over the
 0.35-core budget). The trial still completes and measures its motion from every third frame; the
-live telemetry carries the status line while it runs, the event log says it after the trial."""
+live telemetry carries the status line while it runs, the event log says it after the trial. The
+engine budgets the tracker on a real-time clock only; this test turns it on for the fast clock."""
 
 from __future__ import annotations
 
 import pytest
 
 from shakebot_tui.engine.api import Engine, Home, Message, MotionRequest, RunTrial, TrialCompleted
+from shakebot_tui.perception.budget import BudgetPolicy
 from shakebot_tui.perception.reader import PerceptionReader
 from simrig import sim_rig
 
@@ -41,6 +43,8 @@ def test_a_trial_short_of_cpu_tracks_fewer_frames_and_says_so(monkeypatch, tmp_p
     made = scripted(monkeypatch, 0.007)
     rig = sim_rig()
     eng = Engine(rig, data_dir=tmp_path, session_name="cpu", use_camera=True)
+    assert eng._worker.sensors.budget is None          # the fast clock: no deadline, every frame
+    eng._worker.sensors.budget = BudgetPolicy()          # the real-time default (0.35 core)
     notes: list[tuple[str, int, float]] = []
     eng.add_chunk_hook(lambda info: notes.append((eng.telemetry.snapshot().perception_note,
                                                   eng.telemetry.snapshot().camera_decimation,
@@ -66,3 +70,12 @@ def test_a_trial_short_of_cpu_tracks_fewer_frames_and_says_so(monkeypatch, tmp_p
     warns = [e.text for e in evs if isinstance(e, Message) and "CPU is short" in e.text]
     assert warns == [f"trial {row['trial']}: {NOTE}"]
     assert after.perception_note == "" and after.camera_decimation == 1   # the tracker has stopped
+
+
+def test_the_real_time_engine_budgets_its_tracker(tmp_path):
+    rig = sim_rig(realtime=True)
+    try:
+        eng = Engine(rig, data_dir=tmp_path, session_name="rt", use_camera=True)
+        assert eng._worker.sensors.budget == BudgetPolicy() and eng._worker.sensors.budget.budget_cores == 0.35
+    finally:
+        rig.close()

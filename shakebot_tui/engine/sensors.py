@@ -16,6 +16,7 @@ from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.motion.trajectory import Trajectory
+from shakebot_tui.perception.budget import BudgetPolicy
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -160,6 +161,9 @@ class Sensors:
         self.reader: PerceptionReader | None = None   # on rig.camera, built by start_perception()
         self.expect: Callable[[np.ndarray], np.ndarray] | None = None   # commanded x at frame times
         self.tracking_allowance_m = 0.0   # what the identified plant explains (deviation.tracking_allowance)
+        # the tracker's CPU budget (perception.budget) on a real-time clock only: a virtual clock has
+        # no deadline to miss (the worker waits for the reader); set before the first trial to change
+        self.budget: BudgetPolicy | None = BudgetPolicy() if getattr(clock, "realtime", True) else None
         self._monitor: HealthMonitor | None = None
         self._accel_health: SensorHealth | None = None
         self._n = 0
@@ -206,7 +210,8 @@ class Sensors:
 
             fit = getattr(calibration, "intrinsics", None)
             intr = fit.to_camera_intrinsics() if fit is not None else None
-            self.reader = PerceptionReader.for_rig(self.rig, sigma=float(calibration.sigma), intrinsics=intr)
+            self.reader = PerceptionReader.for_rig(self.rig, sigma=float(calibration.sigma), intrinsics=intr,
+                                                   budget=self.budget)
         r = self.reader
         r.camera.read()  # rig.camera: frames of the move are not part of this trial
         r.rereference(x_ref_m)

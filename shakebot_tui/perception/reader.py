@@ -9,14 +9,16 @@ perception.stamps (host jitter averaged out, late USB-burst stamps rejected; ``r
 False`` keeps the raw stamps), minus the rig file's camera latency (``latency_s``). The stamp filter
 is not reset by rereference(): the camera's frame grid does not change with the reference.
 
-A CPU budget (perception.budget, ``budget``; None: track every frame) keeps the reader's own CPU load
+A CPU budget (perception.budget, ``budget``; None, the default: track every frame) keeps the reader's own CPU load
 under a fraction of one core: it measures its CPU per frame with ``cpu_clock`` (thread CPU seconds,
 time.thread_time: the reader's thread, or the worker's when the worker calls process()) and tracks
 only every n-th frame when the tracker does not fit. A skipped frame still feeds the stamp filter
 (the grid needs every frame) and is counted (stats.skipped); the tracked ones are stamped as
 always, so the displacement stream is regular at camera_fps / n. stats.decimation,
 stats.processed_fps and stats.budget_reason (one line, '' within budget) say what it does now;
-worst_budget() the most degraded state since the last rereference().
+worst_budget() the most degraded state since the last rereference(). The engine gives its reader
+the default BudgetPolicy on a real-time clock only (a virtual clock has no deadline to miss: the
+worker waits for the reader, and a test's outcome must not depend on the machine's speed).
 """
 
 from __future__ import annotations
@@ -58,8 +60,6 @@ class ReaderStats:
     budget_reason: str = ""      # why frames are skipped ('' within budget)
 
 
-_DEFAULT_BUDGET = BudgetPolicy()
-
 
 class PerceptionReader:
     """Camera -> tags -> displacement, on its own thread (or synchronously via process())."""
@@ -68,7 +68,7 @@ class PerceptionReader:
                  tag_ids: tuple[int, ...], *, sigma: float = 1.0, method: str = "plane_tilt",
                  reference_frames: int = 5, poll_s: float = 0.002, max_buffer: int = 200_000,
                  x_ref_m: float = 0.0, latency_s: float = 0.0, rolling_shutter_s: float = 0.0,
-                 regularise_stamps: bool = True, budget: BudgetPolicy | None = _DEFAULT_BUDGET,
+                 regularise_stamps: bool = True, budget: BudgetPolicy | None = None,
                  cpu_clock: Callable[[], float] = time.thread_time) -> None:
         if reference_frames < 1:
             raise ValueError(f"reference_frames = {reference_frames}: must be at least 1")
