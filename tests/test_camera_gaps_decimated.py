@@ -72,3 +72,19 @@ def test_fusion_copes_with_the_lower_rate(n):
     rep = achieved_report(td, xd, vd, ad, camera=(cam, xc), accel=(t, a), t0=t0, spectra=False)
     assert rep.pgv.achieved == pytest.approx(PGA_G * G * KAPPA, rel=0.02)
     assert rep.pgd.achieved == pytest.approx(2 * A, rel=0.01)
+
+
+def test_a_rate_change_in_the_middle_of_the_motion_is_judged_by_the_tracked_interval():
+    """The budget degrades mid-motion: 100 fps for its first half, every 5th frame after. The
+    motion's median interval is still 10 ms, so its 50 ms steps would read as gaps; the reader's
+    tracked interval (5 / 100 fps) says they are its rate."""
+    t, a, x, (t0, t1), A = _truth()
+    k = np.arange(0, 300)
+    tk = k / 100.0
+    cam = tk[(tk < 0.5 * (t0 + t1)) | (k % 5 == 0)]
+    assert max_camera_gap_s(cam, t0, t1) == pytest.approx(0.05)        # judged at 100 fps
+    assert max_camera_gap_s(cam, t0, t1, 0.05) == pytest.approx(0.2)   # judged at the tracked 20 fps
+    keep = t >= t0
+    xc = np.interp(cam, t, x)
+    out = achieved_peaks(t[keep], a[keep], cam[cam >= t0], xc[cam >= t0], 0.0, (t0, t1 + 0.02), 0.05)
+    assert out["achieved_pgd_m"] == pytest.approx(2 * A, rel=0.01)

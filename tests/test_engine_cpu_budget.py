@@ -69,6 +69,7 @@ def test_a_trial_short_of_cpu_tracks_fewer_frames_and_says_so(monkeypatch, tmp_p
     assert (NOTE, 3, pytest.approx(100 / 3, rel=0.01)) in notes
     warns = [e.text for e in evs if isinstance(e, Message) and "CPU is short" in e.text]
     assert warns == [f"trial {row['trial']}: {NOTE}"]
+    assert not [e.text for e in evs if isinstance(e, Message) and "not computed" in e.text]   # no gap
     assert after.perception_note == "" and after.camera_decimation == 1   # the tracker has stopped
 
 

@@ -36,7 +36,8 @@ def perception_report(plan: TrialPlan, rec: Recorder, t0: float, *, gamma: float
     acc = np.column_stack([rec.acc_x, rec.acc_y, rec.acc_z])
     return achieved_report(d.t, gamma * d.x, gamma * d.v, gamma * d.a,
                            camera=(np.asarray(rec.cam_t), np.asarray(rec.cam_x)),
-                           accel=(np.asarray(rec.acc_t), acc), t0=t0, kind=d.kind, settle_s=settle_s)
+                           accel=(np.asarray(rec.acc_t), acc), t0=t0, kind=d.kind, settle_s=settle_s,
+                           frame_interval_s=rec.cam_interval_s)
 
 
 def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: float | None, *, complete: bool,
@@ -51,7 +52,8 @@ def achieved_into_row(row: dict[str, Any], rec: Recorder, plan: TrialPlan, t0: f
     still = tc < t0 - 0.02
     x_rest = float(np.median(xc[still])) if still.sum() >= 3 else plan.start_m
     motion = (t0, t0 + float(plan.desired.t[-1]))
-    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], x_rest, motion))
+    row.update(achieved_peaks(ta[ta >= t0], ax[ta >= t0], tc[tc >= t0], xc[tc >= t0], x_rest, motion,
+                              rec.cam_interval_s))
     if complete and ta.size >= 16:
         from shakebot_tui.perception.quality import run_quality
 

@@ -51,6 +51,7 @@ class Recorder:
     cam_t: list[float] = field(default_factory=list)
     cam_x: list[float] = field(default_factory=list)
     cam_bad_since: float | None = None
+    cam_interval_s: float | None = None   # the tracked frame interval when the reader skipped frames, s
     bias: np.ndarray | None = None       # accelerometer mean over the still baseline (gravity + bias)
     axis: np.ndarray = field(default_factory=lambda: SENSOR_X.copy())  # bed axis, sensor frame
 
@@ -245,6 +246,14 @@ class Sensors:
         st = r.stats
         return {"camera_decimation": st.decimation, "camera_processed_fps": st.processed_fps,
                 "perception_note": st.budget_reason}
+
+    def tracked_interval_s(self) -> float | None:
+        """The longest interval (s) the reader tracked frames at since the trial's reference, when
+        it skipped frames (n / camera fps); None when it tracked every frame."""
+        worst = self.reader.worst_budget() if self.reader is not None else None
+        if worst is None or worst.decimation <= 1 or worst.camera_fps <= 0:
+            return None
+        return worst.decimation / worst.camera_fps
 
     def budget_note(self) -> str | None:
         """The most degraded CPU-budget state since the trial's reference, as one line (None: every

@@ -129,20 +129,21 @@ def _compensation(plan: TrialPlan | None, calibration: CalibrationRecord | None)
 
 
 def achieved_peaks(t_acc: np.ndarray, a_acc: np.ndarray, t_pos: np.ndarray, x_pos: np.ndarray,
-                   x0: float, motion: tuple[float, float] | None = None) -> dict[str, float | None]:
+                   x0: float, motion: tuple[float, float] | None = None,
+                   frame_interval_s: float | None = None) -> dict[str, float | None]:
     """Peaks of the achieved motion: PGA from the (gravity/bias-removed) accelerometer axis, PGD from
     the measured position relative to the start x0, PGV from differentiating the measured position
     (smoothed) when it covers the motion, else from integrating the acceleration with a linear
     baseline correction (the bed is at rest at both ends). None where the sensor is missing.
     motion: its (start, end) on the rig clock; frames with a longer gap in it than
     perception.report.max_camera_gap_s allows (a camera that dropped frames) measure neither PGD
-    nor PGV."""
+    nor PGV (frame_interval_s: the reader's tracked interval when it skipped frames, s)."""
     from shakebot_tui.perception.report import camera_gap_s, max_camera_gap_s
 
     out: dict[str, float | None] = {"achieved_pga_g": None, "achieved_pgv_mps": None, "achieved_pgd_m": None}
     if t_acc.size >= 3:
         out["achieved_pga_g"] = float(np.max(np.abs(a_acc)) / G)
-    covered = motion is None or camera_gap_s(t_pos, *motion) <= max_camera_gap_s(t_pos, *motion)
+    covered = motion is None or camera_gap_s(t_pos, *motion) <= max_camera_gap_s(t_pos, *motion, frame_interval_s)
     if t_pos.size >= 5 and covered:
         d = x_pos - x0
         out["achieved_pgd_m"] = float(np.max(np.abs(d)))

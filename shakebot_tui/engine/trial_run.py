@@ -158,6 +158,8 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     short = w.sensors.budget_note()   # the tracker skipped frames: the CPU was short (perception.budget)
     if short is not None:
         w.emit(Message(f"trial {n}: {short}", "warning"))
+        if shake.rec is not None:     # a gap is judged against the rate it tracked at
+            shake.rec.cam_interval_s = w.sensors.tracked_interval_s()
     report = _record(w, n, row, plan, shake, steps0)
     w.session.in_flight.clear()
     w.emit(TrialCompleted(report[0], report[1]))

@@ -87,12 +87,15 @@ MAX_CAMERA_GAP_S = 0.05   # frames further apart than this during a motion canno
 GAP_FRAMES = 4            # ... or than this many of the camera's own frame intervals (slow cameras)
 
 
-def max_camera_gap_s(t_cam: np.ndarray, t0: float | None = None, t_end: float | None = None) -> float:
+def max_camera_gap_s(t_cam: np.ndarray, t0: float | None = None, t_end: float | None = None,
+                     frame_interval_s: float | None = None) -> float:
     """The longest gap (s) a motion may have between frames: MAX_CAMERA_GAP_S, or GAP_FRAMES of
     the camera's median frame interval when it runs slower than 1 / (MAX_CAMERA_GAP_S / GAP_FRAMES).
     With the motion's [t0, t_end] (rig clock) the interval is the larger of the whole stream's and
     the motion's own (when it holds more than GAP_FRAMES frames): a reader short of CPU tracks every
-    n-th frame (perception.budget), so a still baseline at 100 fps may precede a motion seen at 20."""
+    n-th frame (perception.budget), so a still baseline at 100 fps may precede a motion seen at 20.
+    frame_interval_s: the longest interval the reader tracked frames at (s; n / camera fps), when
+    it skipped frames: the rate may change in the middle of the motion."""
     t = np.sort(np.asarray(t_cam, float))
     t = t[np.isfinite(t)]
     dt = float(np.median(np.diff(t))) if t.size > 2 else 0.0
@@ -100,6 +103,8 @@ def max_camera_gap_s(t_cam: np.ndarray, t0: float | None = None, t_end: float | 
         inside = t[(t >= t0) & (t <= t_end)]
         if inside.size > GAP_FRAMES:
             dt = max(dt, float(np.median(np.diff(inside))))
+    if frame_interval_s is not None:
+        dt = max(dt, float(frame_interval_s))
     return max(MAX_CAMERA_GAP_S, GAP_FRAMES * dt)
 
 
@@ -166,14 +171,16 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
                     t0: float = 0.0, kind: str = "pulse", rotation: np.ndarray | None = None,
                     latency_s: float | None = None, cam_noise_m: float = 5e-5, damping: float = 0.05,
                     periods_s: np.ndarray | None = None, spectra: bool | None = None,
-                    poly_order: int = 6, settle_s: float = 0.3) -> AchievedReport:
+                    poly_order: int = 6, settle_s: float = 0.3,
+                    frame_interval_s: float | None = None) -> AchievedReport:
     """Compare the desired motion (t, x, v, a) with the camera and accelerometer measurements.
 
     camera: (t_cam, x_cam) bed positions from the tags (m, rig clock; any constant offset), or a
     list of perception.reader.Displacement.
     accel: (t_acc, acc) with acc (n, 3) raw sensor samples (gravity included) or (n,) signed along
     the bed axis, or a list of drivers.base.AccelSample. Both streams must include still samples
-    before t0.
+    before t0. frame_interval_s: the reader's tracked frame interval when it skipped frames (s;
+    max_camera_gap_s).
     """
     t = np.asarray(t, float)
     x, v, a = (np.asarray(q, float) for q in (x, v, a))
@@ -185,7 +192,7 @@ def achieved_report(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, 
     if t_acc.size < 8:
         raise ValueError(f"accelerometer: only {t_acc.size} samples; the report needs the trial's acceleration")
     t_end = t0 + float(t[-1])
-    gap, allowed = camera_gap_s(t_cam, t0, t_end), max_camera_gap_s(t_cam, t0, t_end)
+    gap, allowed = camera_gap_s(t_cam, t0, t_end), max_camera_gap_s(t_cam, t0, t_end, frame_interval_s)
     if gap > allowed:
         raise ValueError(f"camera: no frame for {gap * 1000:.0f} ms of the motion (at most "
                          f"{allowed * 1000:.0f} ms): its PGV and PGD are not measured")
