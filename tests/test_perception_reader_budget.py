@@ -80,6 +80,7 @@ def test_short_cpu_tracks_every_third_frame_and_positions_stay_true():
     err = x - truth
     assert np.max(np.abs(err[late])) < 0.3e-3 and np.sqrt(np.mean(err[late] ** 2)) < 0.1e-3
     assert reader.worst_budget().decimation == 3
+    assert reader.tracker.full_retry_s == pytest.approx(3 * 0.1)   # full-frame retries 3x rarer
 
 
 def test_recovers_step_by_step_when_the_cpu_is_free_again():
@@ -91,6 +92,7 @@ def test_recovers_step_by_step_when_the_cpu_is_free_again():
     log: list[int] = []
     got = run(clock, cam, reader, 4.0, log)
     assert reader.stats.decimation == 1 and reader.stats.budget_reason == ""
+    assert reader.tracker.full_retry_s == pytest.approx(0.1)
     steps = [n for i, n in enumerate(log) if i == 0 or n != log[i - 1]]
     assert steps == [3, 2, 1]                       # one step at a time, never back up
     assert log.index(2) >= 25                       # 3 calm windows of 0.5 s first (and the one judging)

@@ -16,7 +16,9 @@ only every n-th frame when the tracker does not fit. A skipped frame still feeds
 (the grid needs every frame) and is counted (stats.skipped); the tracked ones are stamped as
 always, so the displacement stream is regular at camera_fps / n. stats.decimation,
 stats.processed_fps and stats.budget_reason (one line, '' within budget) say what it does now;
-worst_budget() the most degraded state since the last rereference(). The engine gives its reader
+worst_budget() the most degraded state since the last rereference(). While it skips frames the
+tracker also retries a full-frame search for a missing tag n times less often (full_retry_s x n:
+the same share of the tracked frames; a full-frame detection costs several ROI ones). The engine gives its reader
 the default BudgetPolicy on a real-time clock only (a virtual clock has no deadline to miss: the
 worker waits for the reader, and a test's outcome must not depend on the machine's speed).
 """
@@ -83,6 +85,7 @@ class PerceptionReader:
         self.stats = ReaderStats()
         self.budget = BudgetMeter(budget) if budget is not None else None
         self.cpu_clock = cpu_clock   # CPU s of the calling thread (tests script it)
+        self._full_retry_s = self.tracker.full_retry_s
         self._x_ref = float(x_ref_m)
         self._ref: list[dict] = []
         self._lock = threading.Lock()
@@ -186,6 +189,7 @@ class PerceptionReader:
             st = meter.state
             self.stats.decimation, self.stats.budget_reason = st.decimation, st.reason
             self.stats.processed_fps = st.processed_fps
+            self.tracker.full_retry_s = self._full_retry_s * st.decimation   # ROI searches first
         return new
 
     def _track(self, f: Frame, t: float) -> Displacement | None:
