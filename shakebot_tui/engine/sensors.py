@@ -16,6 +16,7 @@ from shakebot_tui.engine.faults import InterlockPolicy
 from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.motion.trajectory import Trajectory
+from shakebot_tui.perception.budget import BudgetPolicy
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -50,6 +51,7 @@ class Recorder:
     cam_t: list[float] = field(default_factory=list)
     cam_x: list[float] = field(default_factory=list)
     cam_bad_since: float | None = None
+    cam_interval_s: float | None = None   # the tracked frame interval when the reader skipped frames, s
     bias: np.ndarray | None = None       # accelerometer mean over the still baseline (gravity + bias)
     axis: np.ndarray = field(default_factory=lambda: SENSOR_X.copy())  # bed axis, sensor frame
 
@@ -160,6 +162,9 @@ class Sensors:
         self.reader: PerceptionReader | None = None   # on rig.camera, built by start_perception()
         self.expect: Callable[[np.ndarray], np.ndarray] | None = None   # commanded x at frame times
         self.tracking_allowance_m = 0.0   # what the identified plant explains (deviation.tracking_allowance)
+        # the tracker's CPU budget (perception.budget) on a real-time clock only: a virtual clock has
+        # no deadline to miss (the worker waits for the reader); set before the first trial to change
+        self.budget: BudgetPolicy | None = BudgetPolicy() if getattr(clock, "realtime", True) else None
         self._monitor: HealthMonitor | None = None
         self._accel_health: SensorHealth | None = None
         self._n = 0
@@ -206,7 +211,8 @@ class Sensors:
 
             fit = getattr(calibration, "intrinsics", None)
             intr = fit.to_camera_intrinsics() if fit is not None else None
-            self.reader = PerceptionReader.for_rig(self.rig, sigma=float(calibration.sigma), intrinsics=intr)
+            self.reader = PerceptionReader.for_rig(self.rig, sigma=float(calibration.sigma), intrinsics=intr,
+                                                   budget=self.budget)
         r = self.reader
         r.camera.read()  # rig.camera: frames of the move are not part of this trial
         r.rereference(x_ref_m)
@@ -229,6 +235,31 @@ class Sensors:
     def stop_perception(self) -> None:
         if self.reader is not None and self.reader.running:
             self.reader.stop()
+        self.telemetry.update(**self.perception_status(active=False))
+
+    def perception_status(self, *, active: bool) -> dict[str, int | float | str]:
+        """The tracker's CPU-budget state for the telemetry (perception.budget): decimation, tracked
+        frames/s and the reason it skips frames; the neutral values when it is not active."""
+        r = self.reader
+        if r is None or not active:
+            return {"camera_decimation": 1, "camera_processed_fps": 0.0, "perception_note": ""}
+        st = r.stats
+        return {"camera_decimation": st.decimation, "camera_processed_fps": st.processed_fps,
+                "perception_note": st.budget_reason}
+
+    def tracked_interval_s(self) -> float | None:
+        """The longest interval (s) the reader tracked frames at since the trial's reference, when
+        it skipped frames (n / camera fps); None when it tracked every frame."""
+        worst = self.reader.worst_budget() if self.reader is not None else None
+        if worst is None or worst.decimation <= 1 or worst.camera_fps <= 0:
+            return None
+        return worst.decimation / worst.camera_fps
+
+    def budget_note(self) -> str | None:
+        """The most degraded CPU-budget state since the trial's reference, as one line (None: every
+        frame was tracked)."""
+        worst = self.reader.worst_budget() if self.reader is not None else None
+        return worst.reason if worst is not None and worst.degraded else None
 
     def _camera(self, rec: Recorder) -> tuple[np.ndarray, np.ndarray] | None:
         """New tag displacements -> recorder; the position-deviation interlock."""
@@ -329,7 +360,8 @@ class Sensors:
             accel_rate_hz=float(health.rate_hz) if health is not None else 0.0,
             trial_progress=float(min(max(progress, 0.0), 1.0)), queued_s=float(queued_s),
             min_queued_s=min_queued, underruns=o.underruns(), homed=o.homed,
-            inputs=tuple(self.rig.inputs.state().active()), message=phase)
+            inputs=tuple(self.rig.inputs.state().active()), message=phase,
+            **self.perception_status(active=rec is not None or (self.reader is not None and self.reader.running)))
         if o.chunk_hooks:
             info = ChunkInfo(now, phase, o.trial_no, progress, self.rig.steps.steps_emitted(),
                              self.rig.steps.position_steps())
