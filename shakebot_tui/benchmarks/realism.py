@@ -18,7 +18,8 @@ each effect alone and all together:
 - lighting drift: the exposure gain swings +/-25 % with a 0.7 s period over a 0.8..1.2 illumination
   ramp across the image (the bright corner saturates the tags' white border)
 - out-of-plane bed motion: heave 0.3 mm and pitch/roll 0.08 deg along a wavy rail, pitch 0.1 deg/g
-  and roll 0.05 deg/g of carriage rocking  (the new pipeline solves heave and tilts too, the estimator's "plane_tilt" method; before, "plane")
+  and roll 0.05 deg/g of carriage rocking (the new pipeline solves heave and tilts too, the
+  estimator's "plane_tilt" method; before, "plane")
 - all: every effect above at once (the latency known, the read-out known)
 
 The new pipeline's stamps go through the frame-stamp filter exactly as PerceptionReader applies it

@@ -9,8 +9,8 @@ perception.stamps (host jitter averaged out, late USB-burst stamps rejected; ``r
 False`` keeps the raw stamps), minus the rig file's camera latency (``latency_s``). The stamp filter
 is not reset by rereference(): the camera's frame grid does not change with the reference.
 
-A CPU budget (perception.budget, ``budget``; None, the default: track every frame) keeps the reader's own CPU load
-under a fraction of one core: it measures its CPU per frame with ``cpu_clock`` (thread CPU seconds,
+A CPU budget (perception.budget, ``budget``; None, the default: track every frame) keeps the
+reader's own CPU load under a fraction of one core: it measures its CPU per frame with ``cpu_clock`` (thread CPU seconds,
 time.thread_time: the reader's thread, or the worker's when the worker calls process()) and tracks
 only every n-th frame when the tracker does not fit. A skipped frame still feeds the stamp filter
 (the grid needs every frame) and is counted (stats.skipped); the tracked ones are stamped as
@@ -99,7 +99,8 @@ class PerceptionReader:
     def for_rig(cls, rig, *, sigma: float = 1.0, intrinsics: CameraIntrinsics | None = None,
                 **kw) -> "PerceptionReader":
         """A reader on rig.camera with the rig's tag ids, nominal tag size, camera latency
-        (camera.latency_s) and read-out time (camera.rolling_shutter_s); intrinsics default to the nominal guess (pass the calibrated ones, e.g.
+        (camera.latency_s) and read-out time (camera.rolling_shutter_s); intrinsics default to the
+        nominal guess (pass the calibrated ones, e.g.
         IntrinsicsFit.to_camera_intrinsics())."""
         if rig.camera is None:
             raise ValueError("the rig has no camera (camera.enabled = false): perception needs one")

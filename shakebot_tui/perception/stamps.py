@@ -19,14 +19,14 @@ is fitted too (a 99.97 fps camera drifts 0.3 ms per 100 frames against a 100 fps
 rig clock), the period from a long history (30 s), the phase from a shorter window (5 s). The first
 frame is its raw stamp; until the first on-time frame of a burst arrives, a burst's stamps stay late
 (nothing earlier is known). Steady state at 100 fps: 1 ms jitter -> ~0.07 ms; about 0.1 ms of CPU
-per frame on a desktop core (the fits are refitted every few frames). Frame numbers k come from the camera's index (gaps = dropped
-frames; V4L2 sequence numbers and the simulator's index are true sequence numbers; drivers.cv_camera's
+per frame on a desktop core (the fits are refitted every few frames). Frame numbers k come from
+the camera's index (gaps = dropped frames; V4L2 sequence numbers and the simulator's index are true sequence numbers; drivers.cv_camera's
 index counts host grabs, so a frame lost inside the device is invisible to it) or, with
 ``index=None``, by rounding the stamp to the fitted grid (right for drops, wrong for bursts: without an
 index the frames of a burst are indistinguishable). A frame lost where its index cannot show it makes
 every later frame look late by a whole period; a run of such frames longer than any a burst made
-(``late_threshold``) shifts k by the periods they are late. An index going backwards, a jump or a silence longer than ``max_gap_s`` (a
-camera restart) resets the fit. Outputs never go backwards: each is at least MIN_STEP_S after the
+(``late_threshold``) shifts k by the periods they are late. An index going backwards, a jump or a
+silence longer than ``max_gap_s`` (a camera restart) resets the fit. Outputs never go backwards: each is at least MIN_STEP_S after the
 previous one (np.gradient downstream divides by the stamp differences).
 """
 

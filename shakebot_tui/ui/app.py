@@ -28,7 +28,7 @@ class ShakebotApp(App):
     it is not running yet); calibration: the CalibrationRecord the engine uses (None: nominal).
     make_engine(**kw) builds a replacement Engine on the same rig (for a new named session or a
     new calibration); by default `api.Engine(rig, data_dir=data_dir, **kw)`.
-    poll_hz: telemetry refresh rate (10-20 Hz; halved while the tracker is short of CPU, ui.pollrate). start_screen: "home" (or a screen name, tests).
+    poll_hz: telemetry Hz, 10-20 (halved while the tracker is short of CPU); start_screen: "home" or a screen.
     """
 
     countdown_s = 3          # the classroom's countdown before a shake (s shown)
