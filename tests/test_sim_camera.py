@@ -65,11 +65,14 @@ def test_frame_times_rate_and_latency():
     assert seen < 0.3 and stamped > 2.0
 
 
-def test_queue_is_bounded_oldest_dropped():
+def test_queue_is_bounded_and_thins_evenly():
+    """51 frames due, 5 kept: evenly spaced over the backlog (a simulator behind real time thins
+    the stream; it does not leave a hole in it), the rest counted as dropped."""
     clock, cam = _camera(sim={"camera": {"max_queue": 5}})
     clock.t = 0.5
     frames = cam.read()
-    assert [f.index for f in frames] == [46, 47, 48, 49, 50]
+    idx = [f.index for f in frames]
+    assert idx[0] == 0 and idx[-1] == 50 and len(idx) == 5 and max(np.diff(idx)) <= 13
     assert cam.health().dropped == 46
 
 

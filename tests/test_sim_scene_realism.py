@@ -99,12 +99,19 @@ def test_lighting_drift_scales_the_grey_levels_with_the_hidden_gain(drift, perio
 
 @pytest.mark.parametrize("gradient", [0.2, 0.6])
 def test_the_illumination_gradient_brightens_one_side_of_the_image(gradient):
-    _, ref = _frame(_still(0.19), {"bed_level": 120, "background_level": 40})
+    """Over the bed (the lit region: the flat background around it is never measured) the grey
+    levels grow across the image by the gradient: 1 - g/2 at the left edge to 1 + g/2 at the right."""
+    cam, ref = _frame(_still(0.19), {"bed_level": 120, "background_level": 40})
     _, lit = _frame(_still(0.19), {"bed_level": 120, "background_level": 40, "light_gradient": gradient})
     w = ref.shape[1]
-    ratio = lit.astype(float) / np.maximum(ref, 1)
-    left, right = ratio[:, : w // 10][ref[:, : w // 10] > 30].mean(), ratio[:, -w // 10:][ref[:, -w // 10:] > 30].mean()
-    assert right - left == pytest.approx(gradient * 0.9, abs=0.03)
+    y0, y1, x0, x1 = cam.scene.bed_box(0.19 - cam.truth.centre_position_m)
+    ratio = lit.astype(float)[y0:y1, x0:x1] / np.maximum(ref[y0:y1, x0:x1], 1)
+    bed = ref[y0:y1, x0:x1] > 60
+    keep = bed.sum(0) >= 20                       # columns that cross the bed plate
+    mean = np.array([ratio[:, j][bed[:, j]].mean() for j in np.flatnonzero(keep)])
+    slope = np.polyfit(np.arange(x0, x1)[keep], mean, 1)[0]
+    assert slope * (w - 1) == pytest.approx(gradient, abs=0.03)
+    assert np.array_equal(lit[:, :max(x0 - 8, 1)], ref[:, :max(x0 - 8, 1)])   # outside the bed: untouched
 
 
 def _projected_centres(cam: SimCamera, x_m: float, pose: tuple[float, float, float]) -> dict[int, np.ndarray]:

@@ -86,12 +86,20 @@ class SimCamera(Camera):
         dy, dx = (int(v) for v in self._rng.integers(0, 64, 2))
         return bank, dy, dx
 
-    def _finish(self, img: np.ndarray, pick: tuple[int, int, int] | None, t: float) -> np.ndarray:
-        """The sensor and the link after the optics: lighting at the frame's instant t (s), sensor
+    def _finish(self, img: np.ndarray, pick: tuple[int, int, int] | None, t: float,
+                box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The sensor and the link after the optics: lighting at the frame's instant t (s) over the
+        bed's box (y0, y1, x0, x1; the plain background outside it is never measured), sensor
         noise, the MJPEG encoder."""
         r = self.render_cfg
         if r.gain_drift > 0 or self._ramp is not None:
-            img = apply_light(img, light_gain(t, r.gain_drift, r.gain_period_s), self._ramp)
+            gain = light_gain(t, r.gain_drift, r.gain_period_s)
+            if box is None:
+                img = apply_light(img, gain, self._ramp)
+            else:
+                y0, y1, x0, x1 = box
+                img[y0:y1, x0:x1] = apply_light(img[y0:y1, x0:x1], gain,
+                                                None if self._ramp is None else self._ramp[y0:y1, x0:x1])
         if pick is not None:
             bank, dy, dx = pick
             img = cv2.add(img, self._noise[bank][dy:dy + self.height, dx:dx + self.width], dtype=cv2.CV_8U)
@@ -118,8 +126,12 @@ class SimCamera(Camera):
                 self._dropped += int(ks.size - keep.sum())
                 ks = ks[keep]
             if ks.size > self.render_cfg.max_queue:
+                # More are due than the queue keeps: the reader came late, or (in real time) this
+                # simulator's own rendering fell behind. Keep an evenly spaced max_queue of them, so
+                # the stream thins (which the tracker's budget and the gap check both understand)
+                # instead of a hole a real camera, which renders nothing, would not have.
                 self._dropped += int(ks.size - self.render_cfg.max_queue)
-                ks = ks[-self.render_cfg.max_queue:]
+                ks = ks[np.unique(np.linspace(0, ks.size - 1, self.render_cfg.max_queue).round().astype(int))]
             if ks.size == 0:
                 return []
             ts = self.render_cfg.phase_s + ks / self.fps
@@ -138,9 +150,15 @@ class SimCamera(Camera):
                 img = imgs[0]
             else:
                 img = ((np.sum([m.astype(np.uint16) for m in imgs], axis=0) + len(imgs) // 2) // len(imgs)).astype(np.uint8)
+            pad = 4 + (int(math.ceil(smears[i])) if smears is not None else 0)
+            box = self.scene.bed_box(float(np.mean(xs[i])), pad=pad) if len(imgs) == 1 and poses is None else None
             if smears is not None:
-                img = motion_smear(img, float(smears[i]))
-            frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick, float(ts[i]))))
+                if box is None:
+                    img = motion_smear(img, float(smears[i]))
+                else:     # only the bed's box: the background around it is flat
+                    y0, y1, x0, x1 = box
+                    img[y0:y1, x0:x1] = motion_smear(img[y0:y1, x0:x1], float(smears[i]))
+            frames.append(Frame(t=float(t), index=int(k), image=self._finish(img, pick, float(ts[i]), box)))
         return frames
 
     def _stamps(self, ks: np.ndarray) -> np.ndarray:

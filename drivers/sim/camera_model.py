@@ -15,7 +15,9 @@ Hidden truths, ``[sim.truth.camera]`` (all optional; defaults below):
     latency_s                                     frame time stamp minus the instant the scene is seen
 Rendering, ``[sim.camera]``:
     noise_std (grey levels), blur_px (Gaussian sigma, image px), cell_px (texture px per tag cell),
-    bed_level, background_level, max_queue (frames kept between reads), phase_s (first frame time),
+    bed_level, background_level, max_queue (frames kept between reads; when more are due, an evenly
+    spaced max_queue of them: a simulator behind real time thins the stream, no hole), phase_s
+    (first frame time),
     exposure_s (motion blur over an exposure centred on the seen instant; 0 = none, the default),
     exposure_slices (1, the default: one render smeared along the rows by the bed's travel over the
     exposure, a box as a steady speed makes, at about the cost of one render; 3: the average of
