@@ -4,7 +4,6 @@ lost, position deviation) and publish the live telemetry. Runs in the worker thr
 
 from __future__ import annotations
 
-import sys
 import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Protocol
@@ -18,11 +17,6 @@ from shakebot_tui.engine.interlocks import Interlocks
 from shakebot_tui.engine.telemetry import Telemetry
 from shakebot_tui.motion.trajectory import Trajectory
 from shakebot_tui.perception.budget import BudgetPolicy
-
-# On a real-time clock the step streamer shares the GIL with the tag tracker and the UI: each return
-# from numpy, OpenCV or I/O may wait a whole switch interval (CPython's 5 ms) and a refill needs many
-# of them: a busy console stalled the step stream for 405 ms. A shorter interval keeps each wait short.
-SWITCH_INTERVAL_S = 0.0005
 
 if TYPE_CHECKING:
     from drivers.base import Clock
@@ -176,8 +170,6 @@ class Sensors:
         self._n = 0
 
     def start(self) -> None:
-        if getattr(self.clock, "realtime", True):
-            sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
         if self.rig.camera is not None and getattr(self.clock, "realtime", True):
             self._monitor = HealthMonitor(self.rig.camera)
             self._monitor.start()
