@@ -259,10 +259,11 @@ class DisplacementEstimator:
         px = np.concatenate([np.asarray(tags[i], float) for i in ids])
         tau = (px[:, 1] / max(self.intr.height - 1, 1) - 0.5) * self.rolling_shutter_s
         n = self.intr.undistort_points(px)
-        d = self._plane(model, tags, ids, self._velocity(t, None)[None, :] * tau[:, None], n)
+        v_prev = self._velocity(t, None)
+        d = self._plane(model, tags, ids, v_prev[None, :] * tau[:, None], n)
         if len(self._history) >= 2:
             t0, d0 = self._history[-1]
-            off = float(np.linalg.norm(d - d0 - self._velocity(t, None) * (t - t0)))
+            off = float(np.linalg.norm(d - d0 - v_prev * (t - t0)))
             if off > JUMP_M + 0.5 * JUMP_ACCEL * (t - t0) ** 2:
                 # the bed was moved (or re-seen) between frames, or this frame is torn across a
                 # jump by the read-out: measured as if global, and no history starts from it

@@ -8,10 +8,10 @@ a steady speed, still crosses the mid grey level (white + black) / 2 exactly whe
 at mid-exposure; so points found on that level along the middle of each edge, fitted with a line,
 put the corner where the square's edges meet, without that bias and under motion blur.
 
-Per edge, profiles across it are sampled (bilinear, ``cv2.remap``) from 0.9 of a cell inside the
-square to 1.8 cells outside (a cell = side / 8 for tag36h11; inside lies the black border ring,
-outside the white bed). The white level is each edge's far-outside median; the black level the
-tag's darkest edge-inside median (an edge smeared across its normal mixes white into its inner
+Per edge, profiles across it are sampled (bilinear, ``cv2.remap``) within BAND_CELLS of the
+predicted edge, plus a few samples inside on the black border ring (BLACK_CELLS) and outside on the
+white bed (WHITE_CELLS); a cell = side / 8 for tag36h11. The white level is each edge's far-outside mean; the black level the
+tag's darkest edge-inside mean (an edge smeared across its normal mixes white into its inner
 samples, the least-smeared edge does not). A level error shifts opposite edges in opposite
 directions, so it scales the square but does not move it. Points are undistorted before the
 lines are fitted when intrinsics are given (an image edge is curved by the lens), and the

@@ -26,7 +26,7 @@ from typing import AbstractSet
 import cv2
 import numpy as np
 
-from shakebot_tui.perception.edges import EdgeFit, refine_quads
+from shakebot_tui.perception.edges import CELLS, EdgeFit, refine_quads
 from shakebot_tui.perception.intrinsics import CameraIntrinsics
 
 REFINE_METHODS = ("edges", "subpix", "apriltag", "none")
@@ -178,7 +178,7 @@ class TagTracker:
     def _edge_ok(self, tr: _Track, pred: np.ndarray, fit: EdgeFit | None) -> bool:
         if fit is None or fit.rms_px > EDGE_MAX_RMS_PX or fit.contrast < EDGE_MIN_CONTRAST * tr.contrast:
             return False
-        cell = float(np.abs(pred[2] - pred[0]).sum() + np.abs(pred[3] - pred[1]).sum()) / (4 * 8)  # ~ side / 8
+        cell = float(np.abs(pred[2] - pred[0]).sum() + np.abs(pred[3] - pred[1]).sum()) / (4 * CELLS)  # ~ side / CELLS
         return float(np.abs(fit.corners - pred).max()) <= EDGE_MAX_JUMP_CELLS * cell
 
     def _edge_track(self, image: np.ndarray, t: float) -> tuple[dict[int, np.ndarray], list[int]]:
