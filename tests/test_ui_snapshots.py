@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -18,6 +19,7 @@ import pytest
 from drivers.rigconfig import load_rig
 from shakebot_tui.engine.api import Fault, State, TelemetrySnapshot
 from shakebot_tui.ui.app import ShakebotApp
+from shakebot_tui.ui.pollrate import UiLoad
 
 SIZES = [(80, 24), (120, 40), (200, 60)]
 RESULTS_DATA = Path(tempfile.gettempdir()) / "shakebot-snapshot-data"   # a fixed path: it is on screen
@@ -70,7 +72,9 @@ def _rig():
 
 def _app(snap: TelemetrySnapshot, rows=(), data_dir: str | Path = "/data") -> ShakebotApp:
     eng = FrozenEngine(snap, rows)
-    return ShakebotApp(_rig(), eng, data_dir=data_dir, make_engine=lambda **kw: eng, projector_feed=False)
+    app = ShakebotApp(_rig(), eng, data_dir=data_dir, make_engine=lambda **kw: eng, projector_feed=False)
+    app.ui_load = UiLoad(budget=math.inf)   # the machine's own load must not change a snapshot
+    return app
 
 
 KEY_LABELS = ("F1/F12 E-STOP", "^p palette")

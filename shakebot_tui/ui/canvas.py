@@ -1,6 +1,6 @@
 """A tiny character-cell plotting canvas (braille sub-pixels for lines, whole cells for markers).
 
-Pure Python + rich.Text so widgets and tests can render plots without a running app.
+numpy + rich.Text so widgets and tests can render plots without a running app.
 """
 
 from __future__ import annotations
@@ -9,10 +9,13 @@ import math
 from dataclasses import dataclass
 from typing import Iterable
 
+import numpy as np
 from rich.text import Text
 
-# Braille dot bit for sub-pixel (col 0..1, row 0..3) inside one cell.
-_BRAILLE_BITS = ((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80))
+# Braille dot bit for sub-pixel (row 0..3, col 0..1) inside one cell.
+_BRAILLE_BITS = np.array(((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80)), dtype=np.uint8)
+# The glyph of a cell's dot bits (no dot: a space).
+_GLYPHS = np.array([" "] + [chr(0x2800 + b) for b in range(1, 256)], dtype=object)
 
 
 @dataclass(frozen=True)
@@ -24,14 +27,23 @@ class Axis:
     log: bool = False
 
     def fraction(self, v: float) -> float:
+        """Where v falls along the axis: 0 at lo, 1 at hi (NaN where it has no place)."""
+        return float(self.fractions(np.array([v], dtype=float))[0])
+
+    def fractions(self, v: np.ndarray) -> np.ndarray:
+        """fraction() of every value (NaN for a non-finite one, or one a log axis cannot place;
+        0.5 for all others on a zero-length axis)."""
+        v = np.asarray(v, dtype=float)
         if self.log:
-            if v <= 0 or self.lo <= 0:
-                return math.nan
-            lo, hi, v = math.log10(self.lo), math.log10(self.hi), math.log10(v)
+            if self.lo <= 0:
+                return np.full(v.shape, np.nan)
+            lo, hi = math.log10(self.lo), math.log10(self.hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), np.nan)
         else:
             lo, hi = self.lo, self.hi
         if hi == lo:
-            return 0.5
+            return np.where(np.isfinite(v), 0.5, np.nan)
         return (v - lo) / (hi - lo)
 
 
@@ -55,59 +67,67 @@ def nice_range(values: Iterable[float], *, pad: float = 0.05, log: bool = False,
 
 
 class Canvas:
-    """width x height cells; plot() draws polylines in braille, mark() puts a glyph in a cell."""
+    """width x height cells; plot() draws polylines in braille, mark() puts a glyph in a cell.
+
+    Dots and styles are numpy arrays and whole polylines are drawn at once: a 200 x 45 plot of a
+    4000-point trace costs milliseconds, not the tens a cell-by-cell loop took on every redraw."""
 
     def __init__(self, width: int, height: int, x: Axis, y: Axis) -> None:
         self.width = max(1, width)
         self.height = max(1, height)
         self.x = x
         self.y = y
-        self._bits = [[0] * self.width for _ in range(self.height)]
-        self._style: list[list[str]] = [[""] * self.width for _ in range(self.height)]
+        self._bits = np.zeros((self.height, self.width), dtype=np.uint8)
+        self._style = np.zeros((self.height, self.width), dtype=np.int32)   # index into _names
+        self._names: list[str] = [""]
         self._marks: dict[tuple[int, int], tuple[str, str]] = {}
 
     # pixel coordinates: px in [0, 2W), py in [0, 4H) with py = 0 at the top
     def _pixel(self, xv: float, yv: float) -> tuple[int, int] | None:
-        fx, fy = self.x.fraction(xv), self.y.fraction(yv)
-        if not (math.isfinite(fx) and math.isfinite(fy)):
-            return None
-        if fx < -1e-9 or fx > 1 + 1e-9 or fy < -1e-9 or fy > 1 + 1e-9:
-            return None
-        px = min(2 * self.width - 1, max(0, int(round(fx * (2 * self.width - 1)))))
-        py = min(4 * self.height - 1, max(0, int(round((1 - fy) * (4 * self.height - 1)))))
-        return px, py
+        px, py, ok = self._pixels(np.array([xv], dtype=float), np.array([yv], dtype=float))
+        return (int(px[0]), int(py[0])) if ok[0] else None
 
-    def _set(self, px: int, py: int, style: str) -> None:
+    def _pixels(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixel columns and rows of the points, and which of them fall inside the axes."""
+        fx, fy = self.x.fractions(xs), self.y.fractions(ys)
+        with np.errstate(invalid="ignore"):
+            ok = (np.isfinite(fx) & np.isfinite(fy) & (fx >= -1e-9) & (fx <= 1 + 1e-9)
+                  & (fy >= -1e-9) & (fy <= 1 + 1e-9))
+        fx, fy = np.where(ok, fx, 0.0), np.where(ok, fy, 0.0)
+        px = np.clip(np.rint(fx * (2 * self.width - 1)), 0, 2 * self.width - 1).astype(np.int64)
+        py = np.clip(np.rint((1 - fy) * (4 * self.height - 1)), 0, 4 * self.height - 1).astype(np.int64)
+        return px, py, ok
+
+    def _style_index(self, style: str) -> int:
+        if style not in self._names:
+            self._names.append(style)
+        return self._names.index(style)
+
+    def _set(self, px: np.ndarray, py: np.ndarray, style: str) -> None:
         cx, cy = px // 2, py // 4
-        self._bits[cy][cx] |= _BRAILLE_BITS[py % 4][px % 2]
-        self._style[cy][cx] = style
+        np.bitwise_or.at(self._bits, (cy, cx), _BRAILLE_BITS[py % 4, px % 2])
+        self._style[cy, cx] = self._style_index(style)
 
     def plot(self, xs: Iterable[float], ys: Iterable[float], style: str = "") -> None:
-        """Draw the polyline through the points (points outside the axes are skipped)."""
-        prev: tuple[int, int] | None = None
-        for xv, yv in zip(xs, ys):
-            p = self._pixel(float(xv), float(yv))
-            if p is None:
-                prev = None
-                continue
-            if prev is None:
-                self._set(*p, style)
-            else:
-                self._line(prev, p, style)
-            prev = p
+        """Draw the polyline through the points (points outside the axes break it)."""
+        px, py, ok = self._pixels(np.fromiter(xs, dtype=float), np.fromiter(ys, dtype=float))
+        self._set(px[ok], py[ok], style)
+        seg = np.flatnonzero(ok[:-1] & ok[1:])   # segments i -> i + 1 with both ends inside
+        if seg.size == 0:
+            return
+        x0, y0 = px[seg], py[seg]
+        dx, dy = px[seg + 1] - x0, py[seg + 1] - y0
+        n = np.maximum(np.maximum(np.abs(dx), np.abs(dy)), 1)
+        owner = np.repeat(np.arange(seg.size), n + 1)
+        i = np.arange(owner.size) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
+        lx = np.rint(x0[owner] + dx[owner] * i / n[owner]).astype(np.int64)
+        ly = np.rint(y0[owner] + dy[owner] * i / n[owner]).astype(np.int64)
+        self._set(lx, ly, style)
 
     def points(self, xs: Iterable[float], ys: Iterable[float], style: str = "") -> None:
         """Draw each point alone (no joining line): a sampled measurement reads as dots."""
-        for xv, yv in zip(xs, ys):
-            p = self._pixel(float(xv), float(yv))
-            if p is not None:
-                self._set(*p, style)
-
-    def _line(self, a: tuple[int, int], b: tuple[int, int], style: str) -> None:
-        (x0, y0), (x1, y1) = a, b
-        n = max(abs(x1 - x0), abs(y1 - y0), 1)
-        for i in range(n + 1):
-            self._set(round(x0 + (x1 - x0) * i / n), round(y0 + (y1 - y0) * i / n), style)
+        px, py, ok = self._pixels(np.fromiter(xs, dtype=float), np.fromiter(ys, dtype=float))
+        self._set(px[ok], py[ok], style)
 
     def hline(self, yv: float, style: str = "") -> None:
         self.plot([self.x.lo, self.x.hi], [yv, yv], style)
@@ -121,19 +141,31 @@ class Canvas:
         return True
 
     def lines(self) -> list[Text]:
+        """One Text per row; neighbouring cells of one style are one run (one span, so one
+        segment when drawn: a span per cell made a 200 x 45 plot cost 70 ms per redraw)."""
+        chars = _GLYPHS[self._bits]
+        styles = np.where(self._bits > 0, self._style, 0)
+        for (cx, cy), (glyph, style) in self._marks.items():
+            chars[cy, cx], styles[cy, cx] = glyph, self._style_index(style)
         out = []
-        for cy in range(self.height):
+        for row_chars, row_styles in zip(chars.tolist(), styles):
             t = Text()
-            for cx in range(self.width):
-                m = self._marks.get((cx, cy))
-                if m is not None:
-                    t.append(m[0], m[1])
-                elif self._bits[cy][cx]:
-                    t.append(chr(0x2800 + self._bits[cy][cx]), self._style[cy][cx])
-                else:
-                    t.append(" ")
+            cuts = [0, *(np.flatnonzero(row_styles[1:] != row_styles[:-1]) + 1).tolist(), self.width]
+            for a, b in zip(cuts[:-1], cuts[1:]):
+                t.append("".join(row_chars[a:b]), self._names[int(row_styles[a])] or None)
             out.append(t)
         return out
+
+
+def append_runs(t: Text, cells: list[str], styles: list[str]) -> Text:
+    """Append one-cell glyphs to t, one span per run of equal style ("" = none): a span per cell
+    made a 200-column gauge cost 15 ms per redraw in Textual."""
+    start = 0
+    for i in range(1, len(cells) + 1):
+        if i == len(cells) or styles[i] != styles[start]:
+            t.append("".join(cells[start:i]), styles[start] or None)
+            start = i
+    return t
 
 
 def nice_step(span: float, n: int) -> float:

@@ -62,7 +62,8 @@ class PlaybackScreen(ConsoleScreen):
                         yield Label("scale", classes="short")
                         yield Input("1", id="rec-scale", compact=True, classes="short-input")
                         yield Checkbox("fit: off", id="rec-fit", compact=True)
-                        yield Label(" time scale λ", classes="short")
+                    with Horizontal(classes="field"):   # a row of its own: 80 columns fit both
+                        yield Label("time scale λ", classes="short")
                         yield Input("1", id="rec-lambda", compact=True, classes="short-input")
                         yield Label(" specimen kg", classes="short")
                         yield Input("0", id="rec-mass", compact=True, classes="short-input")
@@ -72,8 +73,8 @@ class PlaybackScreen(ConsoleScreen):
                     with Horizontal(classes="trial-buttons"):
                         yield Button("Run (ctrl+r)", id="rec-run", variant="success", compact=True,
                                      disabled=True)
-                        yield Button("Iterate drive (ctrl+t)", id="rec-iterate", compact=True, disabled=True)
-                        yield Label("  passes ", classes="short")
+                        yield Button("Iterate (ctrl+t)", id="rec-iterate", compact=True, disabled=True)
+                        yield Label("passes ", classes="short")
                         yield Input(str(DEFAULT_PASSES), id="rec-passes", compact=True, classes="short-input")
             yield RunPanel(self.app.mechanics, id="run")
 

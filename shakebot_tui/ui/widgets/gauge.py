@@ -7,6 +7,8 @@ import math
 from rich.text import Text
 from textual.widget import Widget
 
+from shakebot_tui.ui.canvas import append_runs
+
 
 def gauge_text(label: str, value: float | None, limit: float, unit: str, width: int,
                *, peak: float | None = None, signed: bool = True, scale: float = 1.0,
@@ -55,8 +57,7 @@ def gauge_text(label: str, value: float | None, limit: float, unit: str, width: 
         for i in range(n):
             cells[i], styles[i] = "█", style
     t.append("▕", "dim")
-    for c, s in zip(cells, styles):
-        t.append(c, s or "grey30")
+    append_runs(t, cells, [s or "grey30" for s in styles])
     t.append("▏", "dim")
     return t
 

@@ -7,6 +7,8 @@ import math
 from rich.text import Text
 from textual.widget import Widget
 
+from shakebot_tui.ui.canvas import append_runs
+
 
 def position_text(x_m: float | None, travel_m: float, margin_m: float, width: int, *,
                   span: tuple[float, float] | None = None, homed: bool = True) -> Text:
@@ -34,8 +36,7 @@ def position_text(x_m: float | None, travel_m: float, margin_m: float, width: in
         i = col(x_m)
         cells[i], styles[i] = "●", "bold yellow" if homed else "bold magenta"
     t.append("L┃", "bold")
-    for c, s in zip(cells, styles):
-        t.append(c, s)
+    append_runs(t, cells, styles)
     t.append("┃R ", "bold")
     t.append(label)
     return t

@@ -8,13 +8,14 @@ from typing import Any
 import numpy as np
 from textual.app import ComposeResult
 from textual.containers import Vertical
-from textual.widgets import Label, ProgressBar
+from textual.widgets import ProgressBar
 
 from drivers.rigconfig import G, Mechanics
 from shakebot_tui.ui.text import phase_text
 from shakebot_tui.engine.api import State, TelemetrySnapshot
 from shakebot_tui.ui.widgets.gauge import Gauge
 from shakebot_tui.ui.widgets.position import PositionBar
+from shakebot_tui.ui.widgets.textline import TextLine
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
 
 
@@ -38,6 +39,7 @@ def trace_series(traces: dict[str, np.ndarray], since: float | None = None) -> l
 
 
 SHAKE_PHASES = ("baseline", "motion")   # a trial's phases once the bed is at its start
+TRACE_PERIOD_S = 0.25   # s of rig time between redraws of the trace (the gauges follow every poll)
 
 
 class RunPanel(Vertical):
@@ -50,11 +52,13 @@ class RunPanel(Vertical):
         self.mass_kg = mass_kg
         self.since: float | None = None   # rig time the current trial started (trace window)
         self.shaking = False              # the trial's own motion began (peaks and trace restart)
+        self._trace_t: float | None = None   # rig time of the trace's last redraw
+        self._undrawn: dict[str, Any] | None = None   # traces given since, not drawn yet
 
     def compose(self) -> ComposeResult:
         m = self.mechanics
-        yield Label("", classes="run-title")
-        yield Label("", classes="run-phase")
+        yield TextLine(classes="run-title")
+        yield TextLine(classes="run-phase")
         yield PositionBar(m.travel_between_switches_m, m.travel_margin_m)
         yield Gauge("vel", "m/s", m.max_velocity_mps, id="gauge-v")
         yield Gauge("acc", "g", m.max_acceleration_for(self.mass_kg), scale=1.0 / G, id="gauge-a")
@@ -62,7 +66,7 @@ class RunPanel(Vertical):
         yield TracePlot(unit="mm", title="displacement", id="run-trace")
 
     def set_title(self, text: str) -> None:
-        self.query_one(".run-title", Label).update(text)
+        self.query_one(".run-title", TextLine).show(text)
 
     def set_mass(self, mass_kg: float) -> None:
         self.mass_kg = mass_kg
@@ -75,6 +79,7 @@ class RunPanel(Vertical):
         """A new motion: clear the peaks and start the trace window at rig time `since`."""
         self.since = since
         self.shaking = False
+        self._trace_t = self._undrawn = None
         for g in self.query(Gauge):
             g.reset_peak()
         self.query_one("#run-progress", ProgressBar).update(progress=0)
@@ -98,6 +103,12 @@ class RunPanel(Vertical):
         self.query_one("#gauge-v", Gauge).set_value(snap.velocity_mps)
         self.query_one("#gauge-a", Gauge).set_value(snap.acceleration_mps2)
         self.query_one("#run-progress", ProgressBar).update(progress=100.0 * snap.trial_progress)
-        self.query_one(".run-phase", Label).update(phase_text(snap.state, snap.message or "", snap.trial_progress))
+        self.query_one(".run-phase", TextLine).show(phase_text(snap.state, snap.message or "", snap.trial_progress))
         if traces is not None:
-            self.query_one("#run-trace", TracePlot).set_series(trace_series(traces, self.since))
+            self._undrawn = traces
+        due = self._trace_t is None or not snap.t - self._trace_t < TRACE_PERIOD_S
+        # the motion's last traces are drawn once it ends (traces None), not left to the throttle
+        if self._undrawn is not None and (due or traces is None):
+            self._trace_t = snap.t
+            self.query_one("#run-trace", TracePlot).set_series(trace_series(self._undrawn, self.since))
+            self._undrawn = None

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
-from rich.console import Group
+from rich.console import Console
+from rich.segment import Segment
+from rich.style import Style
 from rich.text import Text
+from textual.strip import Strip
 from textual.widget import Widget
 
 from shakebot_tui.ui.canvas import Axis, Canvas, fmt_num, nice_range
@@ -33,17 +36,18 @@ def _decimate(t: np.ndarray, y: np.ndarray, n: int) -> tuple[np.ndarray, np.ndar
     """Keep at most ~2n points, preserving each bucket's min and max (so peaks stay visible)."""
     if len(t) <= 2 * n or n <= 0:
         return t, y
-    edges = np.linspace(0, len(t), n + 1).astype(int)
-    ts, ys = [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b <= a:
-            continue
-        seg = y[a:b]
-        i, j = a + int(np.argmin(seg)), a + int(np.argmax(seg))
-        for k in sorted((i, j)):
-            ts.append(t[k])
-            ys.append(y[k])
-    return np.asarray(ts), np.asarray(ys)
+    edges = np.unique(np.linspace(0, len(t), n + 1).astype(int))
+    starts, ends = edges[:-1], edges[1:]
+    bucket = np.repeat(np.arange(starts.size), ends - starts)
+    idx = np.arange(len(t))
+    lo = np.minimum.reduceat(y, starts)
+    hi = np.maximum.reduceat(y, starts)
+    # the first index of each bucket's min and max (as argmin / argmax would pick)
+    i_lo = np.minimum.reduceat(np.where(y == lo[bucket], idx, len(t)), starts)
+    i_hi = np.minimum.reduceat(np.where(y == hi[bucket], idx, len(t)), starts)
+    i_lo, i_hi = (np.where(i < len(t), i, starts) for i in (i_lo, i_hi))   # a NaN bucket: its start
+    keep = np.sort(np.stack([i_lo, i_hi], axis=1), axis=1).ravel()
+    return t[keep], y[keep]
 
 
 def trace_lines(series: Sequence[Series], width: int, height: int, *, unit: str = "",
@@ -97,8 +101,31 @@ def trace_lines(series: Sequence[Series], width: int, height: int, *, unit: str 
     return out
 
 
+def _strip(t: Text, console: Console, base: Style, fill: Style, width: int) -> Strip:
+    """One plot row as a strip `width` cells wide: t's runs on the widget's base style, padded
+    with fill. The rows' spans do not overlap (one per run), so each is one segment."""
+    own = base + console.get_style(t.style) if t.style else base
+    plain, pos = t.plain, 0
+    segs: list[Segment] = []
+    for sp in t.spans:
+        if sp.start < pos:   # overlapping spans: Rich resolves them
+            strip = Strip(list(Text().append_text(t).render(console)), t.cell_len).apply_style(base)
+            return strip.crop_extend(0, width, fill)
+        if sp.start > pos:
+            segs.append(Segment(plain[pos:sp.start], own))
+        segs.append(Segment(plain[sp.start:sp.end], own + console.get_style(sp.style)))
+        pos = sp.end
+    if pos < len(plain):
+        segs.append(Segment(plain[pos:], own))
+    return Strip(segs, t.cell_len).crop_extend(0, width, fill)
+
+
 class TracePlot(Widget):
-    """Holds a few series; `set_series` replaces them and redraws."""
+    """Holds a few series; `set_series` replaces them and redraws (a live run panel redraws it
+    at most every runpanel.TRACE_PERIOD_S). Drawn line by line (Textual's line API): the rows go
+    straight to strips, without Rich's wrapping and re-styling of a renderable. A 200 x 45 redraw
+    cost 28 ms of the UI thread through Rich, 11 ms so (3 ms of it building the rows); the cells
+    are the same (tests/test_ui_load.py)."""
 
     DEFAULT_CSS = "TracePlot { height: 8; }"
 
@@ -110,13 +137,25 @@ class TracePlot(Widget):
         self.title = title
         self.series: list[Series] = []
         self.updates = 0
+        self._strips: list[Strip] = []
+        self._drawn: tuple[Any, ...] | None = None   # what _strips were drawn for
 
     def set_series(self, series: Sequence[Series]) -> None:
         self.updates += 1
         self.series = list(series)
         self.refresh()
 
-    def render(self) -> Group:
-        w, h = self.size.width or 60, self.size.height or 8
-        return Group(*trace_lines(self.series, w, h, unit=self.unit, scale=self.scale,
-                                  title=self.title))
+    def draw(self, width: int, height: int) -> list[Strip]:
+        """The plot's rows as strips, width x height cells, on the widget's colours."""
+        base = self.visual_style.rich_style   # the widget's colour and background
+        fill = Style(bgcolor=base.bgcolor)     # beyond a row's end: the background only
+        rows = trace_lines(self.series, width or 60, height or 8, unit=self.unit,
+                           scale=self.scale, title=self.title)
+        return [_strip(t, self.app.console, base, fill, width) for t in rows]
+
+    def render_line(self, y: int) -> Strip:
+        width, height = self.size
+        key = (width, height, self.updates, self.visual_style.rich_style)
+        if key != self._drawn:
+            self._strips, self._drawn = self.draw(width, height), key
+        return self._strips[y] if 0 <= y < len(self._strips) else Strip.blank(width, key[3])
