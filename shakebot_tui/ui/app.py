@@ -28,7 +28,7 @@ class ShakebotApp(App):
     it is not running yet); calibration: the CalibrationRecord the engine uses (None: nominal).
     make_engine(**kw) builds a replacement Engine on the same rig (for a new named session or a
     new calibration); by default `api.Engine(rig, data_dir=data_dir, **kw)`.
-    poll_hz: telemetry Hz, 10-20 (halved while the tracker is short of CPU); start_screen: "home" or a screen.
+    poll_hz: telemetry Hz, 10-20 (slower when the CPU is short: pollrate); start_screen: "home" or a screen.
     """
 
     countdown_s = 3          # the classroom's countdown before a shake (s shown)
@@ -66,6 +66,7 @@ class ShakebotApp(App):
         self.start_profile = Path(start_profile) if start_profile is not None else None
         self.snapshot: TelemetrySnapshot = TelemetrySnapshot()
         self.polls = 0
+        self.ui_load: pollrate.UiLoad | None = None   # the console's CPU governor (pollrate.start)
         self._last_escape = -1e9
         self._fault_shown: Any = None
         self._listeners: list[Callable[[Any], None]] = []
@@ -102,8 +103,7 @@ class ShakebotApp(App):
 
     @property
     def rig_label(self) -> str:
-        cfg = self.config
-        return f"{'SIM' if cfg.simulated else 'REAL'} {cfg.name}"
+        return f"{'SIM' if self.config.simulated else 'REAL'} {self.config.name}"
 
     @property
     def connected(self) -> bool:
@@ -119,7 +119,7 @@ class ShakebotApp(App):
             self.run_worker(self._open_rig, thread=True, name="open-rig", group="rig")
         elif self.start_screen != "home":
             self.open_screen(self.start_screen)
-        pollrate.start(self)   # the telemetry timer: slower while the tracker is short of CPU
+        pollrate.start(self)   # the telemetry timer: slower while the CPU is short
         self.call_after_refresh(self._mark_started)
         if self.projector_feed:
             self.feed = board.start_feed(self)
@@ -215,10 +215,10 @@ class ShakebotApp(App):
         except Exception as exc:  # noqa: BLE001 - the console must stay up to show it
             self.notify(f"telemetry error: {exc}", severity="error")
             return
-        pollrate.follow(self)   # half rate while the tracker is short of CPU
+        pollrate.follow(self)   # slower while the console or the tracker is short of CPU
         for ev in events:
             self._on_engine_event(ev)
-        for screen in self.screen_stack:
+        for screen in pollrate.visible_screens(self.screen_stack):   # a covered one catches up when shown
             fn = getattr(screen, "update_telemetry", None)
             if fn is not None and screen.is_mounted:
                 fn(self.snapshot)
@@ -277,8 +277,8 @@ class ShakebotApp(App):
         self.notify("E-STOP: motor stopped", severity="error", timeout=4)
 
     def stop_motion(self, reason: str) -> None:
-        """E-stop without the UI (also the SIGHUP/SIGTERM handler's): fault the engine (whatever
-        phase it runs: trial, homing, calibration) and stop the step output."""
+        """E-stop without the UI: fault the engine (whatever phase it runs: trial, homing,
+        calibration) and stop the step output (commands.hangup does the same for a signal)."""
         try:
             if self.engine is not None:
                 self.engine.estop(reason)

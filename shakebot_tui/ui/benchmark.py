@@ -16,6 +16,7 @@ Lives in ui/ (it drives Textual); commands/bench.py runs it with the other bench
 from __future__ import annotations
 
 import asyncio
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -25,8 +26,12 @@ from textual.app import App, ComposeResult
 from textual.widgets import Input, Static
 
 from shakebot_tui.benchmarks import BenchResult
+from shakebot_tui.benchmarks.cpu import PI4_CORE_FACTOR
+from shakebot_tui.ui import pollrate
 
 SIZE = (80, 24)
+LARGE = (200, 60)   # the large-terminal trial (full run only): the console's heaviest drawing
+TRACE_REPEATS = 5   # redraws of the trial's trace timed after it
 
 
 class BareApp(App):
@@ -115,59 +120,87 @@ async def _home(app: Any) -> None:
         raise RuntimeError("homing did not finish")
 
 
-def trial_in_real_time(folder: Path) -> dict:
+async def _start_pulse(app: Any, pilot: Any) -> Any:
+    """Home, open the PBR session screen, start a session and confirm its first trial; returns
+    the session screen (RuntimeError when a step does not come)."""
+    from shakebot_tui.ui.screens.modals import ConfirmScreen
+    from shakebot_tui.ui.screens.session import SessionScreen
+
+    await pilot.pause(0)
+    await _home(app)
+    app.open_screen("session")
+    if not await _until(lambda: isinstance(app.screen, SessionScreen) and app.screen.is_mounted, 30):
+        raise RuntimeError("no session screen")
+    await pilot.pause(0)
+    scr = app.screen
+    assert isinstance(scr, SessionScreen)
+    scr.query_one("#spec-name", Input).value = "bench"
+    if not scr.start_session() or not await _until(lambda: scr.view == "plan", 30):
+        raise RuntimeError("the session did not start")
+    scr.action_run_trial()
+    if not await _until(lambda: isinstance(app.screen, ConfirmScreen) and app.screen.is_mounted
+                        and len(app.screen.children) > 0, 30):
+        raise RuntimeError("no confirmation")
+    await pilot.pause(0)
+    confirm = app.screen
+    assert isinstance(confirm, ConfirmScreen)
+    confirm.action_answer(True)
+    return scr
+
+
+def trial_in_real_time(folder: Path, *, size: tuple[int, int] = SIZE, camera: bool = False,
+                       governed: bool = False) -> dict:
     """One default PBR-session pulse on the real-time sim rig through the session screen: gauge
-    updates and wall time while RUNNING, the app's poll rate, the trial's row and stream report."""
+    updates, main-thread CPU and wall time while RUNNING, the app's poll rates, the trial's row and
+    stream report. governed: as `shakebot` runs it (its CPU governor, pollrate.UiLoad, and its
+    interpreter switch interval); otherwise the poll rate stays at the configured one."""
     from shakebot_tui.engine.api import State
     from shakebot_tui.ui.screens.fault import FaultScreen
-    from shakebot_tui.ui.screens.modals import ConfirmScreen, ResponseScreen
-    from shakebot_tui.ui.screens.session import SessionScreen
+    from shakebot_tui.ui.screens.modals import ResponseScreen
     from shakebot_tui.ui.testing import quick_rig_file, sim_app
     from shakebot_tui.ui.widgets.gauge import Gauge
     from shakebot_tui.ui.widgets.runpanel import RunPanel
+    from shakebot_tui.ui.widgets.trace import TracePlot
 
-    app = sim_app(folder, realtime=True, rig_file=quick_rig_file(folder))
+    app = sim_app(folder, realtime=True, rig_file=quick_rig_file(folder, camera=camera),
+                  ui_load=pollrate.UiLoad() if governed else None)
 
     async def go() -> dict:
-        async with app.run_test(size=SIZE) as pilot:
-            await pilot.pause(0)
-            await _home(app)
-            app.open_screen("session")
-            if not await _until(lambda: isinstance(app.screen, SessionScreen) and app.screen.is_mounted, 30):
-                raise RuntimeError("no session screen")
-            await pilot.pause(0)
-            scr = app.screen
-            assert isinstance(scr, SessionScreen)
-            scr.query_one("#spec-name", Input).value = "bench"
-            if not scr.start_session() or not await _until(lambda: scr.view == "plan", 30):
-                raise RuntimeError("the session did not start")
-            scr.action_run_trial()
-            if not await _until(lambda: isinstance(app.screen, ConfirmScreen) and app.screen.is_mounted
-                                and len(app.screen.children) > 0, 30):
-                raise RuntimeError("no confirmation")
-            await pilot.pause(0)
-            confirm = app.screen
-            assert isinstance(confirm, ConfirmScreen)
-            confirm.action_answer(True)
+        async with app.run_test(size=size) as pilot:
+            scr = await _start_pulse(app, pilot)
             gauge = scr.query_one(RunPanel).query_one("#gauge-v", Gauge)
-            samples: list[tuple[float, int, int]] = []   # (wall s, gauge updates, app polls)
+            plots = list(scr.query("RunPanel #run-trace").results(TracePlot))
+            plot, plot_size = plots[0], (0, 0)   # the one on screen (a wide one may be hidden)
+            samples: list[tuple[float, int, int, float, float]] = []
+            # (wall s, gauge updates, app polls, main-thread CPU s, poll rate Hz)
             end = time.monotonic() + 120
             # the trial ends at its response question, or in the fault dialog (a real-time stall on
             # a loaded machine is a result of this benchmark, reported in ui.underruns)
             while time.monotonic() < end and not isinstance(app.screen, (ResponseScreen, FaultScreen)):
                 if app.engine.telemetry.snapshot().state == State.RUNNING:
-                    samples.append((time.perf_counter(), gauge.updates, app.polls))
+                    samples.append((time.perf_counter(), gauge.updates, app.polls, time.thread_time(),
+                                    float(getattr(app, "poll_now_hz", app.poll_hz))))
+                    plot = max(plots, key=lambda p: p.size.area)
+                    plot_size = (plot.size.width, plot.size.height)
                 await asyncio.sleep(0.01)
             if not isinstance(app.screen, (ResponseScreen, FaultScreen)):
                 raise RuntimeError("the trial did not end within 120 s")
             await _until(lambda: app.last_row is not None and app.screen.is_mounted, 10)
             await pilot.pause(0)
+            c0 = time.thread_time()
+            for _ in range(TRACE_REPEATS):   # the trial's own trace, at its size while RUNNING
+                plot.draw(*plot_size)
             return {"samples": samples, "row": dict(app.last_row or {}),
+                    "trace_s": (time.thread_time() - c0) / TRACE_REPEATS, "trace_size": plot_size,
                     "stream": dict((app.last_report or {}).get("stream") or {}), "poll_hz": app.poll_hz}
 
+    interval = sys.getswitchinterval()
+    if governed:
+        sys.setswitchinterval(pollrate.SWITCH_INTERVAL_S)
     try:
         return asyncio.run(go())
     finally:
+        sys.setswitchinterval(interval)
         app.release()
 
 
@@ -195,20 +228,57 @@ def run(quick: bool = False) -> list[BenchResult]:
                                     f"outcome {row.get('outcome')}"
                                     + (f" ({row.get('reason')})" if row.get("reason") else "")
                                     + ", console in the same process"))
+        if not quick:
+            (d / "large").mkdir()
+            big = trial_in_real_time(d / "large", size=LARGE, camera=True, governed=True)
+            out.append(_screen_share(big["samples"], big["row"], big["stream"], big["trace_s"]))
     return out
 
 
-def _gauge_rate(samples: list[tuple[float, int, int]], poll_hz: float) -> BenchResult:
+def _gauge_rate(samples: list[tuple[float, int, int, float, float]], poll_hz: float) -> BenchResult:
     """Gauge updates per wall second while RUNNING, against the poll rate (0 when the trial was
     stopped before two samples)."""
     if len(samples) < 2 or samples[-1][0] <= samples[0][0]:
         return BenchResult("ui.gauge_rate", 0.0, "Hz", baseline="telemetry poll rate", baseline_value=poll_hz,
                            ratio=0.0, note="the trial stopped before the gauges could be timed")
-    (ta, ua, pa), (tb, ub, pb) = samples[0], samples[-1]
+    (ta, ua, pa, _, _), (tb, ub, pb, _, _) = samples[0], samples[-1]
     rate = (ub - ua) / (tb - ta)
     return BenchResult("ui.gauge_rate", rate, "Hz", baseline="telemetry poll rate", baseline_value=poll_hz,
                        ratio=rate / poll_hz, note=f"{tb - ta:.2f} s RUNNING in real time; the app polled at "
                                                    f"{(pb - pa) / (tb - ta):.1f} Hz")
+
+
+def _screen_share(samples: list[tuple[float, int, int, float, float]], row: dict, stream: dict,
+                  trace_s: float = 0.0) -> BenchResult:
+    """The main thread's share of a core while RUNNING (the console's drawing and polling, with
+    the benchmark's own 10 ms checks), against the governor's budget (ratio share / budget: <= 1
+    means it held); the note gives the poll rates it ran at, what the trial achieved, and the CPU
+    per poll plus a trace redraw (trace_s, CPU s) scaled to a Pi 4 at the governor's floor
+    (benchmarks.cpu.PI4_CORE_FACTOR, stated), where every poll redraws the trace."""
+    budget = pollrate.UI_BUDGET
+    name = f"ui.share_{LARGE[0]}x{LARGE[1]}"
+    if len(samples) < 2 or samples[-1][0] <= samples[0][0]:
+        return BenchResult(name, 0.0, "core", baseline="UI budget", baseline_value=budget, ratio=0.0,
+                           note="the trial stopped before the console could be timed")
+    (ta, _, pa, ca, _), (tb, _, pb, cb, _) = samples[0], samples[-1]
+    share = (cb - ca) / (tb - ta)
+    per_poll = (cb - ca) / max(1, pb - pa)   # main-thread CPU s per poll, drawing included
+    # at the floor every poll redraws the trace (above it, one in two to four): an upper bound
+    pi4 = (per_poll + trace_s) * PI4_CORE_FACTOR * pollrate.MIN_HZ
+    rates = sorted({s[4] for s in samples})
+    pgd, want = row.get("achieved_pgd_m"), row.get("desired_pgd_m")
+    pgd_txt = (f"camera PGD {1e3 * float(pgd):.1f} of {1e3 * float(want):.1f} mm"
+               if pgd not in (None, "") and want not in (None, "") else "no camera PGD")
+    return BenchResult(name, share, "core", baseline="UI budget", baseline_value=budget,
+                       ratio=share / budget,
+                       note=f"camera on, governed; polled at {rates[0]:g}-{rates[-1]:g} Hz over "
+                            f"{tb - ta:.1f} s RUNNING; outcome {row.get('outcome')}"
+                            + (f" ({row.get('reason')})" if row.get("reason") else "")
+                            + f", {pgd_txt}, underruns {stream.get('underruns')}, min queued "
+                              f"{1e3 * (stream.get('min_queued_s') or 0.0):.0f} ms; "
+                              f"{1e3 * per_poll:.0f} ms per poll here, a trace redraw {1e3 * trace_s:.0f} "
+                              f"ms: a Pi 4 (x{PI4_CORE_FACTOR}) at the {pollrate.MIN_HZ:g} Hz floor, "
+                              f"a redraw every poll, <= {pi4:.2f} of a core")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,6 +15,7 @@ from typing import Any, Callable
 from textual.screen import Screen
 
 from drivers.base import Clock
+from shakebot_tui.ui import pollrate
 from shakebot_tui.ui.app import ShakebotApp
 
 
@@ -106,11 +107,14 @@ def quick_rig_file(folder: str | Path, *, start_position_m: float = 0.02, camera
 
 def sim_app(data_dir: str | Path, *, realtime: bool = False, rig_file: str | Path | None = None,
             session_name: str = "console", lazy: bool = False, paced: bool = False,
-            before_open: Callable[[], None] | None = None, **app_kw: Any) -> ShakebotApp:
+            before_open: Callable[[], None] | None = None, ui_load: Any = None,
+            **app_kw: Any) -> ShakebotApp:
     """The console on a fresh simulated rig (fast virtual clock unless realtime) with a real Engine.
     lazy: open the rig after the first screen, on a worker thread (as `shakebot` does), calling
     before_open() first on that thread (a test blocks it there to see the console wait for the rig).
-    paced: the rig's clock is a PacedClock (app.rig.clock), free until the test holds it."""
+    paced: the rig's clock is a PacedClock (app.rig.clock), free until the test holds it.
+    ui_load: the app's pollrate.UiLoad; by default one without a budget, so the test machine's own
+    load never changes the poll rate (a test of that scripts its clocks)."""
     from drivers.rig import build_rig
     from shakebot_tui.engine.api import Engine
 
@@ -134,11 +138,13 @@ def sim_app(data_dir: str | Path, *, realtime: bool = False, rig_file: str | Pat
 
         app = ShakebotApp(None, None, data_dir=data_dir, config=cfg, connect=connect,
                           make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw), **app_kw)
-        return app
-    rig = make_rig(rig_file)
-    engine = Engine(rig, data_dir=data_dir, session_name=session_name)
-    return ShakebotApp(rig, engine, data_dir=data_dir,
-                       make_engine=lambda **kw: Engine(rig, data_dir=data_dir, **kw), **app_kw)
+    else:
+        rig = make_rig(rig_file)
+        engine = Engine(rig, data_dir=data_dir, session_name=session_name)
+        app = ShakebotApp(rig, engine, data_dir=data_dir,
+                          make_engine=lambda **kw: Engine(rig, data_dir=data_dir, **kw), **app_kw)
+    app.ui_load = ui_load if ui_load is not None else pollrate.UiLoad(budget=math.inf)
+    return app
 
 
 def close_sim_app(app: ShakebotApp) -> None:
