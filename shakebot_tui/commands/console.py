@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 from typing import Any, Callable
 
+from shakebot_tui.commands import hangup
 from shakebot_tui.commands._args import add_clock_flags
 
 NAME = "console"
@@ -101,31 +101,12 @@ def _connector(cfg: Any, fast: bool, data_dir: Path, calibration: Any) -> Callab
     return connect
 
 
-def _stop_on_signals(app: Any) -> list[int]:
-    """SIGHUP / SIGTERM (SSH drop / kill) stop the motor, then the app; returns the list the
-    signals received are appended to."""
-    got_signal: list[int] = []
-
-    def stop(signum, _frame) -> None:  # stop the motor before anything else
-        got_signal.append(signum)
-        try:
-            app.stop_motion(f"the console received {signal.Signals(signum).name} (asked to quit)")
-        finally:
-            app.exit()
-
-    for sig in (signal.SIGHUP, signal.SIGTERM):
-        try:
-            signal.signal(sig, stop)
-        except (ValueError, OSError):
-            pass
-    return got_signal
-
-
 def run(args: argparse.Namespace) -> int:
     from shakebot_tui.engine.api import Engine
 
     try:
         cfg, data_dir = _rig_and_data(args)
+        from shakebot_tui.ui import pollrate
         from shakebot_tui.ui.app import ShakebotApp
 
         start_screen, start_profile = _start(args)
@@ -136,11 +117,14 @@ def run(args: argparse.Namespace) -> int:
     app = ShakebotApp(None, None, data_dir=data_dir, calibration=calibration, config=cfg,
                       connect=_connector(cfg, args.fast, data_dir, calibration), start_screen=start_screen,
                       start_profile=start_profile, make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw))
-    got_signal = _stop_on_signals(app)
+    if not args.fast:   # real time: hand the interpreter lock over often (see pollrate)
+        sys.setswitchinterval(pollrate.SWITCH_INTERVAL_S)
+    guard = hangup.ExitGuard(app.release)
+    got_signal = hangup.install(app, guard)
     try:
         app.run()
     finally:
-        app.release()
+        guard.release()
     if app.connect_error:
         print(f"shakebot: {app.connect_error}", file=sys.stderr)
         return 1
