@@ -265,6 +265,8 @@ def test_the_large_screen_bench_row_is_the_main_threads_share_against_the_budget
     # 1.0 CPU s over 40 polls: 25 ms per poll, + 10 ms trace; x 4.5 at the 2 Hz floor: 0.315
     assert ("25 ms per poll here, a trace redraw 10 ms: a Pi 4 (x4.5) at the 2 Hz floor, a redraw "
             "every poll, <= 0.32 of a core") in r.note
+    fixes = _screen_share(samples, row, {}, n_camera=380, tracked_fps=[50.0, 100.4, 33.3])
+    assert "camera PGD 83.2 of 83.7 mm (380 camera fixes, tracked at 33-100 fps)" in fixes.note
     stopped = _screen_share(samples[:1], {"outcome": "aborted"}, {})
     assert stopped.value == 0.0 and "stopped" in stopped.note
 
@@ -390,3 +392,35 @@ def test_a_row_with_overlapping_spans_is_drawn_as_rich_draws_it():
             if seg.text != "\n" for ch in seg.text]
     assert mine[:len(rich)] == rich[:len(mine)] and len(mine) == 16
     assert not mine[8][1].bold and mine[9][1].bold and mine[9][1].color.name == "cyan" and mine[12][1].bold
+
+
+def test_text_fields_stop_blinking_while_the_bed_moves(tmp_path):
+    """Each cursor blink redraws the screen; while the bed moves (homing here, the rig clock held
+    by the test) no field blinks, and they blink again once it has stopped."""
+    from textual.widgets import Input
+
+    from shakebot_tui.engine.api import Home, State
+    from shakebot_tui.ui.screens.session import SessionScreen
+    from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, run_virtual_until, sim_app
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path), paced=True)
+        try:
+            async with app.run_test(size=(100, 30)) as pilot:
+                app.open_screen("session")
+                scr = await on_screen(pilot, SessionScreen)
+                fields = list(scr.query(Input))
+                assert fields and all(f.cursor_blink for f in fields)
+                app.rig.clock.hold()
+                app.submit(Home())
+                assert await run_virtual_until(pilot, lambda: app.snapshot.state == State.HOMING, 20)
+                polls = app.polls
+                assert await _until(pilot, lambda: app.polls > polls)
+                assert not any(f.cursor_blink for f in fields)
+                app.rig.clock.free()
+                assert await _until(pilot, lambda: app.engine.wait_idle(0) and app.snapshot.homed, 30)
+                assert await _until(pilot, lambda: all(f.cursor_blink for f in fields))
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())

@@ -10,6 +10,10 @@ clock; these figures depend on the machine and its load, so they live here).
   PBR session screen, vs the console's telemetry poll rate (ratio: 1 = every poll refreshed it).
 - ui.underruns: the engine's underruns + late refills for that trial, streamed in real time with
   the console running in the same process (baseline 0).
+- ui.share_120x40, ui.share_200x60 (full run only): the same pulse with the camera on and the
+  console governed as `shakebot` runs it, at those terminal sizes: the main thread's share of a
+  core against pollrate.UI_BUDGET, with the trial's outcome, camera PGD, tracked frame rate and a
+  Pi 4 estimate in the note.
 Lives in ui/ (it drives Textual); commands/bench.py runs it with the other benchmarks.
 """
 
@@ -31,6 +35,7 @@ from shakebot_tui.ui import pollrate
 
 SIZE = (80, 24)
 LARGE = (200, 60)   # the large-terminal trial (full run only): the console's heaviest drawing
+MEDIUM = (120, 40)  # a common terminal, the same trial (full run only)
 TRACE_REPEATS = 5   # redraws of the trial's trace timed after it
 
 
@@ -173,11 +178,15 @@ def trial_in_real_time(folder: Path, *, size: tuple[int, int] = SIZE, camera: bo
             plot, plot_size = plots[0], (0, 0)   # the one on screen (a wide one may be hidden)
             samples: list[tuple[float, int, int, float, float]] = []
             # (wall s, gauge updates, app polls, main-thread CPU s, poll rate Hz)
+            tracked: list[float] = []   # the tag tracker's frames/s while RUNNING (telemetry)
             end = time.monotonic() + 120
             # the trial ends at its response question, or in the fault dialog (a real-time stall on
             # a loaded machine is a result of this benchmark, reported in ui.underruns)
             while time.monotonic() < end and not isinstance(app.screen, (ResponseScreen, FaultScreen)):
-                if app.engine.telemetry.snapshot().state == State.RUNNING:
+                snap = app.engine.telemetry.snapshot()
+                if snap.state == State.RUNNING:
+                    if snap.camera_processed_fps > 0:   # 0 until the tracker's first budget window
+                        tracked.append(snap.camera_processed_fps)
                     samples.append((time.perf_counter(), gauge.updates, app.polls, time.thread_time(),
                                     float(getattr(app, "poll_now_hz", app.poll_hz))))
                     plot = max(plots, key=lambda p: p.size.area)
@@ -190,7 +199,9 @@ def trial_in_real_time(folder: Path, *, size: tuple[int, int] = SIZE, camera: bo
             c0 = time.thread_time()
             for _ in range(TRACE_REPEATS):   # the trial's own trace, at its size while RUNNING
                 plot.draw(*plot_size)
+            perception = (app.last_report or {}).get("perception")   # AchievedReport or None
             return {"samples": samples, "row": dict(app.last_row or {}),
+                    "n_camera": getattr(perception, "n_camera", None), "tracked_fps": tracked,
                     "trace_s": (time.thread_time() - c0) / TRACE_REPEATS, "trace_size": plot_size,
                     "stream": dict((app.last_report or {}).get("stream") or {}), "poll_hz": app.poll_hz}
 
@@ -229,9 +240,11 @@ def run(quick: bool = False) -> list[BenchResult]:
                                     + (f" ({row.get('reason')})" if row.get("reason") else "")
                                     + ", console in the same process"))
         if not quick:
-            (d / "large").mkdir()
-            big = trial_in_real_time(d / "large", size=LARGE, camera=True, governed=True)
-            out.append(_screen_share(big["samples"], big["row"], big["stream"], big["trace_s"]))
+            for size in (MEDIUM, LARGE):
+                (d / f"{size[0]}x{size[1]}").mkdir()
+                big = trial_in_real_time(d / f"{size[0]}x{size[1]}", size=size, camera=True, governed=True)
+                out.append(_screen_share(big["samples"], big["row"], big["stream"], big["trace_s"],
+                                         big["n_camera"], big["tracked_fps"], size=size))
     return out
 
 
@@ -249,14 +262,15 @@ def _gauge_rate(samples: list[tuple[float, int, int, float, float]], poll_hz: fl
 
 
 def _screen_share(samples: list[tuple[float, int, int, float, float]], row: dict, stream: dict,
-                  trace_s: float = 0.0) -> BenchResult:
+                  trace_s: float = 0.0, n_camera: int | None = None,
+                  tracked_fps: list[float] | None = None, size: tuple[int, int] = LARGE) -> BenchResult:
     """The main thread's share of a core while RUNNING (the console's drawing and polling, with
     the benchmark's own 10 ms checks), against the governor's budget (ratio share / budget: <= 1
     means it held); the note gives the poll rates it ran at, what the trial achieved, and the CPU
     per poll plus a trace redraw (trace_s, CPU s) scaled to a Pi 4 at the governor's floor
     (benchmarks.cpu.PI4_CORE_FACTOR, stated), where every poll redraws the trace."""
     budget = pollrate.UI_BUDGET
-    name = f"ui.share_{LARGE[0]}x{LARGE[1]}"
+    name = f"ui.share_{size[0]}x{size[1]}"
     if len(samples) < 2 or samples[-1][0] <= samples[0][0]:
         return BenchResult(name, 0.0, "core", baseline="UI budget", baseline_value=budget, ratio=0.0,
                            note="the trial stopped before the console could be timed")
@@ -269,6 +283,7 @@ def _screen_share(samples: list[tuple[float, int, int, float, float]], row: dict
     pgd, want = row.get("achieved_pgd_m"), row.get("desired_pgd_m")
     pgd_txt = (f"camera PGD {1e3 * float(pgd):.1f} of {1e3 * float(want):.1f} mm"
                if pgd not in (None, "") and want not in (None, "") else "no camera PGD")
+    pgd_txt += _camera_rate(n_camera, tracked_fps or [])
     return BenchResult(name, share, "core", baseline="UI budget", baseline_value=budget,
                        ratio=share / budget,
                        note=f"camera on, governed; polled at {rates[0]:g}-{rates[-1]:g} Hz over "
@@ -279,6 +294,17 @@ def _screen_share(samples: list[tuple[float, int, int, float, float]], row: dict
                               f"{1e3 * per_poll:.0f} ms per poll here, a trace redraw {1e3 * trace_s:.0f} "
                               f"ms: a Pi 4 (x{PI4_CORE_FACTOR}) at the {pollrate.MIN_HZ:g} Hz floor, "
                               f"a redraw every poll, <= {pi4:.2f} of a core")
+
+
+def _camera_rate(n_camera: int | None, tracked_fps: list[float]) -> str:
+    """' (N camera fixes, tracked at A-B fps)': the size of the tag track the trial's report was
+    measured from (perception.report.AchievedReport.n_camera, baseline included) and the range of
+    the tracker's frame rate while RUNNING (TelemetrySnapshot.camera_processed_fps, below the
+    camera's rate when the CPU budget decimated); '' without either."""
+    parts = [f"{n_camera} camera fixes"] if n_camera is not None else []
+    if tracked_fps:
+        parts.append(f"tracked at {min(tracked_fps):.0f}-{max(tracked_fps):.0f} fps")
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,7 +22,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from shakebot_tui.engine.api import TelemetrySnapshot
+from textual.widgets import Input
+
+from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 
 SLOW_FACTOR = 0.5    # of the poll rate while the tracker is short of CPU
 UI_BUDGET = 0.30     # share of one core the console's main thread may use (rendering included)
@@ -110,8 +112,25 @@ def start(app: Any) -> None:
     app.poll_timer = app.set_interval(1.0 / app.poll_now_hz, app.poll)
 
 
+def steady_cursor(app: Any, snap: TelemetrySnapshot) -> None:
+    """While the bed moves, text fields do not blink their cursor; they blink again once it stops.
+
+    Each blink redraws the screen: on a 200x60 one ~23 ms of main thread twice a second, about
+    half the console's load at the MIN_HZ floor, and nobody types while the bed moves. Acts on the
+    transitions only (app.cursor_steady), on every screen in the stack."""
+    moving = snap.state in MOVING
+    if getattr(app, "cursor_steady", False) == moving:
+        return
+    app.cursor_steady = moving
+    for screen in app.screen_stack:
+        for field in screen.query(Input):
+            field.cursor_blink = not moving
+
+
 def follow(app: Any) -> None:
-    """After a poll: re-arm the timer when the load or the snapshot asks for another rate."""
+    """After a poll: steady the cursor while the bed moves; re-arm the timer when the load or the
+    snapshot asks for another rate."""
+    steady_cursor(app, app.snapshot)
     timer = getattr(app, "poll_timer", None)
     if timer is None:
         return
