@@ -24,7 +24,7 @@ from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.boundary import theory_line
 from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory, theory_text
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ResponseScreen
 from shakebot_tui.ui.screens.profile import profile_files
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.ui.text import before_shaking, phase_text
@@ -238,7 +238,7 @@ class ClassroomScreen(ConsoleScreen):
         said = f"The class voted {self.votes.text()}.\n\n" if self.votes else ""
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
-        self.app.push_screen(ConfirmNoDefaultScreen(
+        ask(self, ConfirmNoDefaultScreen(
             "Ready to shake", f"{said}Stand the block '{sp.name}' upright on the bed.\n"
             f"Motion: {st.motion.describe()} (classroom limits apply)." + (f"\n{first}" if first else "")
             + "\n\nEverybody stand back. F1 stops the table at once.", go="Shake"), go)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
+from textual.screen import ModalScreen, Screen
 from textual.widgets import Button, Label, Static
 
 
@@ -38,6 +40,20 @@ class ConfirmScreen(ModalScreen[bool]):
 
     def action_answer(self, yes: bool) -> None:
         self.dismiss(yes)
+
+
+def ask(owner: Screen, dialog: ModalScreen[Any], callback: Callable[[Any], None]) -> bool:
+    """Push `dialog` (callback gets its answer) over `owner`, unless `owner` is no longer the top
+    screen: returns whether it was pushed.
+
+    Keys typed ahead are queued to the screen that was on top when they came. A quick double Enter
+    (or keys an SSH link delivers together) ran a screen's "shake" action twice, so a second "Place
+    the PBR" dialog stood under the first: the first's y started the trial, the second then covered
+    the live gauges for the whole motion, and its y would have shaken the same motion again."""
+    if owner.app.screen is not owner:
+        return False
+    owner.app.push_screen(dialog, callback)
+    return True
 
 
 class ConfirmNoDefaultScreen(ConfirmScreen):

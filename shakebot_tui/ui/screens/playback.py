@@ -23,7 +23,7 @@ from shakebot_tui.experiments.iterate import IterationError, IterationResult
 from shakebot_tui.ui.iteration import DEFAULT_PASSES, ConsoleIteration, summary
 from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen
 from shakebot_tui.ui.widgets.records import RecordTree, default_record_dir, record_places
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
@@ -293,7 +293,7 @@ class PlaybackScreen(ConsoleScreen):
                     self.app.engine.submit(api.Home())
                 self.app.engine.submit(cmd)
 
-        self.app.push_screen(ConfirmNoDefaultScreen("Play the record", body, go="Shake"), go)
+        ask(self, ConfirmNoDefaultScreen("Play the record", body, go="Shake"), go)
 
     def _on_event(self, ev: Any) -> None:
         if self.iteration is not None:
@@ -343,8 +343,8 @@ class PlaybackScreen(ConsoleScreen):
                 + ("\nThe bed is not homed: it will home first." if not self.app.snapshot.homed else "") + "\n\n"
                 "Every pass shakes the bed. Fix a glued or dummy specimen, not the rock under test.\n"
                 "Keep clear of the table. F1 or Esc Esc stops it at once.")
-        self.app.push_screen(ConfirmNoDefaultScreen("Drive iteration", body, go="Iterate"),
-                             lambda yes: self._start_iteration(req, int(passes)) if yes else None)
+        ask(self, ConfirmNoDefaultScreen("Drive iteration", body, go="Iterate"),
+            lambda yes: self._start_iteration(req, int(passes)) if yes else None)
 
     def _start_iteration(self, req: api.MotionRequest, passes: int) -> None:
         try:

@@ -19,7 +19,7 @@ from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine.api import MOVING
@@ -199,7 +199,7 @@ class ProfileScreen(ConsoleScreen):
 
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
-        self.app.push_screen(ConfirmNoDefaultScreen(
+        ask(self, ConfirmNoDefaultScreen(
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
             + (f"\n{first}" if first else "")

@@ -17,7 +17,7 @@ from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, diagram_terms, fit_boundary
 from shakebot_tui.ui.preview import Preview, pulse_preview
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen, ResponseScreen
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.sessionforms import (SPECIMEN_FIELDS, parse_specimen, placement_message,
@@ -193,7 +193,7 @@ class SessionScreen(ConsoleScreen):
             if yes:
                 self._submit_trial(cmd)
 
-        self.app.push_screen(ConfirmNoDefaultScreen("Place the PBR", body, go="Shake"), go)
+        ask(self, ConfirmNoDefaultScreen("Place the PBR", body, go="Shake"), go)
 
     def _submit_trial(self, cmd: api.RunTrial) -> None:
         for panel in self.query(RunPanel):
