@@ -53,3 +53,17 @@ def test_every_stage_is_measured_and_the_trial_is_at_the_stated_rates():
     assert {"tracker", "accelerometer", "worker", "post"} <= set(m)
     assert all(m[k] > 0 for k in ("tracker", "accelerometer", "worker", "post"))
     assert m["frames"] == pytest.approx(m["duration_s"] * 100.0, abs=2)
+
+
+def test_the_readme_states_the_budgets_constants():
+    """The README's CPU paragraph quotes the bench's stated factor and target and the reader's
+    budget: they must be the code's."""
+    from pathlib import Path
+
+    from shakebot_tui.perception.budget import DEFAULT_BUDGET_CORES, BudgetPolicy
+
+    text = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
+    assert f"a stated per-core factor of {PI4_CORE_FACTOR:g}" in text
+    assert f"against the {TARGET_PI4_CORES:g}-core target" in text
+    assert f"over a budget of {DEFAULT_BUDGET_CORES:.2f} of a core" in text
+    assert f"never below {BudgetPolicy().min_fps:g} fps" in text

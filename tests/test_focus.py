@@ -128,3 +128,32 @@ def test_the_engine_warns_when_a_trials_focus_differs_from_the_calibrations(tmp_
     assert [e for e in evs if isinstance(e, TrialCompleted)][0].row["outcome"] == "completed"
     warns = [e.text for e in evs if isinstance(e, Message) and "focus changed" in e.text]
     assert len(warns) == 1, [e for e in evs if isinstance(e, Message)]
+
+
+def test_the_reader_measures_the_focus_after_the_motion_not_while_it_tracks(monkeypatch):
+    """The reference's edge blur (~40 ms of CPU here, ~0.2 s on a Pi 4) is not measured on the
+    live path: processing the frames calls focus_of never; the first read of reader.focus calls
+    it once, on the reference frame, and gives the blur the camera renders."""
+    from types import SimpleNamespace
+
+    from drivers.rigconfig import CameraConfig
+    from drivers.sim.camera_model import CameraRender, camera_truth
+    from shakebot_tui.benchmarks.cpu import _make_inputs
+    from shakebot_tui.perception import reader as reader_mod
+    from shakebot_tui.perception.intrinsics import CameraIntrinsics
+
+    calls = []
+    real = reader_mod.focus_of
+    monkeypatch.setattr(reader_mod, "focus_of", lambda *a: calls.append(1) or real(*a))
+    inp = _make_inputs(0.4, 0.08)
+    cfg = CameraConfig(fps=100.0)
+    tr = camera_truth(cfg, {})
+    intr = CameraIntrinsics(K=tr.K, dist=tr.dist, width=tr.width, height=tr.height)
+    rd = reader_mod.PerceptionReader(SimpleNamespace(), intr, cfg.tag_size_m, cfg.tag_ids, budget=None)
+    assert len(list(rd.process(inp.frames))) > 20 and rd.estimator.ready
+    assert calls == []
+    f = rd.focus
+    assert calls == [1] and f is not None
+    blur = CameraRender().blur_px   # the bench's frames use the default render
+    assert abs(f.blur_px / math.hypot(blur, 0.63) - 1) < 0.1, (f, blur)   # as sigma's test
+    assert rd.focus is f and calls == [1]

@@ -86,7 +86,9 @@ def _time(fn) -> tuple[float, object]:
     return time.process_time() - c0, out
 
 
-def _tracker(inp: _Inputs) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
+def _tracker(inp: _Inputs) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
+    """(CPU s of the reader over the frames, its track (t, x), CPU s of its focus measurement,
+    which the engine asks for after the motion)."""
     from drivers.rigconfig import CameraConfig
     from drivers.sim.camera_model import camera_truth
     from shakebot_tui.perception.intrinsics import CameraIntrinsics
@@ -98,7 +100,8 @@ def _tracker(inp: _Inputs) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
     reader = PerceptionReader(SimpleNamespace(), intr, cfg.tag_size_m, cfg.tag_ids, budget=None)   # type: ignore[arg-type]
     cpu, out = _time(lambda: reader.process(inp.frames))
     ds = list(out)  # type: ignore[call-overload]
-    return cpu, (np.array([d.t for d in ds]), np.array([d.x_m for d in ds]))
+    focus_cpu, _ = _time(lambda: reader.focus)
+    return cpu, (np.array([d.t for d in ds]), np.array([d.x_m for d in ds])), focus_cpu
 
 
 def _accelerometer(inp: _Inputs) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
@@ -176,12 +179,12 @@ def measure(quick: bool = False) -> dict[str, float]:
     """CPU seconds of each host stage over one trial, and the trial's length (s)."""
     inp = _make_inputs(0.4, 0.08) if quick else _make_inputs(0.25, 0.2)
     with one_cv_thread():
-        cam_cpu, cam = _tracker(inp)
+        cam_cpu, cam, focus_cpu = _tracker(inp)
         edges, subpix = tracker_comparison(inp)
     acc_cpu, acc = _accelerometer(inp)
     return {"duration_s": inp.duration_s, "frames": float(len(inp.frames)), "tracker": cam_cpu,
             "reader_edges": edges, "reader_subpix": subpix,
-            "accelerometer": acc_cpu, "worker": _worker(inp), "post": _post(inp, cam, acc)}
+            "accelerometer": acc_cpu, "worker": _worker(inp), "post": _post(inp, cam, acc) + focus_cpu}
 
 
 def pi4_choice(per_frame_host_s: float, policy: BudgetPolicy | None = None) -> tuple[float, BudgetState]:
@@ -240,7 +243,8 @@ def run(quick: bool = False) -> list[BenchResult]:
                     "ROI every frame (the tracker before it)"),
         BenchResult("cpu.post_trial_s_per_trial_s", per_s["post"], "CPU s / trial s", "one core of this machine",
                     1.0, 1.0 / per_s["post"] if per_s["post"] > 0 else None,
-                    f"after the motion (not live): fusion, peaks, spectra of the trial; x {PI4_CORE_FACTOR} = "
+                    f"after the motion (not live): fusion, peaks, spectra and the focus check of the trial; "
+                    f"x {PI4_CORE_FACTOR} = "
                     f"{per_s['post'] * PI4_CORE_FACTOR * dur:.2f} Pi 4 CPU s for this trial"),
         _budget_row(per_frame),
     ]

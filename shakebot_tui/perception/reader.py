@@ -31,6 +31,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from drivers.base import Camera, Frame
 from shakebot_tui.perception.budget import BudgetMeter, BudgetPolicy, BudgetState
 from shakebot_tui.perception.displacement import DisplacementEstimator
@@ -93,7 +95,19 @@ class PerceptionReader:
         self._latest: Displacement | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.focus: Focus | None = None
+        self._focus: Focus | None = None
+        self._focus_src: tuple[np.ndarray, dict] | None = None   # the last reference's image and tags
+
+    @property
+    def focus(self) -> Focus | None:
+        """The edge blur at the last reference (sharpness.focus_of; None before one, or when no
+        edge was fitted). Measured when first asked, after the motion: it is off the live path
+        (~40 ms of CPU here, ~0.2 s on a Pi 4, once per reference)."""
+        with self._lock:
+            src, self._focus_src = self._focus_src, None
+        if src is not None:
+            self._focus = focus_of(*src)
+        return self._focus
 
     @classmethod
     def for_rig(cls, rig, *, sigma: float = 1.0, intrinsics: CameraIntrinsics | None = None,
@@ -205,7 +219,7 @@ class PerceptionReader:
                 if len(self._ref) >= self.reference_frames:
                     self.estimator.set_reference(self._ref)
                     self._ref = []
-                    self.focus = focus_of(f.image, tags)   # the edge blur at this reference
+                    self._focus_src = (f.image.copy(), tags)   # measured when asked (focus)
                 return None
             x_ref = self._x_ref
             m = self.estimator.measure(tags, t)
