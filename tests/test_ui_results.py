@@ -92,11 +92,36 @@ def test_results_show_the_fit_accuracy_and_housners_theory_for_the_block(tmp_pat
                 text, line = info(), res.query_one("#results-diagram").prediction
         finally:
             close_sim_app(app)
-        assert f"agrees with {agree} of {len(trials)} answered trials" in text
+        assert f"agrees with {agree} of {len(trials)} answered trials (under each trial's cosine pulse)" in text
         assert "fit: " in text and f"of {len(trials)} answered trials on their side" in text
         assert line is not None and min(line[1]) > b / h and all(0.025 < k < 0.2 for k in line[0])
 
     asyncio.run(go())
+
+
+def test_theory_agreement_takes_each_rows_theory_under_the_measured_motion():
+    """A trial's stored theory_outcome (the engine's rocking integration under the bed motion it
+    measured) is what theory is judged by, not a recomputation under the planned cosine pulse;
+    a row without one falls back to its pulse, and the results line says which was used."""
+    from drivers.physics.rocking import topples_cosine
+    from shakebot_tui.ui.boundary import diagram_points, theory_agreement, theory_basis
+
+    b, h = 0.02, 0.08
+    # planned 0.6 g / 0.1 s topples this block in theory; the bed made less, the engine's theory under
+    # what it made says balanced, and the rock stayed up
+    assert topples_cosine(0.6, 0.1, b, h)
+    rows = [dict(trial=1, outcome="completed", response="balanced", motion_kind="pulse", pga_g=0.6,
+                 pgv_pga_s=0.1, theory_outcome="balanced"),
+            dict(trial=2, outcome="completed", response="toppled", motion_kind="pulse", pga_g=0.7,
+                 pgv_pga_s=0.06, theory_outcome=""),
+            dict(trial=3, outcome="completed", response="unknown", motion_kind="pulse", pga_g=0.3,
+                 pgv_pga_s=0.1, theory_outcome="toppled")]
+    pts = diagram_points(rows, "requested")
+    assert [p.theory for p in pts] == ["balanced", "", "toppled"]
+    assert theory_agreement(b, h, pts) == (1 + int(topples_cosine(0.7, 0.06, b, h)), 2, 1)
+    assert theory_basis(1, 2) == " (1 under the measured bed motion, 1 under their cosine pulse)"
+    assert theory_basis(2, 2) == " (under the measured bed motion)"
+    assert theory_basis(0, 2) == " (under each trial's cosine pulse)" and theory_basis(0, 0) == ""
 
 
 def test_results_show_each_lines_lognormal_fragility(tmp_path):

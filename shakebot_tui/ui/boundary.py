@@ -40,7 +40,9 @@ def diagram_points(rows: Iterable[dict], terms: str | None = None) -> list[Diagr
             continue
         if not (math.isfinite(pga) and math.isfinite(kappa)):
             continue
-        out.append(DiagramPoint(float(kappa), float(pga), str(r.get("response") or "")))
+        theory = str(r.get("theory_outcome") or "")
+        out.append(DiagramPoint(float(kappa), float(pga), str(r.get("response") or ""),
+                                theory if theory in ("toppled", "balanced") else ""))
     return out
 
 
@@ -101,14 +103,34 @@ def theory_line(b: float, h: float, points: Sequence[DiagramPoint], *, n: int = 
     return ([k for k, _ in pts], [a for _, a in pts]) if pts else None
 
 
-def theory_agreement(b: float, h: float, points: Sequence[DiagramPoint]) -> tuple[int, int]:
-    """(agree, answered): answered trials whose outcome Housner's block under that exact cosine
-    pulse shares (integrated per trial, so safe islands count; ~40 ms a trial)."""
+def theory_agreement(b: float, h: float, points: Sequence[DiagramPoint]) -> tuple[int, int, int]:
+    """(agree, answered, measured): answered trials whose outcome theory shares, and how many of
+    those were judged under their measured bed motion. A point's stored theory (its row's
+    theory_outcome, which the engine integrated under the motion the bed made) is used when it
+    has one; otherwise Housner's block under the point's cosine pulse (integrated per trial, so
+    safe islands count; ~40 ms a trial)."""
     from drivers.physics.rocking import topples_cosine
 
     answered = [p for p in points if p.response in ("toppled", "balanced")]
-    agree = sum(topples_cosine(p.pga_g, p.pgv_pga_s, b, h) == (p.response == "toppled") for p in answered)
-    return agree, len(answered)
+    agree = measured = 0
+    for p in answered:
+        if p.theory:
+            predicted, measured = p.theory == "toppled", measured + 1
+        else:
+            predicted = topples_cosine(p.pga_g, p.pgv_pga_s, b, h)
+        agree += predicted == (p.response == "toppled")
+    return agree, len(answered), measured
+
+
+def theory_basis(measured: int, answered: int) -> str:
+    """' (...)': what theory_agreement judged the answered trials under, for the results line."""
+    if answered <= 0:
+        return ""
+    if measured >= answered:
+        return " (under the measured bed motion)"
+    if measured == 0:
+        return " (under each trial's cosine pulse)"
+    return f" ({measured} under the measured bed motion, {answered - measured} under their cosine pulse)"
 
 
 def fragility_lines(points: Sequence[DiagramPoint], *, level: float = 0.9) -> list[str]:

@@ -13,7 +13,7 @@ from textual.widgets import DataTable, OptionList, Static
 from textual.widgets.option_list import Option
 
 from shakebot_tui.ui.boundary import (diagram_points, fit_accuracy, fit_boundary, fragility_lines,
-                                      theory_agreement, theory_line)
+                                      theory_agreement, theory_basis, theory_line)
 from shakebot_tui.ui.screens.base import ConsoleScreen
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 
@@ -152,11 +152,12 @@ class ResultsScreen(ConsoleScreen):
     def _compute_theory(self, gen: int, b: float, h: float, pts: list) -> None:
         try:
             line = theory_line(b, h, pts)
-            agree, n = theory_agreement(b, h, pts)
+            agree, n, measured = theory_agreement(b, h, pts)
         except Exception as exc:  # noqa: BLE001 - no theory line; the results stay
             self.app.call_from_thread(self._set_theory, gen, None, f"not available ({exc})")
             return
-        words = f"agrees with {agree} of {n} answered trials" if n else "no answered trials"
+        words = (f"agrees with {agree} of {n} answered trials{theory_basis(measured, n)}" if n
+                 else "no answered trials")
         self.app.call_from_thread(self._set_theory, gen, line, words)
 
     def _set_theory(self, gen: int, line: tuple[list[float], list[float]] | None, words: str) -> None:

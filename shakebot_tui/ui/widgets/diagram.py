@@ -23,6 +23,7 @@ class DiagramPoint:
     pgv_pga_s: float
     pga_g: float
     response: str  # toppled | balanced | skipped / ""
+    theory: str = ""   # the row's theory_outcome (engine.theory: rocking under the measured motion)
 
 
 def diagram_lines(points: Sequence[DiagramPoint], width: int, height: int, *,
