@@ -70,7 +70,7 @@ def test_full_pbr_session_writes_the_session_files(tmp_path):
                     [(rows[i + 1]["achieved_pga_g"], rows[i + 1]["achieved_pgv_pga_s"]) for i in range(len(trials))]
                 for p, (a, k, _, _) in zip(pts, trials):    # near the requested ones
                     assert p.pga_g == pytest.approx(a, rel=0.6) and p.pgv_pga_s == pytest.approx(k, rel=0.6)
-                assert "achieved PGA" in screen_text(app)
+                assert "plotted at achieved PGA" in " ".join(screen_text(app).split())
                 folder = Path(scr._session_dir())
                 await pilot.press("ctrl+f")
                 assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen))

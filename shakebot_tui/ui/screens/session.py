@@ -316,7 +316,7 @@ class SessionScreen(ConsoleScreen):
         n_t = sum(p.response == "toppled" for p in pts)
         n_b = sum(p.response == "balanced" for p in pts)
         self._status(f"{len(self.rows)} trial(s): {n_t} toppled, {n_b} balanced"
-                     + (f", {terms} PGA" if pts else "")
+                     + (f", plotted at {terms} PGA" if pts else "")
                      + ("" if boundary else "  (fit once both outcomes are seen)") + self.theory_note)
 
     def _status(self, text: str) -> None:
