@@ -244,3 +244,22 @@ def test_leaving_with_accepted_unsaved_values_asks_and_the_hint_names_the_accept
         assert load_latest(tmp_path, app.rig.config.name) is None
 
     asyncio.run(go())
+
+
+def test_the_step_result_says_why_the_switch_distance_was_not_cross_checked():
+    """Without calibrated intrinsics the step count is not cross-checked by the camera; the panel
+    says so and what to do (the procedure's own reason used to be overwritten by the result)."""
+    from types import SimpleNamespace
+
+    from shakebot_tui.ui.screens.calibrate import run_text
+
+    travel = SimpleNamespace(fit=lambda: SimpleNamespace(value=81.6935e-6), corrected=[4712.7, 4712.7],
+                             counts=[4715, 4715], camera=None)
+    run = SimpleNamespace(travel=travel)
+    text = run_text("steps", run, 81.4e-6)
+    assert text.startswith("step 81.6935 µm (+0.361 % vs nominal); passes 4712.7, 4712.7 steps")
+    assert "not cross-checked by the camera (Accept the camera intrinsics first, then Redo this step)" in text
+    assert run_text("steps", run, 81.4e-6, camera=False).endswith("not cross-checked by the camera (no camera)")
+    check = SimpleNamespace(camera_m=0.36042, deviation=0.00117, warning=None)
+    checked = run_text("steps", SimpleNamespace(travel=SimpleNamespace(**{**vars(travel), "camera": check})), 81.4e-6)
+    assert checked.endswith("switch distance by the camera 360.42 mm (+0.12 %)")

@@ -50,16 +50,18 @@ def _rms_mm(fit: Any) -> float:
     return float(r() if callable(r) else r) * 1e3
 
 
-def _camera_text(check: Any) -> str:
-    """The camera's switch distance beside the rig file's (empty when not cross-checked)."""
+def _camera_text(check: Any, camera: bool = True) -> str:
+    """The camera's switch distance beside the rig file's, or why it was not cross-checked (no
+    camera, or no calibrated intrinsics to measure with)."""
     if check is None:
-        return "; switch distance not cross-checked by the camera"
+        return "; switch distance not cross-checked by the camera " + (
+            "(Accept the camera intrinsics first, then Redo this step)" if camera else "(no camera)")
     s = f"; switch distance by the camera {check.camera_m * 1e3:.2f} mm ({check.deviation * 100:+.2f} %)"
     return s + (" CHECK IT: see the warning" if check.warning else "")
 
 
-def run_text(key: str, run: Any, nominal_step_m: float) -> str:
-    """The measured value of one procedure with its residuals, in words."""
+def run_text(key: str, run: Any, nominal_step_m: float, *, camera: bool = True) -> str:
+    """The measured value of one procedure with its residuals, in words (camera: the rig has one)."""
     if key == "intrinsics":
         f = run.intrinsics.fit
         return (f"fx {f.fx:.1f} px, fy {f.fy:.1f} px; reprojection rms {f.rms_px:.3f} px "
@@ -69,7 +71,7 @@ def run_text(key: str, run: Any, nominal_step_m: float) -> str:
         v = fit.value
         return (f"step {v * 1e6:.4f} µm ({(v / nominal_step_m - 1) * 100:+.3f} % vs nominal); "
                 f"passes {', '.join(f'{c:.1f}' for c in run.travel.corrected or run.travel.counts)} steps"
-                + _camera_text(run.travel.camera))
+                + _camera_text(run.travel.camera, camera))
     if key == "identify":
         m = run.identify.model
         return (f"{m.natural_freq_hz:.1f} Hz, damping {m.damping_ratio:.3f}, lag {m.lag_s * 1e3:.1f} ms, "
@@ -235,7 +237,7 @@ class CalibrationScreen(ConsoleScreen):
         self._finish(key)
         self.panel(key).run = run
         self.query_one(f"#prog-{key}", ProgressBar).update(progress=1.0)
-        text = run_text(key, run, self.app.mechanics.step_m)
+        text = run_text(key, run, self.app.mechanics.step_m, camera=self.app.rig.camera is not None)
         self.query_one(f"#live-{key}", Static).update(f"[green]✓[/] {text}")
         self.query_one(f"#accept-{key}", Button).disabled = False
         self.query_one(f"#accept-{key}", Button).focus()
