@@ -148,3 +148,45 @@ def test_shakebot_run_opens_the_console_on_the_given_profile_or_lesson(tmp_path)
 
     asyncio.run(go(saved, ProfileScreen))
     asyncio.run(go(lesson, ClassroomScreen))
+
+
+def test_a_profile_whose_next_trial_comes_under_another_screen_pauses(tmp_path):
+    """A confirmation is only asked while its screen is on top (modals.ask: a typed-ahead key must
+    not stack a second one). When an engine event leads to the next trial while another screen
+    covers the profile (its report here), the run pauses at that motion instead of waiting for
+    a dialog that never shows; Start goes on from it."""
+    from shakebot_tui.ui.screens.report import ReportScreen
+
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "ui-three.toml").write_text(PROFILE)
+
+    async def go():
+        app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
+        try:
+            async with app.run_test(size=(100, 30)) as pilot:
+                await pilot.press("f")
+                scr = await on_screen(pilot, ProfileScreen)
+                scr.choose(scr.files[[p.name for p in scr.files].index("ui-three.toml")])
+                scr.start()
+                assert await on_screen(pilot, ConfirmScreen, 30)
+                await pilot.press("y")
+                assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
+                await pilot.press("b")
+                assert await on_screen(pilot, ConfirmScreen, 30)   # trial 2 asks
+                await pilot.press("n")
+                assert await wait_for(pilot, lambda: "paused before pulse PGA 0.3 g" in _info(scr), 10)
+                app.push_screen(ReportScreen(dict(app.last_row or {})))
+                assert await on_screen(pilot, ReportScreen, 10)
+                scr.start()   # Start disabled, then the next trial asked: as a Refused event does
+                await pilot.pause(0.2)
+                assert not any(isinstance(s, ConfirmScreen) for s in app.screen_stack)
+                assert "paused before pulse PGA 0.3 g" in _info(scr)
+                assert not scr.query_one("#profile-start").disabled
+                app.pop_screen()
+                assert await wait_for(pilot, lambda: app.screen is scr, 10)
+                scr.start()
+                assert await on_screen(pilot, ConfirmScreen, 30)   # goes on: trial 2 asks again
+        finally:
+            close_sim_app(app)
+
+    asyncio.run(go())

@@ -238,10 +238,11 @@ class ClassroomScreen(ConsoleScreen):
         said = f"The class voted {self.votes.text()}.\n\n" if self.votes else ""
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
-        ask(self, ConfirmNoDefaultScreen(
-            "Ready to shake", f"{said}Stand the block '{sp.name}' upright on the bed.\n"
-            f"Motion: {st.motion.describe()} (classroom limits apply)." + (f"\n{first}" if first else "")
-            + "\n\nEverybody stand back. F1 stops the table at once.", go="Shake"), go)
+        if not ask(self, ConfirmNoDefaultScreen(
+                "Ready to shake", f"{said}Stand the block '{sp.name}' upright on the bed.\n"
+                f"Motion: {st.motion.describe()} (classroom limits apply)." + (f"\n{first}" if first else "")
+                + "\n\nEverybody stand back. F1 stops the table at once.", go="Shake"), go):
+            go(False)   # another screen is on top: not shaken, Shake asks again
 
     # ------------------------------------------------------------------------------- countdown
     def _start_countdown(self) -> None:

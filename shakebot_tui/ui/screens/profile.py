@@ -199,11 +199,13 @@ class ProfileScreen(ConsoleScreen):
 
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
-        ask(self, ConfirmNoDefaultScreen(
+        asked = ask(self, ConfirmNoDefaultScreen(
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
             + (f"\n{first}" if first else "")
             + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
+        if not asked:   # another screen is on top (an engine event led here): wait at this motion
+            go(False)
 
     def _pause(self) -> None:
         """Not now: the plan waits at this motion; Start goes on from it."""
