@@ -394,9 +394,10 @@ def test_a_row_with_overlapping_spans_is_drawn_as_rich_draws_it():
     assert not mine[8][1].bold and mine[9][1].bold and mine[9][1].color.name == "cyan" and mine[12][1].bold
 
 
-def test_text_fields_stop_blinking_while_the_bed_moves(tmp_path):
+def test_the_focused_field_stops_blinking_while_the_bed_moves(tmp_path):
     """Each cursor blink redraws the screen; while the bed moves (homing here, the rig clock held
-    by the test) no field blinks, and they blink again once it has stopped."""
+    by the test) the focused field does not blink, and once it has stopped it blinks again. The
+    other fields are left alone (turning their blink on again would start their timers)."""
     from textual.widgets import Input
 
     from shakebot_tui.engine.api import Home, State
@@ -409,17 +410,23 @@ def test_text_fields_stop_blinking_while_the_bed_moves(tmp_path):
             async with app.run_test(size=(100, 30)) as pilot:
                 app.open_screen("session")
                 scr = await on_screen(pilot, SessionScreen)
-                fields = list(scr.query(Input))
-                assert fields and all(f.cursor_blink for f in fields)
+                focused = scr.query_one("#spec-name", Input)
+                focused.focus()
+                others = [f for f in scr.query(Input) if f is not focused]
+                assert others and focused.cursor_blink and all(f.cursor_blink for f in others)
+                changed: list[Input] = []
+                for f in others:   # record any write to the other fields' blink
+                    f.watch(f, "cursor_blink", lambda _v, f=f: changed.append(f), init=False)
                 app.rig.clock.hold()
                 app.submit(Home())
                 assert await run_virtual_until(pilot, lambda: app.snapshot.state == State.HOMING, 20)
                 polls = app.polls
                 assert await _until(pilot, lambda: app.polls > polls)
-                assert not any(f.cursor_blink for f in fields)
+                assert not focused.cursor_blink
                 app.rig.clock.free()
                 assert await _until(pilot, lambda: app.engine.wait_idle(0) and app.snapshot.homed, 30)
-                assert await _until(pilot, lambda: all(f.cursor_blink for f in fields))
+                assert await _until(pilot, lambda: focused.cursor_blink)
+                assert changed == [] and all(f.cursor_blink for f in others)
         finally:
             close_sim_app(app)
 

@@ -113,18 +113,28 @@ def start(app: Any) -> None:
 
 
 def steady_cursor(app: Any, snap: TelemetrySnapshot) -> None:
-    """While the bed moves, text fields do not blink their cursor; they blink again once it stops.
+    """While the bed moves, the focused text field does not blink its cursor; it blinks again once
+    the bed has stopped and it has the focus (app.steady_fields: the fields held steady).
 
     Each blink redraws the screen: on a 200x60 one ~23 ms of main thread twice a second, about
-    half the console's load at the MIN_HZ floor, and nobody types while the bed moves. Acts on the
-    transitions only (app.cursor_steady), on every screen in the stack."""
-    moving = snap.state in MOVING
-    if getattr(app, "cursor_steady", False) == moving:
+    half the console's load at the MIN_HZ floor, and nobody types while the bed moves. Only the
+    focused field is touched: turning an unfocused field's blink back on starts its timer, which
+    then repaints a cursor nobody sees."""
+    held: set[Any] | None = getattr(app, "steady_fields", None)
+    if held is None:
+        held = app.steady_fields = set()
+    if snap.state in MOVING:
+        field = app.focused
+        if isinstance(field, Input) and field.cursor_blink:
+            field.cursor_blink = False
+            held.add(field)
         return
-    app.cursor_steady = moving
-    for screen in app.screen_stack:
-        for field in screen.query(Input):
-            field.cursor_blink = not moving
+    for field in list(held):
+        if not field.is_mounted:
+            held.discard(field)
+        elif field.has_focus:
+            field.cursor_blink = True
+            held.discard(field)
 
 
 def follow(app: Any) -> None:
