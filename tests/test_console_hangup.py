@@ -157,6 +157,33 @@ def test_a_signal_while_the_main_thread_holds_the_engines_lock_does_not_deadlock
     assert exits == []
 
 
+def test_a_second_signal_changes_nothing_and_the_deadline_runs_even_if_the_stop_blocks():
+    """SIGTERM then SIGHUP back to back: one trip, the first signal's exit status. The step output
+    here never returns from stop() (a hung pigpio socket, say): the guard is armed at the signal,
+    not after the stop, so the process still ends at its deadline (exit injected)."""
+    app = FakeApp()
+    blocked, stopping = threading.Event(), threading.Event()
+    app.rig = SimpleNamespace(steps=SimpleNamespace(stop=lambda: (stopping.set(), blocked.wait(30))))
+    exits: list[int] = []
+    done = threading.Event()
+    guard = hangup.ExitGuard(app.release, exit_process=lambda st: (exits.append(st), done.set()),
+                             deadline_s=0.5, wait=lambda ev, s: ev.is_set())   # the deadline passes at once
+
+    def raise_it() -> None:
+        signal.raise_signal(signal.SIGTERM)
+        signal.raise_signal(signal.SIGHUP)
+
+    try:
+        got = _signalled(app, guard, raise_it)
+        assert got == [signal.SIGTERM, signal.SIGHUP]
+        assert done.wait(10)                      # ended while stop() still blocks
+        assert exits == [128 + signal.SIGTERM] and not guard.stopped.is_set()
+        assert stopping.wait(10)                  # the trip comes before the stop
+        assert [c[0] for c in app.calls].count("trip") == 1
+    finally:
+        blocked.set()
+
+
 def test_the_guard_ends_the_process_even_when_the_release_hangs():
     exits: list[int] = []
     stuck = threading.Event()

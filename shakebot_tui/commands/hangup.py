@@ -10,11 +10,11 @@ A Python signal handler runs on the main thread between any two bytecodes, also 
 holds a lock the engine's trip needs (the telemetry's, the interlocks', a step driver's): tripping
 from the handler could deadlock it. So the handler only does what takes no lock: it gives SIGCONT
 back its default action (nothing to resume after a hang-up or a kill), writes the signal number to
-a pipe and asks the app to exit. A thread started at install() reads the pipe, trips the engine's
-"signal" fault (the step output stops at once and the worker records the trial as aborted), and
-is the `ExitGuard`: if the process has not ended `deadline_s` later, it releases the engine and the
-rig itself (on a thread of its own, waited for at most deadline_s) and ends the process with
-status 128 + signum.
+a pipe and asks the app to exit. A thread started at install() reads the pipe, arms the
+`ExitGuard` and trips the engine's "signal" fault (the step output stops at once and the worker
+records the trial as aborted). If the process has not ended `deadline_s` after the signal, the
+guard releases the engine and the rig itself (on a thread of its own, waited for at most
+deadline_s) and ends the process with status 128 + signum.
 """
 
 from __future__ import annotations
@@ -95,31 +95,33 @@ def install(app: Any, guard: ExitGuard | None = None) -> list[int]:
     got_signal: list[int] = []
     guard = guard or ExitGuard(app.release)
     read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
 
     def serve() -> None:
         try:
-            data = os.read(read_fd, 1)
+            data = os.read(read_fd, 1)   # the first signal's number (later ones change nothing)
         finally:
             os.close(read_fd)
-        if not data:   # uninstalled
-            return
         signum = data[0]
+        guard.arm(128 + signum)   # the deadline runs from the signal, even if the stop blocks
         name = signal.Signals(signum).name
         try:
             stop_motor(app, f"the console received {name} (an SSH drop or a kill): motion stopped")
         finally:
             guard.stopped.set()
-            guard.thread = threading.current_thread()
-            guard._run(128 + signum)
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
-        # no lock taken here: the main thread may hold any of them (see the module docstring)
+        # no lock taken here: the main thread may hold any of them (see the module docstring).
+        # Every signal writes (a second one may interrupt this handler anywhere): the write end
+        # is never closed, so no write can reach a reused descriptor; a full or closed pipe means
+        # the first signal is on its way already.
         got_signal.append(signum)
         signal.signal(signal.SIGCONT, signal.SIG_DFL)
-        if len(got_signal) == 1:
-            guard.signalled = True
+        guard.signalled = True
+        try:
             os.write(write_fd, bytes([signum]))
-            os.close(write_fd)
+        except OSError:
+            pass
         app.exit()
 
     installed = False
