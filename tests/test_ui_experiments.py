@@ -35,6 +35,23 @@ def _info(scr) -> str:
     return str(scr.query_one("#profile-info").render()).replace("\n", " ")
 
 
+async def _start_three(pilot):
+    """Run profile (f) on ui-three.toml, started; returns its screen."""
+    await pilot.press("f")
+    scr = await on_screen(pilot, ProfileScreen)
+    scr.choose(scr.files[[p.name for p in scr.files].index("ui-three.toml")])
+    scr.start()
+    return scr
+
+
+async def _shake(pilot, app, key="b"):
+    """The asked trial confirmed (y), shaken and answered (key)."""
+    assert await on_screen(pilot, ConfirmScreen, 30)
+    await pilot.press("y")
+    assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
+    await pilot.press(key)
+
+
 def test_profile_replay_plays_every_trial_and_records_answers(tmp_path):
     (tmp_path / "profiles").mkdir()
     (tmp_path / "profiles" / "ui-three.toml").write_text(PROFILE)
@@ -80,28 +97,19 @@ def test_a_profile_paused_and_started_again_goes_on_and_keeps_its_files(tmp_path
     (tmp_path / "profiles").mkdir()
     (tmp_path / "profiles" / "ui-three.toml").write_text(PROFILE)
 
-    async def shake(pilot, app, key="b"):
-        assert await on_screen(pilot, ConfirmScreen, 30)
-        await pilot.press("y")
-        assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
-        await pilot.press(key)
-
     async def go():
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(100, 30)) as pilot:
-                await pilot.press("f")
-                scr = await on_screen(pilot, ProfileScreen)
-                scr.choose(scr.files[[p.name for p in scr.files].index("ui-three.toml")])
-                scr.start()
-                await shake(pilot, app)
+                scr = await _start_three(pilot)
+                await _shake(pilot, app)
                 assert await on_screen(pilot, ConfirmScreen, 30)
                 await pilot.press("n")                        # not now
                 assert await wait_for(pilot, lambda: "paused before pulse PGA 0.3 g" in _info(scr), 10)
                 assert not scr.finished
                 scr.start()                                   # goes on with trial 2, not trial 1
-                await shake(pilot, app, "t")
-                await shake(pilot, app, "b")
+                await _shake(pilot, app, "t")
+                await _shake(pilot, app, "b")
                 assert await wait_for(pilot, lambda: scr.finished, 10)
                 assert "finished: 3 trial(s) in the session" in _info(scr)
                 folder = app.engine.session.path
@@ -164,14 +172,8 @@ def test_a_profile_whose_next_trial_comes_under_another_screen_pauses(tmp_path):
         app = sim_app(tmp_path, rig_file=quick_rig_file(tmp_path))
         try:
             async with app.run_test(size=(100, 30)) as pilot:
-                await pilot.press("f")
-                scr = await on_screen(pilot, ProfileScreen)
-                scr.choose(scr.files[[p.name for p in scr.files].index("ui-three.toml")])
-                scr.start()
-                assert await on_screen(pilot, ConfirmScreen, 30)
-                await pilot.press("y")
-                assert await wait_for(pilot, lambda: isinstance(app.screen, ResponseScreen), 30)
-                await pilot.press("b")
+                scr = await _start_three(pilot)
+                await _shake(pilot, app)
                 assert await on_screen(pilot, ConfirmScreen, 30)   # trial 2 asks
                 await pilot.press("n")
                 assert await wait_for(pilot, lambda: "paused before pulse PGA 0.3 g" in _info(scr), 10)
