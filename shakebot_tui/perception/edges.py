@@ -12,8 +12,8 @@ Per edge, profiles across it are sampled (bilinear, ``cv2.remap``) within BAND_C
 predicted edge, plus a few samples inside on the black border ring (BLACK_CELLS) and outside on the
 white bed (WHITE_CELLS); a cell = side / 8 for tag36h11. The white level is each edge's
 far-outside mean; the black level the tag's darkest edge-inside mean (an edge smeared across its
-normal mixes white into its inner samples, the least-smeared edge does not). A level error shifts opposite edges in opposite
-directions, so it scales the square but does not move it. Points are undistorted before the
+normal mixes white into its inner samples, the least-smeared edge does not). A level error shifts
+opposite edges in opposite directions, so it scales the square but does not move it. Points are undistorted before the
 lines are fitted when intrinsics are given (an image edge is curved by the lens), and the
 corners are distorted back to pixels.
 

@@ -202,7 +202,7 @@ def trial_in_real_time(folder: Path, *, size: tuple[int, int] = SIZE, camera: bo
             perception = (app.last_report or {}).get("perception")   # AchievedReport or None
             return {"samples": samples, "row": dict(app.last_row or {}),
                     "n_camera": getattr(perception, "n_camera", None), "tracked_fps": tracked,
-                    "trace_s": (time.thread_time() - c0) / TRACE_REPEATS, "trace_size": plot_size,
+                    "trace_s": (time.thread_time() - c0) / TRACE_REPEATS,
                     "stream": dict((app.last_report or {}).get("stream") or {}), "poll_hz": app.poll_hz}
 
     interval = sys.getswitchinterval()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import numpy as np
 from rich.text import Text
@@ -141,30 +141,25 @@ class Canvas:
         return True
 
     def lines(self) -> list[Text]:
-        """One Text per row; neighbouring cells of one style are one run (one span, so one
-        segment when drawn: a span per cell made a 200 x 45 plot cost 70 ms per redraw)."""
+        """One Text per row; neighbouring cells of one style are one run (append_runs)."""
         chars = _GLYPHS[self._bits]
         styles = np.where(self._bits > 0, self._style, 0)
         for (cx, cy), (glyph, style) in self._marks.items():
             chars[cy, cx], styles[cy, cx] = glyph, self._style_index(style)
-        out = []
-        for row_chars, row_styles in zip(chars.tolist(), styles):
-            t = Text()
-            cuts = [0, *(np.flatnonzero(row_styles[1:] != row_styles[:-1]) + 1).tolist(), self.width]
-            for a, b in zip(cuts[:-1], cuts[1:]):
-                t.append("".join(row_chars[a:b]), self._names[int(row_styles[a])] or None)
-            out.append(t)
-        return out
+        names = np.array(self._names, dtype=object)[styles]
+        return [append_runs(Text(), row_chars, row_names)
+                for row_chars, row_names in zip(chars.tolist(), names)]
 
 
-def append_runs(t: Text, cells: list[str], styles: list[str]) -> Text:
+def append_runs(t: Text, cells: list[str], styles: Sequence[str]) -> Text:
     """Append one-cell glyphs to t, one span per run of equal style ("" = none): a span per cell
-    made a 200-column gauge cost 15 ms per redraw in Textual."""
-    start = 0
-    for i in range(1, len(cells) + 1):
-        if i == len(cells) or styles[i] != styles[start]:
-            t.append("".join(cells[start:i]), styles[start] or None)
-            start = i
+    made a 200-column gauge cost 15 ms and a 200 x 45 plot 70 ms per redraw in Textual."""
+    if not cells:
+        return t
+    s = np.asarray(styles, dtype=object)
+    cuts = [0, *(np.flatnonzero(s[1:] != s[:-1]) + 1).tolist(), len(cells)]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        t.append("".join(cells[a:b]), s[a] or None)
     return t
 
 

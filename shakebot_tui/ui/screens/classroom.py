@@ -24,7 +24,7 @@ from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.boundary import theory_line
 from shakebot_tui.ui.lesson import StepResult, Votes, lesson_summary, parse_votes, pulse_theory, theory_text
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen, ask
 from shakebot_tui.ui.screens.profile import profile_files
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.ui.text import before_shaking, phase_text

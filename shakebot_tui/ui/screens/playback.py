@@ -23,7 +23,7 @@ from shakebot_tui.experiments.iterate import IterationError, IterationResult
 from shakebot_tui.ui.iteration import DEFAULT_PASSES, ConsoleIteration, summary
 from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ask
 from shakebot_tui.ui.widgets.records import RecordTree, default_record_dir, record_places
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot

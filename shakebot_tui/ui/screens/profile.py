@@ -19,7 +19,7 @@ from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen, ask
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine.api import MOVING

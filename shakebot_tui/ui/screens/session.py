@@ -17,7 +17,7 @@ from shakebot_tui.engine.api import MOVING, TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, diagram_terms, fit_boundary
 from shakebot_tui.ui.preview import Preview, pulse_preview
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask, ConfirmScreen, ResponseScreen
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen, ask
 from shakebot_tui.ui.widgets.diagram import ResponseDiagram
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.sessionforms import (SPECIMEN_FIELDS, parse_specimen, placement_message,
