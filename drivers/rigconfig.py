@@ -95,6 +95,18 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class FidelityConfig:
+    """How closely a trial must follow its target (fractions of the target's PGA like for like
+    at 25 Hz, PGV, PGD), and what the console does with a motion predicted to miss it: offer it
+    for the operator to accept (default), or refuse it (strict = true, for labs that want that)."""
+
+    pga: float = 0.03
+    pgv: float = 0.02
+    pgd: float = 0.02
+    strict: bool = False
+
+
+@dataclass(frozen=True)
 class RigConfig:
     kind: str
     name: str
@@ -105,6 +117,7 @@ class RigConfig:
     accelerometer: AccelerometerConfig
     camera: CameraConfig
     sim: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    fidelity: FidelityConfig = field(default_factory=FidelityConfig)
 
     @property
     def simulated(self) -> bool:
@@ -244,6 +257,14 @@ def _camera(s: Section) -> CameraConfig:
     return c
 
 
+def _fidelity(s: Section) -> FidelityConfig:
+    d = FidelityConfig()
+    f = FidelityConfig(pga=s.number("pga", 0.001, 1.0, d.pga), pgv=s.number("pgv", 0.001, 1.0, d.pgv),
+                       pgd=s.number("pgd", 0.001, 1.0, d.pgd), strict=s.boolean("strict", d.strict))
+    s.finish()
+    return f
+
+
 def parse_rig(data: Mapping[str, Any], source: str | Path = "<rig>") -> RigConfig:
     """Validate a parsed rig TOML document."""
     root = Section(source, data)
@@ -258,6 +279,7 @@ def parse_rig(data: Mapping[str, Any], source: str | Path = "<rig>") -> RigConfi
         accelerometer=_accel(root.sub("accelerometer")),
         camera=_camera(root.sub("camera")),
         sim=MappingProxyType(dict(root.sub("sim").data)),
+        fidelity=_fidelity(root.sub("fidelity")),
     )
     if kind != "sim" and "sim" in data:
         raise ConfigError(source, "sim", "{...}", "a [sim] table is only allowed when kind = \"sim\"")

@@ -163,3 +163,25 @@ def test_lines_are_capped_to_the_envelope():
     assert caps[1] == pytest.approx(MECH.max_acceleration_mps2 / G)
     with pytest.raises(ValueError, match="envelope allows at most"):
         AdaptiveSearch([SearchLine(5.0, 0.05, 1.2)], pga_limit_g=lambda k: pga_limit_for(MECH, k))
+
+
+def test_a_refusal_cuts_the_line_and_the_search_goes_on_inside_what_is_left():
+    """One refused PGA never ends a line: above an envelope limit the range ends below it, a
+    too-small (or predicted-to-miss) PGA moves its start above it; only a range cut to nothing
+    ends the line, naming the engine's reason (issue 23: the search played nothing)."""
+    s = AdaptiveSearch([SearchLine(0.1, 0.05, 1.2, 0.02, 8)])
+    k, first = s.next_motion()
+    s.refuse(k, first, "velocity: peak too high", above=True)
+    k2, nxt = s.next_motion()
+    assert k2 == k and nxt < first and s.lines[0].line.pga_max_g < first
+    s.refuse(k, 0.06, "predicted to miss", above=False)
+    assert s.lines[0].line.pga_min_g > 0.06
+    res = s.run(lambda kk, pga: topples_cosine(pga, kk, B, H))
+    want = dense_boundary(0.1, first)
+    assert res[0].estimate_g == pytest.approx(want, abs=0.03)
+    assert [p for p, _ in res[0].refused] == [first, 0.06]
+    s2 = AdaptiveSearch([SearchLine(0.1, 0.2, 0.3, 0.02, 8), SearchLine(0.05, 0.2, 1.2, 0.02, 8)])
+    s2.refuse(0.1, 0.2, "acceleration", above=True)        # nothing of the first line is left
+    assert s2.next_motion()[0] == 0.05                      # the next line goes on
+    first_line = s2.results()[0]
+    assert first_line.done and "refuses this line from 0.2 g: acceleration" in first_line.suggestion.reason

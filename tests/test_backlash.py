@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from shakebot_tui.motion.achievable import (
-    FidelityLimits, check_achievable, min_peak_steps, through_backlash,
+    FidelityLimits, check_achievable, through_backlash,
 )
 from shakebot_tui.motion.backlash import backlash_corrected, first_direction, reversals
 from shakebot_tui.motion.dynamics import PlantModel, compensate
@@ -44,14 +44,23 @@ def test_first_direction_of_a_negative_motion():
     assert first_direction(tr) == -1
 
 
-def test_too_few_steps_are_refused_with_the_limit_named():
+def test_too_few_steps_are_refused_by_the_envelope_and_a_few_are_predicted_not_refused():
+    from drivers.rigconfig import Mechanics
+    from shakebot_tui.motion.envelope import MIN_PEAK_STEPS, check_envelope
+
+    mech = Mechanics()
+    tr = cosine_pulse(1.2, 0.001)            # 24 um: 0.3 steps - physically impossible
+    env = check_envelope(tr, mech, start_m=0.19)
+    res = [v for v in env.violations if v.limit == "resolution"]
+    assert res and "fewer than 2 steps" in res[0].message and env.min_scale == pytest.approx(
+        MIN_PEAK_STEPS * mech.step_m / tr.peak_displacement_m)
     m = PlantModel(30.0, 0.08, 0.004)
-    tr = cosine_pulse(1.2, 0.001)            # 2.4 um: 0 steps
-    drive = compensate(tr, m, step_m=STEP)
-    sched = generate_steps(drive, STEP)
-    ach = check_achievable(tr, sched, m, gamma=1.0, lead_s=drive.meta["lead_s"], duration_s=drive.duration_s)
-    assert not ach.ok and "resolution" in ach.reasons[0] and "25 are needed" in ach.reasons[0]
-    assert min_peak_steps(FidelityLimits(pgd=0.05)) == pytest.approx(10.0)
+    few = cosine_pulse(0.1, 0.02)            # ~8 steps: playable, its shape predicted (and said)
+    assert not [v for v in check_envelope(few, mech, start_m=0.19).violations if v.limit == "resolution"]
+    drive = compensate(few, m, step_m=STEP)
+    ach = check_achievable(few, generate_steps(drive, STEP), m, gamma=1.0, lead_s=drive.meta["lead_s"],
+                           duration_s=drive.duration_s, limits=FidelityLimits(pga=0.5, pgv=0.5, pgd=0.001))
+    assert 5 < ach.peak_steps < 12 and not ach.within and ach.misses[0].startswith("PGD")
 
 
 def test_a_resolvable_motion_is_predicted_within_tolerance():
@@ -60,8 +69,8 @@ def test_a_resolvable_motion_is_predicted_within_tolerance():
     drive = compensate(tr, m, step_m=STEP)
     ach = check_achievable(tr, generate_steps(drive, STEP), m, gamma=1.0, lead_s=drive.meta["lead_s"],
                            duration_s=drive.duration_s)
-    assert ach.ok, ach.reasons
-    assert abs(ach.pga_error) < 0.03 and abs(ach.pgv_error) < 0.02
+    assert ach.within, ach.misses
+    assert abs(ach.pga_error) < 0.03 and abs(ach.pgv_error) < 0.02 and 0 < ach.rms_error < 0.2
 
 
 def test_no_backlash_no_correction():

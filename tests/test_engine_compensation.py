@@ -1,6 +1,7 @@
 """Trials with an identified plant on a lightly damped simulated table (hidden 24 Hz / 0.06 / 5 ms
 with 30 um of backlash): the engine plays the compensated drive, the true bed (rig.sim) follows
-the target, the row says so, and what the rig cannot resolve is refused before anything moves."""
+the target, the row says so, and what the rig cannot make is refused before anything moves; a
+motion it is predicted to miss is played only once accepted, with the prediction in the row."""
 
 import numpy as np
 import pytest
@@ -37,7 +38,7 @@ def _run(eng, cmd, timeout=120.0):
     return eng.poll_events()
 
 
-def _trial(tmp_path, calibration, pga, kappa):
+def _trial(tmp_path, calibration, pga, kappa, **cmd):
     rig = _rig()
     eng = Engine(rig, data_dir=tmp_path, session_name="c", calibration=calibration, use_camera=False)
     eng.start()
@@ -46,7 +47,7 @@ def _trial(tmp_path, calibration, pga, kappa):
         steps0 = rig.steps.steps_emitted()
         t_before = rig.clock.now()
         evs = _run(eng, RunTrial(MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa),
-                                 SpecimenInfo("glued", 0.0, 0.0), accept_nominal=True))
+                                 SpecimenInfo("glued", 0.0, 0.0), accept_nominal=True, **cmd))
         t_after = rig.clock.now()
         ts, a = rig.sim.true_acceleration(t_before, t_after)
         return evs, ts, a, rig.steps.steps_emitted() - steps0, read_trials(eng.session.path)
@@ -91,3 +92,33 @@ def test_a_motion_the_rig_cannot_resolve_is_refused_before_it_moves(tmp_path, id
     refused = [e for e in evs if isinstance(e, Refused)]
     assert refused and "resolution" in refused[0].reason and "steps of" in refused[0].reason
     assert steps == 0 and rows == []
+
+
+MISSED = (0.05, 0.1)   # 120 steps of 81 um at 0.05 g: each step rings the 24 Hz table well past 3 %
+
+
+def test_a_predicted_miss_is_refused_unasked_and_played_once_accepted_with_the_prediction_recorded(
+        tmp_path, identified):
+    evs, _, _, steps, rows = _trial(tmp_path / "d", identified, *MISSED)
+    refused = [e for e in evs if isinstance(e, Refused)]
+    assert refused and "predicted to miss: PGA" in refused[0].reason and "--accept-miss" in refused[0].reason
+    assert steps == 0 and rows == []                      # nothing moved, nothing written
+    evs, ts, a, steps, rows = _trial(tmp_path / "e", identified, *MISSED, accept_miss=True)
+    assert [e for e in evs if isinstance(e, TrialCompleted)] and steps > 0
+    row = rows[-1]
+    assert row["predicted_fidelity"].startswith("miss accepted: PGA")
+    # the prediction recorded before the shake agrees with the simulator's truth after it (the
+    # motion's own window: the positioning moves around it are not the trial's)
+    t0 = [e for e in evs if isinstance(e, TrialCompleted)][0].report["stream"]["t_start"]
+    during = (ts > t0 - 0.05) & (ts < t0 + 0.5 + cosine_pulse(*MISSED).duration_s + 0.6)
+    true_err = _true_pga_ratio(ts[during], a[during], *MISSED) - 1.0
+    assert true_err > 0.03 and row["predicted_pga_error"] == pytest.approx(true_err, abs=0.02)
+    assert row["predicted_rms_error"] > 0
+
+
+def test_strict_refuses_a_predicted_miss_even_when_accepted_and_within_is_recorded(tmp_path, identified):
+    evs, _, _, steps, _ = _trial(tmp_path / "f", identified, *MISSED, accept_miss=True, strict=True)
+    refused = [e for e in evs if isinstance(e, Refused)]
+    assert refused and refused[0].reason.startswith("strict fidelity") and steps == 0
+    _, _, _, _, rows = _trial(tmp_path / "g", identified, 0.6, 0.02, strict=True)
+    assert rows[-1]["predicted_fidelity"] == "within" and abs(rows[-1]["predicted_pga_error"]) <= 0.03

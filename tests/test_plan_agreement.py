@@ -2,7 +2,7 @@
 exactly (ok / refused, largest PGA) on random pulses and record requests, for random calibrations
 (gamma 0.95-1.05) and specimens (0-2.5 kg). Independently of the planner, a passing verdict is
 checked against the rig's raw limits on gamma x the desired arrays, and pulses against closed-form
-physics (the largest PGA, and which side of it the verdict falls)."""
+physics (the largest PGA, the fewest steps, and which side of them the verdict falls)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from shakebot_tui.cli import build_parser
 from shakebot_tui.commands.plan import plan as cli_plan
 from shakebot_tui.engine.api import MotionRequest, SpecimenInfo
 from shakebot_tui.engine.trial import PreflightError, plan_trial
+from shakebot_tui.motion.envelope import MIN_PEAK_STEPS
 from shakebot_tui.motion.plan import FIT_MARGIN
 from shakebot_tui.ui.preview import motion_preview, pulse_preview
 
@@ -101,14 +102,16 @@ def test_pulse_verdicts_agree(pga, kappa, gamma, mass):
         return
     best = _pulse_best_pga_g(kappa, gamma, mass)
     assert eng_max == pytest.approx(best, rel=2e-3)
+    # resolution: the commanded peak 2 gamma A must be at least MIN_PEAK_STEPS steps
+    steps = 2 * gamma * pga * G * kappa ** 2 / MECH.step_m
     if eng_ok:
-        assert pga <= best * (1 + 2e-3)
+        assert pga <= best * (1 + 2e-3) and steps >= MIN_PEAK_STEPS * (1 - 1e-6)
         t = tp.desired.t
         amp = pga * G * kappa ** 2
         assert np.max(np.abs(tp.desired.x - amp * (1 - np.cos(t / kappa)))) <= 1e-9 * max(amp, 1e-3)
         _check_raw_limits(tp, gamma, mass)
     else:
-        assert pga >= best * (1 - 2e-3)
+        assert pga >= best * (1 - 2e-3) or steps <= MIN_PEAK_STEPS * (1 + 1e-6)
 
 
 @st.composite
@@ -123,6 +126,8 @@ def record_requests(draw):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(req=record_requests(), gamma=GAMMA, mass=MASS)
 @example(req=MotionRequest("record", record_path=RECORDS[0], fit=True), gamma=1.04, mass=0.0)
+@example(req=MotionRequest("record", record_path=RECORDS[-1], scale=0.25, time_scale=0.1), gamma=1.0,
+         mass=0.0)   # 1.9 steps of peak displacement: refused for resolution
 def test_record_verdicts_agree(req, gamma, mass):
     pre = motion_preview(req, CFG, gamma=gamma, mass_kg=mass)
     assert not pre.errors
@@ -144,8 +149,10 @@ def test_record_verdicts_agree(req, gamma, mass):
         assert FIT_MARGIN * (1 - 2e-3) <= _utilisation(tp.desired, gamma, mass) <= FIT_MARGIN * (1 + 1e-9)
     else:
         assert pre.plan.scale == req.scale
-    if not eng_ok:  # refused: some limit really is (about) reached by the samples
-        assert _utilisation(pre.plan.desired, gamma, mass) >= 1 - 2e-3
+    if not eng_ok:  # refused: some limit really is (about) reached by the samples, or too few steps
+        d = pre.plan.desired
+        steps = gamma * d.peak_displacement_m / MECH.step_m
+        assert _utilisation(d, gamma, mass) >= 1 - 2e-3 or steps < MIN_PEAK_STEPS * (1 + 1e-6)
     else:
         _check_raw_limits(tp, gamma, mass)
         assert math.isfinite(eng_max) and eng_max >= pre.plan.desired_pga_g * (1 - 1e-9)

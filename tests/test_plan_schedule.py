@@ -50,9 +50,10 @@ def test_plan_with_a_calibration_uses_its_step_and_plant(tmp_path, capsys):
     assert pred["pga_mps2"] == pytest.approx(pred["target_pga_mps2"], rel=0.02)
 
 
-def test_the_console_preview_refuses_what_the_engine_refuses():
-    """With an identified plant the form's preview makes the engine's schedule, so a motion the
-    rig cannot resolve is refused in the form, in the engine's words, before Run is enabled."""
+def test_the_console_preview_gives_the_engines_verdict():
+    """With an identified plant the form's preview makes the engine's schedule: what the rig
+    cannot make is refused in the form in the engine's words; what it is predicted to miss is
+    shown as the miss the engine asks to be accepted, and played once it is."""
     from shakebot_tui.engine.trial import PreflightError, plan_trial
     from shakebot_tui.motion.plan import merge_window_s
     from shakebot_tui.motion.request import SpecimenInfo
@@ -60,14 +61,23 @@ def test_the_console_preview_refuses_what_the_engine_refuses():
 
     cfg = load_rig(None)
     m = PlantModel(24.0, 0.06, 0.005, backlash_m=3e-5)
-    for pga, kappa in [("0.05", "0.1"), ("0.05", "0.01"), ("0.6", "0.02")]:
+    seen = set()
+    for pga, kappa in [("0.05", "0.1"), ("0.05", "0.01"), ("0.6", "0.02"), ("1.2", "0.03")]:
         p = pulse_preview(pga, kappa, cfg, gamma=1.0, dynamics=m, step_m=cfg.mechanics.step_m)
-        try:
-            plan_trial(MotionRequest("pulse", pga_g=float(pga), pgv_pga_s=float(kappa)), SpecimenInfo("r", 0.0),
-                       cfg, gamma=1.0, dynamics=m, step_m=cfg.mechanics.step_m, merge_s=merge_window_s(cfg))
-            engine_ok, why = True, ""
-        except PreflightError as exc:
-            engine_ok, why = False, str(exc)
-        assert p.ok == engine_ok, (pga, kappa, p.violations, why)
-        if not engine_ok:
-            assert any(v in why for v in p.violations), (p.violations, why)
+        for accept in (False, True):
+            try:
+                plan_trial(MotionRequest("pulse", pga_g=float(pga), pgv_pga_s=float(kappa)), SpecimenInfo("r", 0.0),
+                           cfg, gamma=1.0, dynamics=m, step_m=cfg.mechanics.step_m, merge_s=merge_window_s(cfg),
+                           accept_miss=accept)
+                engine_ok, why = True, ""
+            except PreflightError as exc:
+                engine_ok, why = False, str(exc)
+            assert engine_ok == (p.ok and (accept or p.miss is None)), (pga, kappa, accept, p.violations, why)
+            if not engine_ok and p.ok:
+                assert p.miss is not None and p.miss in why and "--accept-miss" in why
+            elif not engine_ok:
+                assert any(v in why for v in p.violations), (p.violations, why)
+        seen.add("refused" if not p.ok else ("miss" if p.miss else "within"))
+    assert seen == {"refused", "miss", "within"}      # the three verdicts are all exercised
+
+

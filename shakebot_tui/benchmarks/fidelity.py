@@ -8,7 +8,8 @@ low-pass (motion.dynamics.zero_phase_lowpass; a cosine pulse's acceleration jump
 the filter's overshoot there is the measure's, not the table's). PGV and PGD are compared raw, PGD
 from where the bed rested before the motion (the step grid and the belt's dead band put that up
 to a step or so from the planned start). A
-motion the planner refuses (envelope or achievability) is counted with its reason, not played.
+motion the planner refuses (the envelope), or predicts to miss the tolerance (which the console
+plays only once the operator accepts it), is counted with its reason, not played.
 The step size is the true one (belt factor 1 on these plants): the bench isolates the dynamics.
 """
 
@@ -114,6 +115,8 @@ def play(rig: Rig, req: MotionRequest, dynamics: PlantModel | None, step_m: floa
         return Outcome(label, refused=str(exc))
     if not p.ok or p.schedule is None:
         return Outcome(label, refused=p.refusal or "no schedule")
+    if p.needs_acceptance:      # this bench plays what the console plays unasked (coverage: all of it)
+        return Outcome(label, refused=p.miss)
     here = rig.steps.position_steps() * step_m
     up = p.take_up_m            # as the engine approaches a start: the dead band taken up
     if up and (np.sign(p.start_m - here) != np.sign(up) or abs(p.start_m - here) < abs(up)):

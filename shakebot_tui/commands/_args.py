@@ -33,6 +33,19 @@ def add_clock_flags(parser: argparse.ArgumentParser, *, console: bool) -> None:
                    help=f"simulated rig: real time{' (the default here)' if console else ''}")
 
 
+def add_fidelity_flags(parser: argparse.ArgumentParser, *, plays: bool = True) -> None:
+    """--accept-miss (commands that shake: play what the identified table is predicted to miss the
+    tolerance by) and --strict (refuse it instead, as the rig's [fidelity] strict = true does)."""
+    if plays:
+        parser.add_argument("--accept-miss", action="store_true",
+                            help="play a motion the identified table is predicted to miss the fidelity tolerance "
+                                 "by (the prediction is printed and recorded in the row); without it such a "
+                                 "motion is refused before anything moves")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse a motion predicted to miss the fidelity tolerance, even with --accept-miss "
+                             "(as a rig file's [fidelity] strict = true does)")
+
+
 def check_data_dir(path: Path, option: str = "--data", *, need_bytes: int = 0) -> Path:
     """`path` if it is (or can be created as) a writable folder with room for `need_bytes`, else
     ValueError naming it (storage.space). Checked before a command does any work."""

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from drivers.validate import finite_number
-from shakebot_tui.commands._args import add_excitation_parsers, excitation_fields, excitation_flags, one_line_errors
+from shakebot_tui.commands._args import (add_excitation_parsers, add_fidelity_flags, excitation_fields, excitation_flags,
+                                         one_line_errors)
 from shakebot_tui.motion.plan import Plan, merge_window_s, plan_motion
 from shakebot_tui.motion.request import EXCITATION_KINDS, MotionRequest
 
@@ -39,6 +40,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", default=None, metavar="FILE.toml",
                    help="a calibration record: its gamma and identified plant (the drive is then the "
                         "compensated command, which the envelope judges); default: uncompensated")
+    add_fidelity_flags(p, plays=False)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--steps-out", default=None, metavar="FILE.csv",
                    help="write the step schedule as CSV: t_s,dir (one row per step)")
@@ -216,7 +218,32 @@ def plan(args) -> tuple[dict, object, object]:
     p = plan_motion(req, rig, gamma=args.gamma, mass_kg=args.specimen_mass, start_m=args.start,
                     step_m=cal_step or rig.mechanics.step_m, merge_s=merge_window_s(rig),
                     lowpass_hz=getattr(args, "lowpass", None), highpass_hz=getattr(args, "highpass", None),
-                    dynamics=dynamics)
+                    dynamics=dynamics, strict=bool(getattr(args, "strict", False)))
+    refusal = p.refusal or (f"the engine refuses this request: {input_error}" if input_error else None)
+    out = {
+        "kind": p.desired.kind,
+        "rig": rig.name,
+        **_motion_fields(p, req, args),
+        "start_m": p.start_m,
+        "x_range_m": list(p.span_m),
+        "specimen_mass_kg": args.specimen_mass,
+        "gamma": args.gamma,
+        "step_m": cal_step or rig.mechanics.step_m,
+        **_steps(p),
+        "steps_generated": p.schedule is not None,
+        "envelope": {**p.envelope.as_dict(), "max_scale": p.max_scale if math.isfinite(p.max_scale) else None},
+        "compensation": _compensation(p),
+        "max_pga_g": p.max_pga_g,          # the largest desired PGA whose gamma x motion fits
+        "ok": refusal is None,             # the engine would play it
+        "refusal": refusal,                # else the engine's reason
+        "needs_acceptance": p.needs_acceptance and refusal is None,   # played once the miss is accepted
+        "miss": p.miss,                    # the predicted miss in words (None: within or not predicted)
+    }
+    return out, p.desired, p.schedule
+
+
+def _motion_fields(p: Plan, req: Any, args: Any) -> dict:
+    """The motion's own figures: what was asked (per kind), amplitude, frequency, duration, peaks."""
     traj = p.desired
     m = traj.meta
     if traj.kind == "pulse":
@@ -233,33 +260,9 @@ def plan(args) -> tuple[dict, object, object]:
         amp = 0.5 * (traj.x_max - traj.x_min)
         freq = pga / (2 * math.pi * pgv) if pgv > 0 else 0.0  # equivalent pulse: f = 1/(2 pi PGV/PGA)
         extra = {**_record_fields(traj), "fit": bool(args.fit)}
-    refusal = p.refusal or (f"the engine refuses this request: {input_error}" if input_error else None)
-    out = {
-        "kind": traj.kind,
-        "rig": rig.name,
-        **extra,
-        "amplitude_m": amp,
-        "frequency_hz": freq,
-        "duration_s": traj.duration_s,
-        "pga_mps2": pga,
-        "pgv_mps": pgv,
-        "pgd_m": traj.peak_displacement_m,
-        "peak_velocity_mps": traj.peak_velocity_mps,
-        "peak_acceleration_mps2": traj.peak_acceleration_mps2,
-        "start_m": p.start_m,
-        "x_range_m": list(p.span_m),
-        "specimen_mass_kg": args.specimen_mass,
-        "gamma": args.gamma,
-        "step_m": cal_step or rig.mechanics.step_m,
-        **_steps(p),
-        "steps_generated": p.schedule is not None,
-        "envelope": {**p.envelope.as_dict(), "max_scale": p.max_scale if math.isfinite(p.max_scale) else None},
-        "compensation": _compensation(p),
-        "max_pga_g": p.max_pga_g,          # the largest desired PGA whose gamma x motion fits
-        "ok": refusal is None,             # the engine would play it
-        "refusal": refusal,                # else the engine's reason
-    }
-    return out, traj, p.schedule
+    return {**extra, "amplitude_m": amp, "frequency_hz": freq, "duration_s": traj.duration_s, "pga_mps2": pga,
+            "pgv_mps": pgv, "pgd_m": traj.peak_displacement_m, "peak_velocity_mps": traj.peak_velocity_mps,
+            "peak_acceleration_mps2": traj.peak_acceleration_mps2}
 
 
 def write_steps(path: str | Path, sched) -> None:
@@ -312,8 +315,17 @@ def _table(out: dict) -> None:
               + (f" (max scale {ms:.3g}x)" if ms is not None else ""))
     for v in env["violations"]:
         t.add_row("", f"[red]{v['message']}[/]")
+    ach = out["compensation"]["achievability"]
+    if ach is not None:
+        tol = ach["tolerance"]
+        t.add_row("predicted (25 Hz)", ("[green]" if ach["within"] else "[yellow]")
+                  + f"PGA {ach['pga_error']:+.1%}, PGV {ach['pgv_error']:+.1%}, PGD {ach['pgd_error']:+.1%}, "
+                  f"RMS {ach['rms_error']:.1%}[/] (tolerance {tol['pga']:.0%} / {tol['pgv']:.0%} / {tol['pgd']:.0%})")
     if env["ok"] and out["refusal"]:
         t.add_row("engine", f"[red]{out['refusal']}[/]")
+    elif out["needs_acceptance"]:
+        t.add_row("engine", f"[yellow]{out['miss']}: played once accepted (console confirmation, "
+                  f"--accept-miss, a profile's accept_miss = true)[/]")
     Console(file=sys.stdout).print(t)  # the terminal's width (80 columns over SSH)
 
 

@@ -5,9 +5,11 @@
 Headless on the simulated rig the simulated specimen answers each trial (or --responses FILE gives
 the answers in order); on a real rig headless needs --responses. Without --headless the console
 opens on the profile and asks the operator after every trial.
-Exit status: 0 the plan ran (motions the envelope refuses are skipped and listed), 1 bad input
-(including an uncalibrated rig without --accept-nominal), 2 a fault stopped the run or every motion
-was refused.
+Motions the engine would refuse (outside the envelope; predicted to miss the fidelity tolerance
+without --accept-miss or the profile's accept_miss = true; anything predicted to miss with --strict)
+are not played, and listed with why; an adaptive line goes on below (or above) a refused PGA.
+Exit status: 0 the plan ran, 1 bad input (including an uncalibrated rig without --accept-nominal),
+2 a fault stopped the run or every motion was refused.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from shakebot_tui.commands._args import add_clock_flags, check_data_dir, one_line_errors
+from shakebot_tui.commands._args import add_clock_flags, add_fidelity_flags, check_data_dir, one_line_errors
 
 NAME = "run"
 HELP = "replay an experiment or lesson profile (TOML) on the rig"
@@ -37,6 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="responses in trial order, one per line (toppled/balanced, 1/0, yes/no)")
     parser.add_argument("--accept-nominal", action="store_true",
                         help="run on nominal calibration values if the rig was never calibrated")
+    add_fidelity_flags(parser)
     add_clock_flags(parser, console=False)
     parser.add_argument("--json", action="store_true", help="print the run summary as JSON")
     again = parser.add_mutually_exclusive_group()
@@ -123,7 +126,8 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
             pause = (lambda s: time.sleep(s)) if (args.realtime or not cfg.simulated) else None
             try:
                 result = run_profile(engine, cfg, profile, responder=responder,
-                                     accept_nominal=args.accept_nominal, log=say, pause=pause,
+                                     accept_nominal=args.accept_nominal, accept_miss=args.accept_miss,
+                                     strict=args.strict, log=say, pause=pause,
                                      resume=args.resume, **_calibration_kw(cal))
             except RunError as exc:  # homing failed, the engine stopped: a fault, not bad input
                 _err(str(exc))

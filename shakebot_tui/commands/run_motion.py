@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from shakebot_tui.commands._args import (add_clock_flags, add_excitation_parsers, check_data_dir, excitation_fields,
-                                         excitation_flags)
+from shakebot_tui.commands._args import (add_clock_flags, add_excitation_parsers, add_fidelity_flags,
+                                         check_data_dir, excitation_fields, excitation_flags)
 
 NAME = "run-motion"
 HELP = "run one ground motion (cosine pulse, record, sine, sweep or noise) and print the trial row"
@@ -41,6 +41,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the trial row as JSON")
     p.add_argument("--accept-nominal", action="store_true",
                    help="run on nominal calibration values if the rig was never calibrated")
+    add_fidelity_flags(p)
     add_clock_flags(p, console=False)
     p.add_argument("--no-camera", action="store_true",
                    help="do not run the tag perception (no measured position / deviation interlock)")
@@ -126,7 +127,8 @@ def _run_trial(engine: Any, motion: Any, specimen: Any, args: argparse.Namespace
     refused, or does not finish within args.timeout wall s."""
     from shakebot_tui.engine.api import CommandFailed, Faulted, Refused, RunTrial, TrialCompleted, TrialStarted
 
-    engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal, drive=drive))
+    engine.submit(RunTrial(motion, specimen, accept_nominal=args.accept_nominal, drive=drive,
+                           accept_miss=args.accept_miss or bool(args.iterate), strict=args.strict))
     deadline = time.monotonic() + args.timeout
     done: tuple[dict, Any] | None = None
     while done is None:

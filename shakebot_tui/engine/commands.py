@@ -97,6 +97,9 @@ class RunTrial:
     the engine's preflight like the rig's own. drive: a corrected drive (motion.iteration; a
     motion.trajectory.Trajectory whose meta['lead_s'] places the target in it) played instead of
     the planner's compensated one, judged by the same envelope and achievability checks.
+    accept_miss=True plays a motion the identified table is predicted to miss the tolerance by
+    (the operator saw the prediction and confirmed it; otherwise it is Refused, naming the miss);
+    strict=True refuses such a motion even then (as the rig's [fidelity] strict = true does).
     """
 
     motion: MotionRequest
@@ -104,6 +107,8 @@ class RunTrial:
     accept_nominal: bool = False
     caps: EnvelopeCaps | None = None
     drive: Trajectory | None = None
+    accept_miss: bool = False
+    strict: bool = False
 
     def __post_init__(self) -> None:
         if self.caps is not None and not isinstance(self.caps, EnvelopeCaps):
@@ -112,8 +117,9 @@ class RunTrial:
             raise ValueError(f"RunTrial.motion must be a MotionRequest; got {type(self.motion).__name__}")
         if not isinstance(self.specimen, SpecimenInfo):
             raise ValueError(f"RunTrial.specimen must be a SpecimenInfo; got {type(self.specimen).__name__}")
-        if not isinstance(self.accept_nominal, bool):
-            raise ValueError("RunTrial.accept_nominal must be true or false")
+        for name in ("accept_nominal", "accept_miss", "strict"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"RunTrial.{name} must be true or false")
         if self.drive is not None and not isinstance(self.drive, Trajectory):
             raise ValueError(f"RunTrial.drive must be a Trajectory; got {type(self.drive).__name__}")
 

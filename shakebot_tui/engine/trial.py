@@ -58,21 +58,29 @@ class TrialPlan:
         return self.plan.take_up_m if self.plan is not None else 0.0
 
 
+ACCEPT_HOW = ("confirm it in the console, or pass --accept-miss (run-motion, run) or set accept_miss = true "
+              "(profile); a rig with [fidelity] strict = true refuses such motions")
+
+
 def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *, gamma: float,
                dynamics: PlantModel | None = None, step_m: float | None = None,
-               merge_s: float | None = None, drive: Trajectory | None = None) -> TrialPlan:
+               merge_s: float | None = None, drive: Trajectory | None = None,
+               accept_miss: bool = False, strict: bool = False) -> TrialPlan:
     """The planner's verdict for `req` from the start it will be played from (motion.plan), with
     the calibration's identified plant compensated (dynamics None: uncompensated).
-    step_m (m, the calibrated step): also the schedule the engine streams (and, compensated, the
-    check that the rig resolves it). Raises PreflightError naming every violated limit (and the
-    largest scale that fits) or what the rig cannot resolve."""
+    step_m (m, the calibrated step): also the schedule the engine streams (and, compensated, its
+    predicted fidelity). Raises PreflightError naming every violated limit (and the largest scale
+    that fits), or a predicted miss the caller did not accept (accept_miss; strict: refused even
+    then)."""
     try:
         p = plan_motion(req, rig_cfg, gamma=gamma, mass_kg=specimen.mass_kg, dynamics=dynamics,
-                        step_m=step_m, merge_s=merge_s, drive=drive)
+                        step_m=step_m, merge_s=merge_s, drive=drive, strict=strict)
     except PlanError as exc:
         raise PreflightError(str(exc)) from None
     if not p.ok:
         raise PreflightError(p.refusal or "the motion does not fit the rig", plan=p)
+    if p.needs_acceptance and not accept_miss:
+        raise PreflightError(f"not accepted: the motion is {p.miss}; to play it anyway, {ACCEPT_HOW}", plan=p)
     return TrialPlan(req, specimen, p.desired, p.commanded, p.start_m, p.scale, dict(p.info), p)
 
 
@@ -114,6 +122,10 @@ def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: Speci
         d = plan.desired
         row.update(desired_pga_g=d.peak_acceleration_mps2 / G, desired_pgv_mps=d.peak_velocity_mps,
                    desired_pgd_m=d.peak_displacement_m)
+        ach = plan.plan.achievability if plan.plan is not None else None
+        if ach is not None:   # what the identified table was predicted to do, before the shake
+            row.update(ach.as_row(), predicted_fidelity="within" if ach.within else
+                       "miss accepted: " + ", ".join(ach.misses))
     return row
 
 

@@ -103,7 +103,8 @@ def preflight(w: Host, cmd: RunTrial) -> TrialPlan:
         except ValueError as exc:
             raise PreflightError(str(exc)) from None
     plan = plan_trial(cmd.motion, cmd.specimen, cfg, gamma=w.gamma, dynamics=w.calibration_record.dynamics,
-                      step_m=w.step_m, merge_s=w.mover.merge_s, drive=drive)
+                      step_m=w.step_m, merge_s=w.mover.merge_s, drive=drive, accept_miss=cmd.accept_miss,
+                      strict=cmd.strict)
     _room_for(w, plan.drive.duration_s)
     return plan
 
@@ -130,6 +131,8 @@ def run_trial(w: Host, cmd: RunTrial) -> None:
     ach = plan.plan.achievability if plan.plan is not None else None
     for warning in ach.warnings if ach is not None else ():
         w.emit(Message(warning, "warning"))
+    if plan.plan is not None and plan.plan.miss is not None:   # accepted by the operator: said and recorded
+        w.emit(Message(f"accepted: {cmd.motion.describe()} is {plan.plan.miss}", "warning"))
     spec = {k: v for k, v in asdict(cmd.specimen).items() if v is not None}
     if w.session.meta.get("specimen") != spec:
         w.session.update_meta(specimen=spec)   # session.toml (atomic) names the specimen

@@ -1,13 +1,17 @@
 """The trial sequence of a profile: its fixed motions in order, then its adaptive search lines.
 
 A pure state machine (no I/O, no engine): `next_motion()` says what to play, `observe()` takes the
-response. The headless runner and the console both drive the same object.
+response. The headless runner and the console both drive the same object. With a `check` (the
+engine's verdict, experiments.verdict) it never proposes a motion the engine would refuse: a
+refused fixed motion is dropped and noted, a refused adaptive one cuts its line's range (the
+search goes on below or above it) - one refusal never ends the run.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from drivers.rigconfig import Mechanics
 from shakebot_tui.analysis.adaptive import AdaptiveSearch, SearchLine
@@ -15,6 +19,9 @@ from shakebot_tui.experiments.profile import Profile
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.motion.plan import plan_motion
 from shakebot_tui.motion.request import MotionRequest
+
+if TYPE_CHECKING:
+    from shakebot_tui.experiments.verdict import Check
 
 MAX_UNANSWERED = 3  # adaptive trials in a row without a toppled/balanced answer before giving up
 PGA_CAP_MARGIN = 0.999  # adaptive lines stop this far below the planner's largest PGA
@@ -59,8 +66,11 @@ class ProfilePlan:
     """
 
     def __init__(self, profile: Profile, mechanics: Mechanics, *, gamma: float = 1.0,
-                 dynamics: PlantModel | None = None) -> None:
+                 dynamics: PlantModel | None = None, check: "Check | None" = None) -> None:
         self.profile = profile
+        self.check = check
+        self.refusals: list[tuple[MotionRequest, str]] = []   # motions the engine refuses, with why
+        self._checked: tuple[MotionRequest, object] | None = None
         self.mechanics = profile.classroom.apply(mechanics) if profile.classroom else mechanics
         self._fixed: deque[MotionRequest] = deque(profile.planned_trials())
         self._search: AdaptiveSearch | None = None
@@ -90,6 +100,32 @@ class ProfilePlan:
         return len(self._fixed)
 
     def next_motion(self) -> MotionRequest | None:
+        """The next motion the engine will play (refused ones are dropped on the way, see refuse)."""
+        while (m := self._candidate()) is not None:
+            v = self.verdict(m)
+            if v is None or v.refusal is None:
+                return m
+            self.refuse(m, v.refusal, above=v.above)
+        return None
+
+    def verdict(self, motion: MotionRequest):  # -> experiments.verdict.Verdict | None
+        """The check's verdict on `motion` (None without a check), kept for the last motion."""
+        if self.check is None:
+            return None
+        if self._checked is None or self._checked[0] != motion:
+            self._checked = (motion, self.check(motion))
+        return self._checked[1]
+
+    def refuse(self, motion: MotionRequest, reason: str, *, above: bool = True) -> None:
+        """The engine refuses `motion` (the check said so, or the engine did anyway): noted, and the
+        plan moves on: a fixed motion is dropped, an adaptive line's range is cut at it."""
+        self.refusals.append((motion, reason))
+        if self._fixed and self._fixed[0] == motion:
+            self._fixed.popleft()
+        elif self._search is not None and motion.pga_g is not None and motion.pgv_pga_s is not None:
+            self._search.refuse(motion.pgv_pga_s, motion.pga_g, reason, above=above)
+
+    def _candidate(self) -> MotionRequest | None:
         if self._fixed:
             return self._fixed[0]
         if self._search is None or self._unanswered >= MAX_UNANSWERED:
@@ -117,12 +153,9 @@ class ProfilePlan:
         self._search.observe(motion.pgv_pga_s, motion.pga_g, response == "toppled")
 
     def skip(self) -> None:
-        """Drop the next fixed motion (e.g. the rig refused it)."""
+        """Drop the next fixed motion (a resumed session has no row of it: the rig refused it)."""
         if self._fixed:
             self._fixed.popleft()
-            self.played += 1
-        else:
-            self._unanswered = MAX_UNANSWERED
 
     def lines(self) -> list[LineSummary]:
         if self._search is None:

@@ -64,6 +64,7 @@ class Profile:
     steps: tuple[LessonStep, ...] = ()
     classroom: ClassroomLimits | None = None
     iterate: int = 0        # drive iteration passes before each trial (0: none; a dummy specimen)
+    accept_miss: bool = False   # play motions the identified table is predicted to miss (said, recorded)
 
     def planned_trials(self) -> list[MotionRequest]:
         """The fixed part of the plan, repeats expanded (adaptive lines are chosen while running)."""
@@ -240,6 +241,7 @@ def parse_profile(data: Mapping[str, Any], source: str | Path = "<profile>") -> 
     repeats = root.integer("repeats", 1, 100, 1)
     pause_s = root.number("pause_s", 0.0, 3600.0, 0.0, unit="s")
     iterate_n = root.integer("iterate", 0, 20, 0)
+    accept_miss = root.boolean("accept_miss", False)
     steps: list[LessonStep] = []
     for t in _tables(root, "steps"):
         title = t.string("title")
@@ -273,7 +275,7 @@ def parse_profile(data: Mapping[str, Any], source: str | Path = "<profile>") -> 
         raise ConfigError(source, "repeats", repeats, f"the plan has {n} trials; at most {MAX_TRIALS} allowed")
     return Profile(name=name, source=str(source), kind=kind, notes=notes, specimen=specimen,
                    motions=tuple(motions), adaptive=adaptive, repeats=repeats, pause_s=pause_s,
-                   steps=tuple(steps), classroom=classroom, iterate=iterate_n)
+                   steps=tuple(steps), classroom=classroom, iterate=iterate_n, accept_miss=accept_miss)
 
 
 def load_profile(path: str | Path) -> Profile:
@@ -282,7 +284,8 @@ def load_profile(path: str | Path) -> Profile:
 
 
 def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequest], *,
-                     notes: str = "", pause_s: float = 0.0, base: Path | None = None) -> dict:
+                     notes: str = "", pause_s: float = 0.0, base: Path | None = None,
+                     accept_miss: bool = False) -> dict:
     """A TOML-ready profile replaying `motions` in order (used to save a finished session); an
     iterated drive is referenced relative to `base` (the folder the profile is saved in) when it
     lies there, so the session folder replays as it was played."""
@@ -295,6 +298,8 @@ def profile_document(name: str, specimen: SpecimenInfo, motions: list[MotionRequ
         spec["restitution"] = specimen.restitution
     doc: dict[str, Any] = {"kind": "experiment", "name": name, "notes": notes, "specimen": spec,
                            "pause_s": pause_s}
+    if accept_miss:
+        doc["accept_miss"] = True
     trials = []
     for m in motions:
         if m.kind == "pulse":

@@ -110,35 +110,37 @@ def _wait_for(engine: Engine, want: tuple[type, ...], timeout_s: float, log: Cal
 
 
 def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, responder: Responder,
-                accept_nominal: bool = False, log: Callable[[str], None] = lambda s: None,
+                accept_nominal: bool = False, accept_miss: bool = False, strict: bool = False,
+                log: Callable[[str], None] = lambda s: None,
                 trial_timeout_s: float = 600.0, pause: Callable[[float], None] | None = None,
                 gamma: float = 1.0, dynamics: Any = None, calibration: Any = None,
                 resume: bool = False) -> RunResult:
-    """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma and
-    dynamics: the velocity factor and identified plant of the engine's calibration (adaptive lines
-    are planned for the compensated, gamma x drive, as the engine plays them). calibration: the
-    engine's CalibrationRecord, which a profile's `iterate = N` needs (its identified plant): each
-    motion is then iterated with a dummy specimen first and played once from the final drive.
+    """Play `profile` with the engine (already started) on the rig `rig_cfg` describes; gamma,
+    dynamics: the engine's calibration's velocity factor and identified plant (motions are planned
+    as the engine plays them). calibration: its CalibrationRecord, which `iterate = N` needs (each
+    motion is then iterated with a dummy specimen first and played once from the final drive).
 
-    A refused motion is skipped and noted; the run stops at the first fault or aborted trial, every
-    earlier row on disk. resume: the session's trials of this profile (experiments.resume) are not
-    played again; profile.toml lists them with the new ones (ResumeError if they are another's)."""
-    plan = ProfilePlan(profile, rig_cfg.mechanics, gamma=gamma, dynamics=dynamics)
+    A motion the engine would refuse is never proposed (experiments.verdict: a refused adaptive PGA
+    cuts its line and the search goes on) and is noted; the run stops at a fault, an aborted trial
+    or a rig that is not ready, every earlier row on disk. resume: the session's trials of this
+    profile are not played again (profile.toml lists them too; ResumeError if they are another's)."""
+    plan = _checked_plan(rig_cfg, profile, gamma=gamma, dynamics=dynamics, calibration=calibration,
+                         accept_miss=accept_miss or profile.accept_miss, strict=strict)
     result = RunResult(session_dir=Path(engine.session.path))
     played: list[MotionRequest] = _resumed(plan, engine, result.session_dir, log) if resume else []
     _home(engine, trial_timeout_s, log)
     n = len(played)
-    while (planned := plan.next_motion()) is not None:
+    while (planned := _next(plan, log)) is not None:
         n += 1
         motion, n = (_iterated(engine, rig_cfg, profile, planned, calibration, accept_nominal, trial_timeout_s,
                                result, log), len(result.rows) + 1) if profile.iterate else (planned, n)
         log(f"trial {n}: {motion.describe()}")
-        engine.submit(RunTrial(motion, profile.specimen, accept_nominal=accept_nominal, caps=profile.classroom))
+        engine.submit(RunTrial(motion, profile.specimen, accept_nominal=accept_nominal, caps=profile.classroom,
+                               accept_miss=accept_miss or profile.accept_miss, strict=strict))
         ev = _wait_for(engine, (TrialCompleted, Refused), trial_timeout_s, log)
         if isinstance(ev, Refused):
             log(f"refused {motion.describe()}: {ev.reason}")
-            result.refused.append((motion.describe(), ev.reason))
-            plan.skip()
+            plan.refuse(planned, ev.reason)
             engine.wait_idle(10.0)
             if engine.state == State.READY and not ev.rig:
                 continue  # this motion does not fit; the next may (a rig that is not ready refuses them all)
@@ -162,10 +164,31 @@ def run_profile(engine: Engine, rig_cfg: RigConfig, profile: Profile, *, respond
         if profile.pause_s and pause is not None and plan.next_motion() is not None:
             pause(profile.pause_s)
     engine.wait_idle(30.0)
+    result.refused = [(m.describe(), why) for m, why in plan.refusals]
     result.lines = plan.lines()
     if played:
         result.saved_profile = save_replay(profile, played, result.session_dir)
     return result
+
+
+def _checked_plan(rig_cfg: RigConfig, profile: Profile, *, gamma: float, dynamics: Any, calibration: Any,
+                  accept_miss: bool, strict: bool) -> ProfilePlan:
+    """The profile's plan, asking the engine's verdict (experiments.verdict) before each motion."""
+    from shakebot_tui.experiments.verdict import engine_check
+
+    step_m = float(getattr(calibration, "step_m", None) or rig_cfg.mechanics.step_m)
+    check = engine_check(rig_cfg, gamma=gamma, dynamics=dynamics, step_m=step_m, specimen=profile.specimen,
+                         caps=profile.classroom, accept_miss=accept_miss, strict=strict)
+    return ProfilePlan(profile, rig_cfg.mechanics, gamma=gamma, dynamics=dynamics, check=check)
+
+
+def _next(plan: ProfilePlan, log: Callable[[str], None]) -> MotionRequest | None:
+    """plan.next_motion(), saying each motion it passed over because the engine would refuse it."""
+    seen = len(plan.refusals)
+    nxt = plan.next_motion()
+    for m, why in plan.refusals[seen:]:
+        log(f"not played: {m.describe()}: {why}")
+    return nxt
 
 
 def _home(engine: Engine, timeout_s: float, log: Callable[[str], None]) -> None:
@@ -209,8 +232,10 @@ def _iterated(engine: Engine, rig_cfg: RigConfig, profile: Profile, motion: Moti
     log(f"iterating {motion.describe()}: use a glued or dummy specimen for these passes")
 
     def one(drive: Any) -> dict | None:
+        # iteration is the remedy for a predicted miss: its passes (a dummy specimen) accept it
         engine.submit(RunTrial(motion, SpecimenInfo(ITERATION_SPECIMEN, profile.specimen.mass_kg),
-                               accept_nominal=accept_nominal, caps=profile.classroom, drive=drive))
+                               accept_nominal=accept_nominal, caps=profile.classroom, drive=drive,
+                               accept_miss=True))
         ev = _wait_for(engine, (TrialCompleted, Refused), timeout_s, log)
         if isinstance(ev, Refused):
             log(f"iteration pass refused: {ev.reason}")
@@ -237,7 +262,8 @@ def replay_name(name: str, session_folder: str) -> str:
 def save_replay(profile: Profile, played: list[MotionRequest], session_dir: Path) -> Path:
     """profile.toml in the session folder: replays the played motions (and drives) in order."""
     doc = profile_document(replay_name(profile.name, session_dir.name), profile.specimen,
-                           played, notes=profile.notes, pause_s=profile.pause_s, base=session_dir)
+                           played, notes=profile.notes, pause_s=profile.pause_s, base=session_dir,
+                           accept_miss=profile.accept_miss)
     if profile.classroom is not None:
         doc["classroom"] = dataclasses.asdict(profile.classroom)
     out = session_dir / SAVED_PROFILE

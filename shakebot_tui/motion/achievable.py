@@ -1,13 +1,15 @@
-"""What the rig can resolve: the identified plant driven by the actual step staircase (pure).
+"""What the rig will deliver: the identified plant driven by the actual step staircase (pure).
 
 The compensated drive makes the bed follow the target in the band, but the steps are discrete:
 every step rings the table's resonance a little (about step x (2 pi f_n)^2 of acceleration per
-step when steps come slowly), and a motion of a few steps has no shape at all. So the planner
+step when steps come slowly), and a motion of a few steps has little shape. So the planner
 predicts the bed motion the identified model gives for the exact staircase (step times of the
-schedule, quantisation included) and compares it with the target like for like (PGA through the
-same zero-phase low-pass, PGV and PGD raw). Beyond the tolerance the motion is refused, naming the
-limit and the predicted figures (the prediction may use half of each tolerance, FidelityLimits);
-too few steps of peak displacement is named as such.
+schedule, quantisation included) and compares it with the target like for like (PGA and the RMS
+error through the same zero-phase 25 Hz low-pass the run-quality report uses, PGV and PGD raw).
+
+A prediction beyond the tolerance (FidelityLimits) is a *miss*: it is shown, recorded, and the
+operator decides (motion.plan: the engine plays it once accepted). Nothing here refuses: what the
+rig physically cannot do is the envelope's (motion.envelope).
 """
 
 from __future__ import annotations
@@ -29,50 +31,67 @@ PREDICT_DT = 2.5e-4      # s
 
 @dataclass(frozen=True)
 class FidelityLimits:
-    """Largest |achieved / target - 1| a trial may have (PGA like for like). The prediction may use
-    only `share` of each (the rest is the model's own error: on the simulator's truth a prediction
-    is off by up to ~2 % for the fastest pulses on a lightly damped table)."""
+    """The tolerance a trial is judged by: largest |achieved / target - 1| of PGA (like for like,
+    25 Hz), PGV and PGD. A prediction beyond it is a miss the operator must accept."""
 
     pga: float = 0.03
     pgv: float = 0.02
     pgd: float = 0.02
-    share: float = 0.5
 
 
 @dataclass(frozen=True)
 class Achievability:
-    """Predicted errors (achieved / target - 1) and the reasons a motion is refused (empty: ok)."""
+    """Predicted errors (achieved / target - 1; rms_error: RMS of the acceleration error over the
+    target's RMS, both through the 25 Hz low-pass), the tolerance they were judged by, and what
+    was found: misses (predicted beyond the tolerance, one line per figure) and warnings (said,
+    never a reason to stop: content beyond the compensated band)."""
 
     pga_error: float
     pgv_error: float
     pgd_error: float
+    rms_error: float
     predicted_pga_mps2: float
     target_pga_mps2: float
-    reasons: tuple[str, ...] = field(default_factory=tuple)
-    warnings: tuple[str, ...] = field(default_factory=tuple)   # played, but said (bandwidth)
+    limits: FidelityLimits = field(default_factory=FidelityLimits)
+    misses: tuple[str, ...] = field(default_factory=tuple)
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+    peak_steps: float = math.inf      # the target's peak displacement in bed-side steps
 
     @property
-    def ok(self) -> bool:
-        return not self.reasons
+    def within(self) -> bool:
+        """Every predicted figure within the tolerance."""
+        return not self.misses
+
+    def figures(self) -> str:
+        """'PGA +0.4 %, PGV +0.1 %, PGD -0.0 %, RMS 3.1 %' (the predicted errors)."""
+        return (f"PGA {self.pga_error:+.1%}, PGV {self.pgv_error:+.1%}, PGD {self.pgd_error:+.1%}, "
+                f"RMS {self.rms_error:.1%}")
+
+    def as_row(self) -> dict[str, float]:
+        """The trial row's predicted_* cells."""
+        return {"predicted_pga_error": self.pga_error, "predicted_pgv_error": self.pgv_error,
+                "predicted_pgd_error": self.pgd_error, "predicted_rms_error": self.rms_error}
 
     def as_dict(self) -> dict[str, object]:
         return {"pga_error": self.pga_error, "pgv_error": self.pgv_error, "pgd_error": self.pgd_error,
+                "rms_error": self.rms_error,
                 "predicted_pga_mps2": self.predicted_pga_mps2, "target_pga_mps2": self.target_pga_mps2,
-                "lowpass_hz": COMPARE_LOWPASS_HZ, "ok": self.ok, "reasons": list(self.reasons),
-                "warnings": list(self.warnings)}
+                "lowpass_hz": COMPARE_LOWPASS_HZ, "within": self.within,
+                "tolerance": {"pga": self.limits.pga, "pgv": self.limits.pgv, "pgd": self.limits.pgd},
+                "misses": list(self.misses), "warnings": list(self.warnings)}
 
 
-def through_backlash(dirs: np.ndarray, step_m: float, backlash_m: float) -> np.ndarray:
+def through_backlash(dirs: np.ndarray, step_m: float, backlash_m: float, first_dir: int = 0) -> np.ndarray:
     """Bed-side increments (m) of each motor step through a belt dead band of backlash_m (total):
     the bed moves only once the motor has taken up the gap (a play operator, from a gap taken up
-    in the first step's direction)."""
+    in first_dir, +1 / -1: the engine's approach to the start; 0: the first step's direction)."""
     du = np.asarray(dirs, dtype=float) * step_m
     h = 0.5 * backlash_m
     if h <= 0 or du.size == 0:
         return du
     out = np.empty_like(du)
     m = 0.0
-    r = -np.sign(du[0]) * h          # the gap taken up in the first direction: r = m - h sign
+    r = -(first_dir or np.sign(du[0])) * h   # the gap taken up in that direction: r = m - h sign
     for k, d in enumerate(du.tolist()):
         m += d
         nr = min(max(r, m - h), m + h)
@@ -82,16 +101,16 @@ def through_backlash(dirs: np.ndarray, step_m: float, backlash_m: float) -> np.n
 
 
 def staircase_response(schedule: StepSchedule, model: PlantModel, *, gamma: float, duration_s: float,
-                       tail_s: float = 0.5, dt: float = PREDICT_DT, t_start: float = 0.0
+                       tail_s: float = 0.5, dt: float = PREDICT_DT, t_start: float = 0.0, first_dir: int = 0
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, x, v, a) the model predicts (delay aside) for the schedule's staircase (bed units:
-    step_m / gamma per step, through the model's backlash), on a dt grid from t_start (s, the
-    schedule's clock). Each grid interval holds the staircase's mean over it, so step timing finer
-    than the grid still counts."""
+    step_m / gamma per step, through the model's backlash with the gap taken up in first_dir), on
+    a dt grid from t_start (s, the schedule's clock). Each grid interval holds the staircase's
+    mean over it, so step timing finer than the grid still counts."""
     n = int(math.ceil((duration_s + tail_s) / dt)) + 1
     t = t_start + np.arange(n) * dt
     st = np.asarray(schedule.times_s, dtype=float) - t_start
-    du = through_backlash(schedule.dirs, schedule.step_m / gamma, model.backlash_m)
+    du = through_backlash(schedule.dirs, schedule.step_m / gamma, model.backlash_m, first_dir)
     rel = np.clip(st / dt, 0.0, n - 1.0)
     j = np.minimum(np.floor(rel).astype(np.int64), n - 1)
     frac = np.clip((j + 1) - rel, 0.0, 1.0)
@@ -104,39 +123,37 @@ def staircase_response(schedule: StepSchedule, model: PlantModel, *, gamma: floa
     return t, x, v, np.gradient(v, dt)
 
 
-def min_peak_steps(limits: FidelityLimits) -> float:
-    """Steps of peak displacement needed for PGD within limits.pgd (the peak is resolved to half a
-    step, so 0.5 / tolerance: 25 steps for 2 %)."""
-    return 0.5 / limits.pgd
-
-
 def check_achievable(target: Trajectory, schedule: StepSchedule, model: PlantModel, *, gamma: float,
-                     lead_s: float, duration_s: float, limits: FidelityLimits | None = None) -> Achievability:
-    """Predicted fidelity of `schedule` (the drive's steps; the target starts lead_s after them)."""
+                     lead_s: float, duration_s: float, limits: FidelityLimits | None = None,
+                     first_dir: int = 0) -> Achievability:
+    """Predicted fidelity of `schedule` (the drive's steps; the target starts lead_s after them;
+    first_dir: the direction the belt's gap was taken up in before it, 0: its first step's)."""
     lim = limits or FidelityLimits()
-    t, x, v, a = staircase_response(schedule, model, gamma=gamma, duration_s=duration_s)
+    t, x, v, a = staircase_response(schedule, model, gamma=gamma, duration_s=duration_s, first_dir=first_dir)
     rel = t - lead_s
     fs = 1.0 / PREDICT_DT
-    want = float(np.max(np.abs(zero_phase_lowpass(target_acceleration_on(rel, target), fs, COMPARE_LOWPASS_HZ))))
-    got = float(np.max(np.abs(zero_phase_lowpass(a, fs, COMPARE_LOWPASS_HZ))))
+    want_a = zero_phase_lowpass(target_acceleration_on(rel, target), fs, COMPARE_LOWPASS_HZ)
+    got_a = zero_phase_lowpass(a, fs, COMPARE_LOWPASS_HZ)
+    want, got = float(np.max(np.abs(want_a))), float(np.max(np.abs(got_a)))
     e_a = got / want - 1.0 if want > 0 else math.inf
     e_v = float(np.max(np.abs(v))) / target.peak_velocity_mps - 1.0 if target.peak_velocity_mps > 0 else math.inf
     e_d = float(np.max(np.abs(x))) / target.peak_displacement_m - 1.0 if target.peak_displacement_m > 0 else math.inf
+    during = (rel >= 0.0) & (rel <= target.duration_s)
+    ref = float(np.sqrt(np.mean(want_a[during] ** 2))) if during.any() else 0.0
+    e_rms = float(np.sqrt(np.mean((got_a[during] - want_a[during]) ** 2))) / ref if ref > 0 else math.inf
     step_bed = schedule.step_m / gamma
-    reasons = []
     steps = target.peak_displacement_m / step_bed
-    need = min_peak_steps(lim)
-    if steps < need:
-        reasons.append(f"resolution: the peak displacement {target.peak_displacement_m * 1e6:.0f} um is only "
-                       f"{steps:.1f} steps of {step_bed * 1e6:.1f} um (at least {need:.0f} are needed for "
-                       f"PGD within {lim.pgd:.0%}: a peak is resolved to half a step)")
-    bad = [f"{name} {err:+.1%} (allowed +/-{tol * lim.share:.1%} of the +/-{tol:.0%} tolerance)" for name, err, tol in
-           (("PGA", e_a, lim.pga), ("PGV", e_v, lim.pgv), ("PGD", e_d, lim.pgd)) if not abs(err) <= tol * lim.share]
-    if bad:
-        reasons.append(f"fidelity: the identified table ({model.natural_freq_hz:.1f} Hz, damping "
-                       f"{model.damping_ratio:.3f}) is predicted to miss the target through its "
-                       f"{step_bed * 1e6:.1f} um steps: " + ", ".join(bad) + "; each step rings the table: a larger PGA hides it better")
-    return Achievability(e_a, e_v, e_d, got, want, tuple(reasons), bandwidth_warnings(target, model))
+    misses = tuple(f"{name} {err:+.1%} (tolerance +/-{tol:.0%})" for name, err, tol in
+                   (("PGA", e_a, lim.pga), ("PGV", e_v, lim.pgv), ("PGD", e_d, lim.pgd)) if not abs(err) <= tol)
+    return Achievability(e_a, e_v, e_d, e_rms, got, want, lim, misses, bandwidth_warnings(target, model), steps)
+
+
+def miss_text(ach: Achievability, model: PlantModel, step_bed_m: float) -> str:
+    """The predicted miss in words: which figures, through which table and steps, and why."""
+    cause = (f"its peak displacement is only {ach.peak_steps:.1f} steps of {step_bed_m * 1e6:.1f} um"
+             if ach.peak_steps < 25 else f"each of its {step_bed_m * 1e6:.1f} um steps rings the table")
+    return (f"predicted to miss: {', '.join(ach.misses)} through the identified table "
+            f"({model.natural_freq_hz:.1f} Hz, damping {model.damping_ratio:.3f}): {cause}")
 
 
 def bandwidth_warnings(target: Trajectory, model: PlantModel, *, pass_hz: float = 30.0,

@@ -9,8 +9,12 @@ Limits (all from drivers.rigconfig.Mechanics):
   (torque_acceleration_for): the drive runs ahead of the belt's resonance, and near a pulse's
   end jumps it needs 1.3-1.6x the bed's peak, which the motor gives and the bed never sees;
 - peak step rate |v|/step_m <= 1/min_step_interval_s;
+- resolution: a peak displacement of at least MIN_PEAK_STEPS steps (a motion of fewer has no
+  shape the steps can make; it is the only limit that binds from below);
 - specimen mass <= max_specimen_mass_kg.
-Peaks scale linearly with amplitude, so the largest passing scale is found in closed form.
+These are what the rig physically cannot do. How well it does the rest is predicted, not refused
+(motion.achievable). Peaks scale linearly with amplitude, so the largest passing scale (and the
+smallest, for the resolution) is found in closed form.
 """
 
 from __future__ import annotations
@@ -21,12 +25,15 @@ from dataclasses import dataclass, field
 from drivers.rigconfig import Mechanics
 from shakebot_tui.motion.trajectory import Trajectory
 
+MIN_PEAK_STEPS = 2.0   # steps of peak displacement below which a motion is refused (resolution)
+
 
 @dataclass(frozen=True)
 class Violation:
     """One exceeded limit: `value` and `allowed` in the unit named in `message`."""
 
-    limit: str  # travel_left | travel_right | velocity | acceleration | step_rate | specimen_mass
+    limit: str  # travel_left | travel_right | velocity | acceleration | drive_acceleration | step_rate
+    #             | resolution | specimen_mass
     value: float
     allowed: float
     message: str
@@ -42,6 +49,7 @@ class EnvelopeResult:
     max_scale: float = 0.0  # largest amplitude scale of this trajectory that passes from start_m
     start_m: float = 0.0
     limits: dict[str, float] = field(default_factory=dict)  # scale_limits: largest scale per limit
+    min_scale: float = 0.0  # smallest amplitude scale the resolution allows
 
     def as_dict(self) -> dict[str, object]:
         return {"ok": self.ok, "violations": [v.as_dict() for v in self.violations],
@@ -136,6 +144,13 @@ def check_envelope(traj: Trajectory, mechanics: Mechanics, *, start_m: float,
             "step_rate", rate, rmax,
             f"step rate: peak {rate:.0f} steps/s exceeds the driver's {rmax:.0f} steps/s "
             f"(min step interval {mechanics.min_step_interval_s * 1e6:g} us)"))
+    steps = traj.peak_displacement_m / mechanics.step_m
+    if steps < MIN_PEAK_STEPS:
+        viol.append(Violation(
+            "resolution", steps, MIN_PEAK_STEPS,
+            f"resolution: the peak displacement {traj.peak_displacement_m * 1e6:.0f} um is {steps:.2f} steps of "
+            f"{mechanics.step_m * 1e6:.1f} um; the rig cannot make a motion of fewer than "
+            f"{MIN_PEAK_STEPS:g} steps (a larger PGA or PGV/PGA, or a finer microstep setting)"))
     if specimen_mass_kg > mechanics.max_specimen_mass_kg:
         viol.append(Violation(
             "specimen_mass", specimen_mass_kg, mechanics.max_specimen_mass_kg,
@@ -143,7 +158,14 @@ def check_envelope(traj: Trajectory, mechanics: Mechanics, *, start_m: float,
             f"{mechanics.max_specimen_mass_kg:g} kg"))
     limits = scale_limits(traj, mechanics, start_m=start_m, specimen_mass_kg=specimen_mass_kg, bed=bed)
     ms = min(limits.values())
-    return EnvelopeResult(ok=not viol, violations=viol, max_scale=ms, start_m=start_m, limits=limits)
+    return EnvelopeResult(ok=not viol, violations=viol, max_scale=ms, start_m=start_m, limits=limits,
+                          min_scale=min_scale(traj, mechanics))
+
+
+def min_scale(traj: Trajectory, mechanics: Mechanics) -> float:
+    """The smallest amplitude scale of traj that the resolution allows (0: it does not move)."""
+    peak = traj.peak_displacement_m
+    return MIN_PEAK_STEPS * mechanics.step_m / peak if peak > 0 else math.inf
 
 
 def _acceleration(traj: Trajectory, mechanics: Mechanics, mass_kg: float, bed: Trajectory | None) -> list[Violation]:
@@ -188,6 +210,9 @@ def fit_scale(traj: Trajectory, mechanics: Mechanics, *, start_m: float | None =
     start = start_position_for(scaled, mechanics) if start_m is None else start_m
     res = check_envelope(scaled, mechanics, start_m=start, specimen_mass_kg=specimen_mass_kg,
                          bed=None if bed is None else bed.scaled(k))
+    if any(v.limit == "resolution" for v in res.violations):
+        raise ValueError(f"no amplitude scale fits: at the largest that the limits allow ({k:.3g}) "
+                         + next(v.message for v in res.violations if v.limit == "resolution"))
     if not res.ok:  # pragma: no cover - would mean the closed form is wrong
         raise AssertionError(f"fit scale {k} does not pass: {res.summary()}")
     return k

@@ -14,7 +14,12 @@ is therefore the engine's verdict computed early.
 - fit: scale = FIT_MARGIN x the largest scale at which the commanded record passes (the drive is
   linear in the scale, so the fit is resolved on the compensated command);
 - max_scale: the largest factor on the desired amplitude at which the commanded still passes
-  (start re-centred when the planner chooses it), so max_pga_g is the largest desired PGA that fits.
+  (start re-centred when the planner chooses it), so max_pga_g is the largest desired PGA that fits;
+- achievability: with an identified plant and a schedule, what the bed is predicted to do through
+  the exact staircase (motion.achievable). A prediction beyond the tolerance is a *miss*: the plan
+  is still ok (the rig can make the motion) but `needs_acceptance`, and the engine plays it only
+  when the operator accepted it; `strict` (a lab's rig setting or --strict) refuses it instead.
+  Refusals are for what the rig physically cannot do (motion.envelope).
 
 Pure: no threads; the only I/O is reading the record file.
 """
@@ -29,7 +34,7 @@ from typing import Any, cast
 
 from drivers.pulses import min_step_interval_s
 from drivers.rigconfig import G, Mechanics, RigConfig
-from shakebot_tui.motion.achievable import Achievability, FidelityLimits, check_achievable
+from shakebot_tui.motion.achievable import Achievability, FidelityLimits, check_achievable, miss_text
 from shakebot_tui.motion.backlash import backlash_corrected, first_direction
 from shakebot_tui.motion.dynamics import Compensation, PlantModel, compensate, lead_s, uncompensated
 from shakebot_tui.motion.envelope import (
@@ -78,6 +83,7 @@ class Plan:
     drive: Trajectory | None = None
     dynamics: PlantModel | None = None
     achievability: Achievability | None = None   # compensated plans with a schedule: predicted fidelity
+    strict: bool = False                           # a predicted miss is refused, not offered
 
     @property
     def stepped(self) -> Trajectory:
@@ -102,8 +108,27 @@ class Plan:
         return first_direction(self.stepped, self.dynamics.backlash_m) * max(5e-4, 5.0 * self.dynamics.backlash_m)
 
     @property
+    def within(self) -> bool:
+        """The predicted fidelity is within the tolerance (or nothing is predicted: no plant)."""
+        return self.achievability is None or self.achievability.within
+
+    @property
     def ok(self) -> bool:
-        return bool(self.envelope.ok) and (self.achievability is None or self.achievability.ok)
+        """The rig can play it: the envelope passes (and, strict, nothing is predicted to miss)."""
+        return bool(self.envelope.ok) and (self.within or not self.strict)
+
+    @property
+    def needs_acceptance(self) -> bool:
+        """Playable, but predicted to miss the tolerance: the operator must accept it first."""
+        return self.ok and not self.within
+
+    @property
+    def miss(self) -> str | None:
+        """The predicted miss in words (None: within the tolerance or nothing predicted)."""
+        a, m = self.achievability, self.dynamics
+        if a is None or a.within or m is None or self.schedule is None:
+            return None
+        return miss_text(a, m, self.schedule.step_m / self.gamma)
 
     @property
     def violations(self) -> tuple[Violation, ...]:
@@ -137,11 +162,15 @@ class Plan:
         if self.mass_kg > m.max_specimen_mass_kg:
             return (f"specimen mass {self.mass_kg:g} kg exceeds this rig's maximum "
                     f"{m.max_specimen_mass_kg:g} kg")
-        if self.envelope.ok and self.achievability is not None:
-            return "the rig cannot resolve this motion: " + "; ".join(self.achievability.reasons)
+        if self.envelope.ok:
+            return f"strict fidelity: the motion is {self.miss}"
         why = "; ".join(v.message for v in self.violations)
         k = self.max_request_scale
-        hint = f" (largest scale that fits: {k:.3g})" if k is not None else ""
+        if all(v.limit == "resolution" for v in self.violations):
+            lo = self.scale * self.envelope.min_scale
+            hint = f" (smallest scale that fits: {lo:.3g})" if math.isfinite(lo) and (k is None or lo <= k) else ""
+        else:
+            hint = f" (largest scale that fits: {k:.3g})" if k is not None else ""
         return f"the motion does not fit the rig: {why}{hint}"
 
 
@@ -175,6 +204,14 @@ def _read(req: MotionRequest) -> Any:
         return read_record(path, units=req.units, dt=req.dt)
     except (ValueError, OSError) as exc:
         raise PlanError(f"cannot read record {path.name}: {exc}") from None
+
+
+def _fidelity_of(rig: Any, fidelity: FidelityLimits | None, strict: bool) -> tuple[FidelityLimits | None, bool]:
+    """The tolerance and strictness to plan with: the rig config's [fidelity], unless given."""
+    if isinstance(rig, RigConfig):
+        f = rig.fidelity
+        return fidelity or FidelityLimits(f.pga, f.pgv, f.pgd), strict or f.strict
+    return fidelity, strict
 
 
 def drive_for(desired: Trajectory, dynamics: PlantModel | None, step_m: float | None = None,
@@ -249,24 +286,24 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
                 caps: Any = None, lowpass_hz: float | None = None,
                 highpass_hz: float | None = None, dynamics: PlantModel | None = None,
                 compensation: Compensation | None = None, fidelity: FidelityLimits | None = None,
-                drive: Trajectory | None = None) -> Plan:
+                drive: Trajectory | None = None, strict: bool = False) -> Plan:
     """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
     with velocity factor `gamma` and a specimen of `mass_kg` kg.
 
-    start_m: where the motion starts (None: the start that centres the commanded excursion).
-    step_m (m): also compute the step schedule the engine streams (merge_s: its reversal window,
-    default stepgen.MERGE_S; the engine uses merge_window_s(rig config)). caps: stricter limits
-    (an object with .apply(mechanics), e.g. engine.api.EnvelopeCaps). lowpass_hz / highpass_hz:
-    record processing corners (None: the processing defaults, which the engine uses). dynamics:
-    the calibration's identified plant (None: the drive is the desired motion, uncompensated);
-    compensation: how far its inverse reaches (default motion.dynamics.Compensation()). With
-    dynamics and step_m the schedule's predicted fidelity is checked too (motion.achievable;
-    fidelity: its tolerances) and a motion the rig cannot resolve is refused. drive: a corrected
-    drive (motion.iteration) to step instead of the compensated one (judged the same way).
+    start_m: where the motion starts (None: centred). step_m (m): also compute the step schedule
+    the engine streams (merge_s: its reversal window, default stepgen.MERGE_S; the engine's is
+    merge_window_s(rig config)). caps: stricter limits (.apply(mechanics), e.g. EnvelopeCaps).
+    lowpass_hz / highpass_hz: record processing corners (None: the defaults the engine uses).
+    dynamics: the identified plant (None: uncompensated); compensation: how far its inverse
+    reaches. With dynamics and step_m the fidelity is predicted too (motion.achievable; fidelity:
+    the tolerance, default the rig's [fidelity]); a predicted miss needs acceptance (strict or
+    the rig's [fidelity] strict: refused). drive: a corrected drive (motion.iteration) to step
+    instead (predicted, never a miss: it was corrected by measurement, not by the model).
 
     Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
     when nothing can be planned."""
     mech = _mechanics(rig, caps)
+    fidelity, strict = _fidelity_of(rig, fidelity, strict)
     g = float(gamma)
     if not (math.isfinite(g) and g > 0):
         raise PlanError(f"gamma = {gamma!r}: must be a finite velocity factor > 0")
@@ -299,6 +336,6 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         ach = check_achievable(desired, sched, dynamics, gamma=g, lead_s=lead_s(drive),
                                duration_s=drive.duration_s, limits=fidelity)
         if drive.meta.get("iterated"):   # corrected by measurement: the model's forecast no longer binds
-            ach = dataclasses.replace(ach, reasons=tuple(r for r in ach.reasons if r.startswith("resolution")))
+            ach = dataclasses.replace(ach, misses=())
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
-                info, sched, estimate, drive, dynamics, ach)
+                info, sched, estimate, drive, dynamics, ach, bool(strict))

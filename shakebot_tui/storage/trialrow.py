@@ -67,6 +67,11 @@ class TrialRow:
     calibration_id: str | None = None
     nominal_calibration: bool | None = None
     compensation: str | None = None       # identified (drive inverts the plant model) | none (...)
+    predicted_pga_error: float | None = None   # before the shake, through the identified plant: PGA
+    predicted_pgv_error: float | None = None   # (25 Hz like for like), PGV, PGD as achieved / target - 1,
+    predicted_pgd_error: float | None = None   # and the RMS acceleration error over the target's RMS
+    predicted_rms_error: float | None = None
+    predicted_fidelity: str | None = None      # within | miss accepted: <figures beyond the tolerance>
     outcome: str | None = None            # Outcome, once the motion ended
     reason: str | None = None             # why it was aborted ("reason: detail")
     steps_emitted: int | None = None

@@ -70,8 +70,9 @@ class ConsoleIteration:
         self.report(f"Drive iteration: pass {self.it.k + 1} of up to {self.it.passes}"
                     + (" (the identified compensation)" if drive is None else " (refitted drive)")
                     + (f"; {self.last}" if self.last else ""))
+        # iterating is the remedy for a predicted miss: its passes (a dummy specimen) accept it
         self.submit(api.RunTrial(self.motion, api.SpecimenInfo(ITERATION_SPECIMEN), accept_nominal=self.accept_nominal,
-                                 drive=drive))
+                                 drive=drive, accept_miss=True))
 
     def on_event(self, ev: Any) -> dict[str, Any] | None | bool:
         """The row of the awaited pass (None: refused) when `ev` ends it, else False."""

@@ -19,7 +19,8 @@ from shakebot_tui.motion.request import MotionRequest
 class Preview:
     """A planned motion and its envelope verdict (SI; pga in g as typed).
 
-    ok: the envelope passes for gamma x the motion. errors: input problems (nothing planned).
+    ok: the rig can play gamma x the motion (a predicted miss still needs the operator's
+    acceptance: `miss`). errors: input problems (nothing planned).
     violations: envelope messages. max_pga_g: the largest desired PGA whose commanded motion fits;
     max_scale: the factor on this motion's amplitude that gets there. span_m: the bed's excursion
     (commanded). plan: the planner's Plan (None with errors).
@@ -40,6 +41,17 @@ class Preview:
     max_scale: float | None = None
     trajectory: object = field(default=None, repr=False, compare=False)
     plan: Plan | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def miss(self) -> str | None:
+        """The predicted miss the operator is asked to accept (None: within, or not predicted)."""
+        return self.plan.miss if self.plan is not None and self.plan.needs_acceptance else None
+
+    @property
+    def predicted(self) -> str | None:
+        """'predicted PGA +0.4 %, PGV ...' through the identified plant (None: no plant)."""
+        a = self.plan.achievability if self.plan is not None else None
+        return None if a is None else "predicted " + a.figures()
 
     def summary_lines(self) -> list[str]:
         if self.errors:
@@ -89,9 +101,8 @@ def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: f
         return Preview(ok=False, errors=(str(exc),))
     d = plan.desired
     pulse = d.meta if d.kind == "pulse" else {}  # a pulse's closed-form numbers, as typed
-    ach = plan.achievability
-    unresolved = tuple(ach.reasons) if ach is not None and plan.envelope.ok else ()
-    return Preview(ok=plan.ok, violations=tuple(v.message for v in plan.violations) + unresolved,
+    strict = (plan.refusal,) if plan.envelope.ok and not plan.ok and plan.refusal else ()
+    return Preview(ok=plan.ok, violations=tuple(v.message for v in plan.violations) + strict,
                    amplitude_m=pulse.get("amplitude_m"), frequency_hz=pulse.get("frequency_hz"),
                    pgv_mps=pulse.get("pgv_mps", d.peak_velocity_mps),
                    pga_mps2=pulse.get("pga_mps2", d.peak_acceleration_mps2),

@@ -284,7 +284,7 @@ class ClassroomScreen(ConsoleScreen):
         self.stage = "shaking"
         self._set_board("Getting ready", "--", live=True)
         assert self.runner is not None  # made in on_mount
-        self.runner.start(self.step.motion, self.lesson.specimen, caps=self.lesson.classroom)
+        self.runner.start(self.step.motion, self.lesson.specimen, caps=self.lesson.classroom, accept_miss=self.lesson.accept_miss)
 
     def _cancel_countdown(self) -> None:
         if self._countdown is not None:

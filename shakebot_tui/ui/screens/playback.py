@@ -23,7 +23,7 @@ from shakebot_tui.experiments.iterate import IterationError, IterationResult
 from shakebot_tui.ui.iteration import DEFAULT_PASSES, ConsoleIteration, summary
 from shakebot_tui.ui.preview import Preview, motion_preview, parse_number
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ask
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ask
 from shakebot_tui.ui.widgets.records import RecordTree, default_record_dir, record_places
 from shakebot_tui.ui.widgets.runpanel import RunPanel
 from shakebot_tui.ui.widgets.trace import Series, TracePlot
@@ -42,6 +42,7 @@ class PlaybackScreen(ConsoleScreen):
         self.acc: Any = None
         self.traj: Any = None
         self.ok = False
+        self.miss: str | None = None
         self.plans = 0
         self.iteration: ConsoleIteration | None = None
         self.iteration_result: IterationResult | None = None
@@ -230,8 +231,13 @@ class PlaybackScreen(ConsoleScreen):
         t.append(f"table: PGA {meta.get('pga_g', math.nan):.3f} g  PGV {meta.get('pgv_mps', math.nan):.3f} "
                  f"m/s  PGD {meta.get('pgd_m', math.nan) * 1000:.1f} mm  scale x{plan.scale:.3g}"
                  f"  {traj.duration_s:.1f} s\n")
+        self.miss = p.miss
         if p.ok:
             t.append("✓ envelope passes", "bold green")
+            if p.predicted:
+                t.append(f"  {p.predicted}", "yellow" if p.miss else "green")
+            if p.miss:
+                t.append(f"\n⚠ {p.miss}: Play asks you to accept it", "bold yellow")
         else:
             t.append("✗ envelope fails: ", "bold red")
             t.append("; ".join(p.violations), "red")
@@ -274,9 +280,12 @@ class PlaybackScreen(ConsoleScreen):
         snap = self.app.snapshot
         nominal = snap.calibration_nominal
         first = before_shaking(homed=snap.homed, nominal=nominal)
+        miss = self.miss
         body = (f"Play {req.describe()} ({self.traj.duration_s:.1f} s)." + (f"\n{first}" if first else "")
+                + (f"\n\nThe table is {miss}. Shaking accepts that; the prediction is recorded." if miss else "")
                 + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.")
-        cmd = api.RunTrial(req, api.SpecimenInfo(mass_kg=self.mass_kg), accept_nominal=nominal)
+        cmd = api.RunTrial(req, api.SpecimenInfo(mass_kg=self.mass_kg), accept_nominal=nominal,
+                           accept_miss=miss is not None)
 
         def go(yes: bool | None) -> None:
             if yes:

@@ -19,7 +19,7 @@ from shakebot_tui.engine import api
 from shakebot_tui.engine.api import TelemetrySnapshot
 from shakebot_tui.ui.boundary import diagram_points, fit_boundary
 from shakebot_tui.ui.screens.base import ConsoleScreen
-from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ConfirmScreen, ResponseScreen, ask
+from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen, ask
 from shakebot_tui.ui.screens.trials import TrialRunner
 from shakebot_tui.ui.text import before_shaking
 from shakebot_tui.engine.api import MOVING
@@ -110,7 +110,6 @@ class ProfileScreen(ConsoleScreen):
             self.start()
 
     def choose(self, path: Path) -> None:
-        from shakebot_tui.experiments.plan import ProfilePlan
         from shakebot_tui.experiments.profile import load_profile
 
         try:
@@ -119,7 +118,7 @@ class ProfileScreen(ConsoleScreen):
             self.query_one("#profile-info", Static).update(Text(f"✗ {exc}", "bold red"))
             return
         self.profile = prof
-        plan = ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
+        plan = self._plan_for(prof)
         sp = prof.specimen
         t = Text()
         t.append(prof.name, "bold")
@@ -157,15 +156,25 @@ class ProfileScreen(ConsoleScreen):
         self.query_one("#profile-start", Button).disabled = True
         self.next_trial()
 
+    def _plan_for(self, prof: Any) -> Any:
+        """The profile's plan, asking the engine's verdict before each motion (experiments.verdict):
+        nothing the engine would refuse is offered. A predicted miss is offered with its prediction
+        in the confirmation, which accepts it."""
+        from shakebot_tui.experiments.plan import ProfilePlan
+        from shakebot_tui.experiments.verdict import engine_check
+
+        check = engine_check(self.app.config, gamma=self.app.gamma, dynamics=self.app.dynamics,
+                             step_m=self.app.step_m, specimen=prof.specimen, caps=prof.classroom, accept_miss=True)
+        return ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics, check=check)
+
     def _resumed(self) -> tuple[Any, list[Any]]:
         """(the plan, the motions already played) in the profile's session."""
-        from shakebot_tui.experiments.plan import ProfilePlan
         from shakebot_tui.experiments.resume import ResumeError, resume_plan
 
         prof = self.profile
         section = {"name": prof.name, "source": prof.source, "kind": prof.kind}
         eng = self.app.replace_engine(session_name=prof.name, profile=section)
-        plan = ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics)
+        plan = self._plan_for(prof)
         rows = eng.session.rows()
         if not rows:
             return plan, []
@@ -175,19 +184,27 @@ class ProfileScreen(ConsoleScreen):
             self.app.replace_engine(session_name=prof.name, profile=section, new_session=True)
             self.notify(f"The session '{prof.name}' holds other trials: this run goes into a new session.",
                         severity="warning", timeout=8)
-            return ProfilePlan(prof, self.app.mechanics, gamma=self.app.gamma, dynamics=self.app.dynamics), []
+            return self._plan_for(prof), []
         if played:
             self.notify(f"Going on with '{prof.name}': {len(played)} trial(s) already in its session are "
                         "not played again.", timeout=8)
         return plan, played
 
     def next_trial(self) -> None:
+        seen = len(self.plan.refusals) if self.plan else 0
         self.motion = self.plan.next_motion() if self.plan else None
+        passed = self.plan.refusals[seen:] if self.plan else []
+        if passed:   # motions the engine would refuse: never offered, said once
+            self.notify("Not played (the rig refuses them): " + "; ".join(
+                f"{m.describe()}: {why}" for m, why in passed[:3]) + (" ..." if len(passed) > 3 else ""),
+                severity="warning", timeout=10)
         if self.motion is None:
             self._finish()
             return
         n = len(self.played) + 1
         sp = self.profile.specimen
+        v = self.plan.verdict(self.motion)
+        miss = v.miss if v is not None else None
 
         def go(yes: bool | None) -> None:
             if not yes:
@@ -195,13 +212,15 @@ class ProfileScreen(ConsoleScreen):
                 return
             self.query_one(ContentSwitcher).current = "run"
             assert self.runner is not None  # made in on_mount
-            self.runner.start(self.motion, sp, caps=self.profile.classroom)
+            self.runner.start(self.motion, sp, caps=self.profile.classroom, accept_miss=miss is not None)
 
         snap = self.app.snapshot
         first = before_shaking(homed=snap.homed, nominal=snap.calibration_nominal)
+        predicted = f"\n{v.predicted}" if v is not None and v.predicted else ""
         asked = ask(self, ConfirmNoDefaultScreen(
             f"Trial {n} of about {self.plan.planned}",
             f"Place '{sp.name or 'the specimen'}' on the bed, upright.\n\nNext: {self.motion.describe()}"
+            + predicted + (f"\nThe table is {miss}. Shaking accepts that." if miss else "")
             + (f"\n{first}" if first else "")
             + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.", go="Shake"), go)
         if not asked:   # another screen is on top (an engine event led here): wait at this motion
@@ -245,7 +264,7 @@ class ProfileScreen(ConsoleScreen):
     def _refused(self, reason: str) -> None:
         self.query_one(ContentSwitcher).current = "pick"
         self.notify(f"skipped {self.motion.describe()}: {reason}", severity="warning", timeout=8)
-        self.plan.skip()
+        self.plan.refuse(self.motion, reason)
         self.next_trial()
 
     def _faulted(self) -> None:

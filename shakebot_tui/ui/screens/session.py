@@ -185,7 +185,8 @@ class SessionScreen(ConsoleScreen):
         kappa = float(self.query_one("#kappa", Input).value)
         nominal = getattr(self.app.snapshot, "calibration_nominal", True)
         cmd = api.RunTrial(api.MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa),
-                           self.specimen or api.SpecimenInfo(), accept_nominal=nominal)
+                           self.specimen or api.SpecimenInfo(), accept_nominal=nominal,
+                           accept_miss=p.miss is not None)   # the dialog below says the miss
         body = placement_message(self.specimen.name if self.specimen else "", pga, kappa, p,
                                  homed=self.app.snapshot.homed, nominal=nominal)
 

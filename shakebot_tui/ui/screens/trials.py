@@ -23,14 +23,15 @@ class TrialRunner:
         self.active = False
 
     def start(self, motion: api.MotionRequest, specimen: api.SpecimenInfo,
-              caps: Any = None) -> None:
+              caps: Any = None, accept_miss: bool = False) -> None:
+        """accept_miss: the operator confirmed a motion shown as predicted to miss the tolerance."""
         self.active = True
         self.panel.reset(since=self.app.snapshot.t)
         self.panel.set_mass(specimen.mass_kg)
         self.panel.set_title(f"Preparing: {motion.describe()}")
         if not self.app.snapshot.homed:
             self.app.engine.submit(api.Home())  # the worker finishes homing before the trial
-        self.app.engine.submit(api.RunTrial(motion, specimen, caps=caps,
+        self.app.engine.submit(api.RunTrial(motion, specimen, caps=caps, accept_miss=accept_miss,
                                             accept_nominal=self.app.snapshot.calibration_nominal))
 
     def on_event(self, ev: Any) -> None:

@@ -75,9 +75,13 @@ def verdict_text(p: Preview) -> Text:
     compensated = plan is not None and getattr(plan, "compensated", False)
     if p.ok:
         t.append("✓ envelope passes" + (" (compensated drive)" if compensated else ""), "bold green")
+        if p.predicted:
+            t.append(f"\n{p.predicted}", "yellow" if p.miss else "green")
+        if p.miss:
+            t.append("\n⚠ beyond the tolerance: Run asks you to accept it", "bold yellow")
     else:
-        unresolved = plan is not None and plan.envelope.ok
-        t.append("✗ the rig cannot resolve this motion\n" if unresolved else "✗ envelope fails\n", "bold red")
+        strict = plan is not None and plan.envelope.ok
+        t.append("✗ refused by the rig's strict fidelity\n" if strict else "✗ envelope fails\n", "bold red")
         for v in p.violations:
             t.append(f"  {v}\n", "red")
     if p.max_pga_g is not None:
@@ -125,7 +129,10 @@ def placement_message(specimen_name: str, pga_g: float, pgv_pga_s: float, p: Pre
             f"then confirm.\n\nMotion: pulse PGA {pga_g:g} g, PGV/PGA {pgv_pga_s:g} s "
             f"(A {p.amplitude_m * 1000:.1f} mm, {p.duration_s:.2f} s).")
     first = before_shaking(homed=homed, nominal=nominal)
-    return body + (f"\n{first}" if first else "") + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once."
+    miss = (f"\n\nThe table is {p.miss}. Shaking accepts that; the prediction is recorded with the trial."
+            if p.miss else "")
+    return (body + (f"\n{first}" if first else "") + miss
+            + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.")
 
 
 def trial_table_row(r: dict[str, Any]) -> tuple[str, str, str, Text]:
