@@ -98,12 +98,14 @@ class CameraConfig:
 class FidelityConfig:
     """How closely a trial must follow its target (fractions of the target's PGA like for like
     at 25 Hz, PGV, PGD), and what the console does with a motion predicted to miss it: offer it
-    for the operator to accept (default), or refuse it (strict = true, for labs that want that)."""
+    for the operator to accept (default), or refuse it (strict = true, for labs that want that);
+    shaping: with an identified plant, place the steps against it (the default) or round them."""
 
     pga: float = 0.03
     pgv: float = 0.02
     pgd: float = 0.02
     strict: bool = False
+    shaping: bool = True   # steps shaped against the identified plant (false: rounded to the nearest)
 
 
 @dataclass(frozen=True)
@@ -260,7 +262,8 @@ def _camera(s: Section) -> CameraConfig:
 def _fidelity(s: Section) -> FidelityConfig:
     d = FidelityConfig()
     f = FidelityConfig(pga=s.number("pga", 0.001, 1.0, d.pga), pgv=s.number("pgv", 0.001, 1.0, d.pgv),
-                       pgd=s.number("pgd", 0.001, 1.0, d.pgd), strict=s.boolean("strict", d.strict))
+                       pgd=s.number("pgd", 0.001, 1.0, d.pgd), strict=s.boolean("strict", d.strict),
+                       shaping=s.boolean("shaping", d.shaping))
     s.finish()
     return f
 

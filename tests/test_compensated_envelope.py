@@ -65,6 +65,13 @@ def test_an_accepted_compensated_motion_is_within_the_rigs_raw_limits(req, model
     assert v <= MECH.max_velocity_mps and v / MECH.step_m <= 1.0 / MECH.min_step_interval_s
     assert np.max(np.abs(drive.a)) <= _torque_limit(mass)
     assert np.max(np.abs(bed.a)) <= min(_torque_limit(mass), MECH.max_acceleration_mps2)
-    sched = generate_steps(backlash_corrected(p.drive, model.backlash_m), MECH.step_m, gamma=gamma,
-                           merge_s=merge_window_s(CFG))
+    if p.shaped:   # shaped against the plant: the bed-side reference within its bound, back at the end
+        from shakebot_tui.motion.backlash import first_direction
+        from shakebot_tui.motion.shaping import MAX_ERROR_STEPS, shaped_steps
+
+        sched = shaped_steps(p.drive, MECH.step_m, model, gamma=gamma,
+                             first_dir=first_direction(p.drive, model.backlash_m) or 1)
+    else:
+        sched = generate_steps(backlash_corrected(p.drive, model.backlash_m), MECH.step_m, gamma=gamma,
+                               merge_s=merge_window_s(CFG))
     assert np.array_equal(sched.times_s, p.schedule.times_s) and np.array_equal(sched.dirs, p.schedule.dirs)

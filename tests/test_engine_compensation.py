@@ -18,8 +18,8 @@ from simrig import sim_rig
 TRUTH = dict(natural_freq_hz=24.0, damping_ratio=0.06, driver_lag_s=0.005, belt_factor=1.0, backlash_m=3e-5)
 
 
-def _rig():
-    return sim_rig(0.03, truth=TRUTH, camera=False)
+def _rig(**kw):
+    return sim_rig(0.03, truth=TRUTH, camera=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +38,8 @@ def _run(eng, cmd, timeout=120.0):
     return eng.poll_events()
 
 
-def _trial(tmp_path, calibration, pga, kappa, **cmd):
-    rig = _rig()
+def _trial(tmp_path, calibration, pga, kappa, rig_kw=None, **cmd):
+    rig = _rig(**(rig_kw or {}))
     eng = Engine(rig, data_dir=tmp_path, session_name="c", calibration=calibration, use_camera=False)
     eng.start()
     try:
@@ -94,30 +94,43 @@ def test_a_motion_the_rig_cannot_resolve_is_refused_before_it_moves(tmp_path, id
     assert steps == 0 and rows == []
 
 
-MISSED = (0.05, 0.1)   # 120 steps of 81 um at 0.05 g: each step rings the 24 Hz table well past 3 %
+MISSED = (0.05, 0.1)   # 120 steps of 81 um at 0.05 g: rounded, each step rings the 24 Hz table past 3 %
+ROUNDED = {"fidelity": {"shaping": False}}   # a rig file that turns step shaping off
+
+
+def _true_pga_error(evs, ts, a, pga, kappa):
+    """The true bed's PGA error over the motion's own window (not the positioning moves)."""
+    t0 = [e for e in evs if isinstance(e, TrialCompleted)][0].report["stream"]["t_start"]
+    during = (ts > t0 - 0.05) & (ts < t0 + 0.5 + cosine_pulse(pga, kappa).duration_s + 0.6)
+    return _true_pga_ratio(ts[during], a[during], pga, kappa) - 1.0
 
 
 def test_a_predicted_miss_is_refused_unasked_and_played_once_accepted_with_the_prediction_recorded(
         tmp_path, identified):
-    evs, _, _, steps, rows = _trial(tmp_path / "d", identified, *MISSED)
+    evs, _, _, steps, rows = _trial(tmp_path / "d", identified, *MISSED, rig_kw=ROUNDED)
     refused = [e for e in evs if isinstance(e, Refused)]
     assert refused and "predicted to miss: PGA" in refused[0].reason and "--accept-miss" in refused[0].reason
     assert steps == 0 and rows == []                      # nothing moved, nothing written
-    evs, ts, a, steps, rows = _trial(tmp_path / "e", identified, *MISSED, accept_miss=True)
+    evs, ts, a, steps, rows = _trial(tmp_path / "e", identified, *MISSED, rig_kw=ROUNDED, accept_miss=True)
     assert [e for e in evs if isinstance(e, TrialCompleted)] and steps > 0
     row = rows[-1]
-    assert row["predicted_fidelity"].startswith("miss accepted: PGA")
-    # the prediction recorded before the shake agrees with the simulator's truth after it (the
-    # motion's own window: the positioning moves around it are not the trial's)
-    t0 = [e for e in evs if isinstance(e, TrialCompleted)][0].report["stream"]["t_start"]
-    during = (ts > t0 - 0.05) & (ts < t0 + 0.5 + cosine_pulse(*MISSED).duration_s + 0.6)
-    true_err = _true_pga_ratio(ts[during], a[during], *MISSED) - 1.0
+    assert row["predicted_fidelity"].startswith("miss accepted: PGA") and row["stepping"] == "rounded"
+    # the prediction recorded before the shake agrees with the simulator's truth after it
+    true_err = _true_pga_error(evs, ts, a, *MISSED)
     assert true_err > 0.03 and row["predicted_pga_error"] == pytest.approx(true_err, abs=0.02)
     assert row["predicted_rms_error"] > 0
 
 
+def test_shaped_steps_deliver_what_rounded_steps_miss_on_the_true_bed(tmp_path, identified):
+    evs, ts, a, _, rows = _trial(tmp_path / "s", identified, *MISSED)     # the rig's default: shaped
+    row = rows[-1]
+    assert row["stepping"] == "shaped" and row["predicted_fidelity"] == "within"
+    true_err = _true_pga_error(evs, ts, a, *MISSED)
+    assert abs(true_err) <= 0.03 and row["predicted_pga_error"] == pytest.approx(true_err, abs=0.01)
+
+
 def test_strict_refuses_a_predicted_miss_even_when_accepted_and_within_is_recorded(tmp_path, identified):
-    evs, _, _, steps, _ = _trial(tmp_path / "f", identified, *MISSED, accept_miss=True, strict=True)
+    evs, _, _, steps, _ = _trial(tmp_path / "f", identified, *MISSED, rig_kw=ROUNDED, accept_miss=True, strict=True)
     refused = [e for e in evs if isinstance(e, Refused)]
     assert refused and refused[0].reason.startswith("strict fidelity") and steps == 0
     _, _, _, _, rows = _trial(tmp_path / "g", identified, 0.6, 0.02, strict=True)

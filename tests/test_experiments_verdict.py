@@ -4,6 +4,8 @@ noted with the engine's reason, and one refusal never ends the plan (issue 23)."
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from drivers.rigconfig import load_rig
@@ -14,12 +16,14 @@ from shakebot_tui.experiments.verdict import engine_check
 from shakebot_tui.motion.dynamics import PlantModel
 
 CFG = load_rig()
+# rounded steps (a rig file's [fidelity] shaping = false): 0.05 g / 0.1 s is then predicted to miss
+ROUNDED = dataclasses.replace(CFG, fidelity=dataclasses.replace(CFG.fidelity, shaping=False))
 PLANT = PlantModel(30.0, 0.06, 0.004, backlash_m=3e-5)
 
 
 def _check(**kw):
     kw.setdefault("dynamics", PLANT)
-    return engine_check(CFG, gamma=1.0, step_m=CFG.mechanics.step_m, specimen=SpecimenInfo("r", 0.3), **kw)
+    return engine_check(ROUNDED, gamma=1.0, step_m=CFG.mechanics.step_m, specimen=SpecimenInfo("r", 0.3), **kw)
 
 
 def test_the_verdict_is_the_engines_and_says_which_way_a_refusal_binds():

@@ -59,7 +59,10 @@ def test_the_console_preview_gives_the_engines_verdict():
     from shakebot_tui.motion.request import SpecimenInfo
     from shakebot_tui.ui.preview import pulse_preview
 
+    import dataclasses
+
     cfg = load_rig(None)
+    cfg = dataclasses.replace(cfg, fidelity=dataclasses.replace(cfg.fidelity, shaping=False))   # rounded: misses
     m = PlantModel(24.0, 0.06, 0.005, backlash_m=3e-5)
     seen = set()
     for pga, kappa in [("0.05", "0.1"), ("0.05", "0.01"), ("0.6", "0.02"), ("1.2", "0.03")]:

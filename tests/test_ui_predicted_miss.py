@@ -1,4 +1,5 @@
-"""A motion the identified table is predicted to miss is offered, not refused (issue 23): the PBR
+"""A motion the identified table is predicted to miss is offered, not refused (issue 23; on a rig
+whose [fidelity] shaping = false, so the shipped plant's 0.05 g pulse misses): the PBR
 form shows the prediction and the miss, Run is enabled, the place-the-PBR dialog (no default
 button) says what shaking accepts, and the trial row keeps the prediction made before the shake.
 A motion within the tolerance is shown with its prediction and asks nothing more."""
@@ -22,6 +23,7 @@ def _app(tmp_path):
     from drivers.rigconfig import load_rig
 
     rig_file = quick_rig_file(tmp_path)
+    rig_file.write_text(rig_file.read_text().replace("shaping = true ", "shaping = false"))   # 0.05 g misses
     cfg = load_rig(rig_file)
     step = Fit(value=cfg.mechanics.step_m * 1.0037, residuals=(0.0,) * 3, samples=3, tolerance_m=5e-4)
     cal = dataclasses.replace(CalibrationRecord.nominal_for(cfg).updated(step=step), dynamics=PLANT)

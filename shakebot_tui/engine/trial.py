@@ -122,6 +122,8 @@ def base_row(trial: int, plan_or_req: TrialPlan | MotionRequest, specimen: Speci
         d = plan.desired
         row.update(desired_pga_g=d.peak_acceleration_mps2 / G, desired_pgv_mps=d.peak_velocity_mps,
                    desired_pgd_m=d.peak_displacement_m)
+        if plan.plan is not None and plan.plan.schedule is not None:
+            row["stepping"] = "shaped" if plan.plan.shaped else "rounded"
         ach = plan.plan.achievability if plan.plan is not None else None
         if ach is not None:   # what the identified table was predicted to do, before the shake
             row.update(ach.as_row(), predicted_fidelity="within" if ach.within else

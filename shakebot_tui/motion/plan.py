@@ -41,6 +41,7 @@ from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
 )
 from shakebot_tui.motion.request import EXCITATION_KINDS, MotionRequest
+from shakebot_tui.motion.shaping import shaped_steps
 from shakebot_tui.motion.stepgen import MERGE_S, StepLimitError, StepSchedule, generate_steps
 from shakebot_tui.motion.trajectory import Trajectory
 
@@ -84,6 +85,7 @@ class Plan:
     dynamics: PlantModel | None = None
     achievability: Achievability | None = None   # compensated plans with a schedule: predicted fidelity
     strict: bool = False                           # a predicted miss is refused, not offered
+    shaped: bool = False                           # the schedule is shaped against the plant (motion.shaping)
 
     @property
     def stepped(self) -> Trajectory:
@@ -286,7 +288,7 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
                 caps: Any = None, lowpass_hz: float | None = None,
                 highpass_hz: float | None = None, dynamics: PlantModel | None = None,
                 compensation: Compensation | None = None, fidelity: FidelityLimits | None = None,
-                drive: Trajectory | None = None, strict: bool = False) -> Plan:
+                drive: Trajectory | None = None, strict: bool = False, shaping: bool | None = None) -> Plan:
     """Plan `request` on `rig` (a drivers.rigconfig.RigConfig or its Mechanics) for a calibration
     with velocity factor `gamma` and a specimen of `mass_kg` kg.
 
@@ -299,11 +301,14 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
     the tolerance, default the rig's [fidelity]); a predicted miss needs acceptance (strict or
     the rig's [fidelity] strict: refused). drive: a corrected drive (motion.iteration) to step
     instead (predicted, never a miss: it was corrected by measurement, not by the model).
+    shaping: steps shaped against the plant (motion.shaping; None: the rig's [fidelity] shaping).
 
     Returns the Plan whether or not the envelope passes (plan.ok, plan.refusal). Raises PlanError
     when nothing can be planned."""
     mech = _mechanics(rig, caps)
     fidelity, strict = _fidelity_of(rig, fidelity, strict)
+    if shaping is None:
+        shaping = rig.fidelity.shaping if isinstance(rig, RigConfig) else True
     g = float(gamma)
     if not (math.isfinite(g) and g > 0):
         raise PlanError(f"gamma = {gamma!r}: must be a finite velocity factor > 0")
@@ -329,13 +334,31 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg, bed=bed).values())
     info["duration_s"] = desired.duration_s
     info["lead_s"] = lead_s(drive)
-    stepped = backlash_corrected(drive, dynamics.backlash_m) if dynamics is not None else drive
-    sched, estimate = (None, None) if step_m is None else _schedule(stepped, step_m, g, merge_s, env.ok)
-    ach = None
-    if dynamics is not None and sched is not None and env.ok:
-        ach = check_achievable(desired, sched, dynamics, gamma=g, lead_s=lead_s(drive),
-                               duration_s=drive.duration_s, limits=fidelity)
-        if drive.meta.get("iterated"):   # corrected by measurement: the model's forecast no longer binds
-            ach = dataclasses.replace(ach, misses=())
+    sched, estimate, ach = (None, None, None) if step_m is None else _stepping(
+        desired, drive, dynamics, step_m, g, merge_s, env.ok, fidelity, shaping)
+    shaped = bool(shaping and dynamics is not None and env.ok and sched is not None)
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
-                info, sched, estimate, drive, dynamics, ach, bool(strict))
+                info, sched, estimate, drive, dynamics, ach, bool(strict), shaped)
+
+
+def _stepping(desired: Trajectory, drive: Trajectory, dynamics: PlantModel | None, step_m: float, g: float,
+              merge_s: float | None, ok: bool, fidelity: FidelityLimits | None,
+              shaping: bool) -> tuple[StepSchedule | None, float | None, Achievability | None]:
+    """(schedule, step estimate when none was made, predicted fidelity) of the drive: shaped against
+    the identified plant (motion.shaping) when there is one, the motion fits and shaping is on;
+    else rounded to the nearest step, the dead band switched at every turning point."""
+    if dynamics is None:
+        return (*_schedule(drive, step_m, g, merge_s, ok), None)
+    first = first_direction(drive, dynamics.backlash_m) or 1
+    if ok and shaping:
+        sched: StepSchedule | None = shaped_steps(drive, step_m, dynamics, gamma=g, first_dir=first)
+        estimate = None
+    else:
+        sched, estimate = _schedule(backlash_corrected(drive, dynamics.backlash_m), step_m, g, merge_s, ok)
+    if sched is None or not ok:
+        return sched, estimate, None
+    ach = check_achievable(desired, sched, dynamics, gamma=g, lead_s=lead_s(drive), duration_s=drive.duration_s,
+                           limits=fidelity, first_dir=first)
+    if drive.meta.get("iterated"):   # corrected by measurement: the model's forecast no longer binds
+        ach = dataclasses.replace(ach, misses=())
+    return sched, estimate, ach

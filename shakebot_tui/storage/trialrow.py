@@ -72,6 +72,7 @@ class TrialRow:
     predicted_pgd_error: float | None = None   # and the RMS acceleration error over the target's RMS
     predicted_rms_error: float | None = None
     predicted_fidelity: str | None = None      # within | miss accepted: <figures beyond the tolerance>
+    stepping: str | None = None           # shaped (against the identified plant) | rounded (nearest step)
     outcome: str | None = None            # Outcome, once the motion ended
     reason: str | None = None             # why it was aborted ("reason: detail")
     steps_emitted: int | None = None

@@ -84,16 +84,17 @@ def parse_number(text: str, name: str, unit: str, *, lo: float = 0.0, lo_open: b
 
 
 def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: float = 0.0,
-                   dynamics: Any = None, step_m: float | None = None) -> Preview:
+                   dynamics: Any = None, step_m: float | None = None, predict: bool = True) -> Preview:
     """The planner's verdict on `request` (motion.plan.plan_motion, as the engine will plan it):
     rig is the RigConfig or its Mechanics, gamma the calibration's velocity factor, dynamics its
-    identified plant (None: uncompensated), step_m its step size (with a RigConfig the schedule
-    is made as the engine makes it, so what the rig cannot resolve is refused here too)."""
+    identified plant (None: uncompensated), step_m its step size (with a RigConfig and predict the
+    schedule is made as the engine makes it and its fidelity predicted; predict=False: the
+    envelope's verdict only, in a few ms)."""
     from drivers.rigconfig import RigConfig
     from shakebot_tui.motion.plan import merge_window_s
 
     sched_kw: dict[str, Any] = {}
-    if dynamics is not None and isinstance(rig, RigConfig):
+    if predict and dynamics is not None and isinstance(rig, RigConfig):
         sched_kw = {"step_m": step_m or rig.mechanics.step_m, "merge_s": merge_window_s(rig)}
     try:
         plan = plan_motion(request, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics, **sched_kw)
@@ -112,7 +113,7 @@ def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: f
 
 
 def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0,
-                  dynamics: Any = None, step_m: float | None = None) -> Preview:
+                  dynamics: Any = None, step_m: float | None = None, predict: bool = True) -> Preview:
     """Validate the typed PGA (g) and PGV/PGA (s), then the planner's verdict on the cosine pulse
     for a calibration with velocity factor gamma (commanded = gamma x desired)."""
     errors = []
@@ -125,4 +126,4 @@ def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mas
         req = MotionRequest("pulse", pga_g=pga, pgv_pga_s=kappa)
     except ValueError as exc:
         return Preview(ok=False, errors=(str(exc),))
-    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics, step_m=step_m)
+    return motion_preview(req, rig, gamma=gamma, mass_kg=mass_kg, dynamics=dynamics, step_m=step_m, predict=predict)

@@ -41,6 +41,7 @@ class SessionScreen(ConsoleScreen):
         super().__init__()
         self.specimen: api.SpecimenInfo | None = None
         self.preview: Preview | None = None
+        self.preview_texts: tuple[str, str] | None = None   # the inputs the full preview is of
         self.current_trial: int | None = None
         self.rows: list[dict] = []
         self.prediction: tuple[list[float], list[float]] | None = None
@@ -141,20 +142,44 @@ class SessionScreen(ConsoleScreen):
         elif event.input.id in ("pga", "kappa"):
             self.action_run_trial()
 
-    def _update_preview(self) -> None:
+    def _texts(self) -> tuple[str, str]:
+        return self.query_one("#pga", Input).value, self.query_one("#kappa", Input).value
+
+    def _preview_of(self, texts: tuple[str, str], predict: bool) -> Preview:
         mass = self.specimen.mass_kg if self.specimen else 0.0
-        p = pulse_preview(self.query_one("#pga", Input).value, self.query_one("#kappa", Input).value,
-                          self.app.config, gamma=self.app.gamma, mass_kg=mass, dynamics=self.app.dynamics,
-                          step_m=self.app.step_m)
+        return pulse_preview(*texts, self.app.config, gamma=self.app.gamma, mass_kg=mass,
+                             dynamics=self.app.dynamics, step_m=self.app.step_m, predict=predict)
+
+    def _update_preview(self) -> None:
+        """The envelope's verdict at once; with an identified plant the schedule and its predicted
+        fidelity (shaped steps: 20-120 ms here, several times that on a Pi) on a worker thread, so
+        typing never waits for it."""
+        texts = self._texts()
+        predict = self.app.dynamics is not None
+        self._show_preview(texts, self._preview_of(texts, predict=False), pending=predict)
+        if predict:
+            self._predict_fidelity(texts)
+
+    @work(thread=True, exclusive=True, group="fidelity")
+    def _predict_fidelity(self, texts: tuple[str, str]) -> None:
+        p = self._preview_of(texts, predict=True)
+        self.app.call_from_thread(self._show_preview, texts, p, False)
+
+    def _show_preview(self, texts: tuple[str, str], p: Preview, pending: bool = False) -> None:
+        if texts != self._texts():      # typed on meanwhile: a newer prediction is on its way
+            return
         self.preview = p
+        self.preview_texts = None if pending else texts
         self.query_one("#trial-preview", Static).update("\n".join(p.summary_lines()) if not p.errors
                                                         else "")
-        self.query_one("#verdict", Static).update(verdict_text(p))
+        verdict = verdict_text(p)
+        if pending and p.ok:
+            verdict.append("\npredicting the table's fidelity ...", "dim")
+        self.query_one("#verdict", Static).update(verdict)
         self.query_one("#run-btn", Button).disabled = not p.ok
         d = self.query_one(ResponseDiagram)
         if p.ok or (p.amplitude_m is not None):
-            d.set_pending((float(self.query_one("#kappa", Input).value),
-                           float(self.query_one("#pga", Input).value)))
+            d.set_pending((float(texts[1]), float(texts[0])))
         else:
             d.set_pending(None)
         for panel in self.query(RunPanel):
@@ -173,6 +198,9 @@ class SessionScreen(ConsoleScreen):
     def action_run_trial(self) -> None:
         if self.view != "plan":
             return
+        texts = self._texts()
+        if self.preview_texts != texts:   # Run before the worker's prediction came: make it now
+            self._show_preview(texts, self._preview_of(texts, predict=True))
         p = self.preview
         if p is None or not p.ok:
             self.notify("Fix the trial first: " + "; ".join((p.errors or p.violations) if p else ()),
