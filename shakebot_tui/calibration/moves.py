@@ -23,11 +23,12 @@ POSITION_ACCEL_MPS2 = 1.5
 
 def run_schedule(rig: Rig, schedule: StepSchedule, *, poll_s: float = 0.025,
                  stop_event: threading.Event | None = None, what: str = "move",
-                 on_chunk: Callable[[StreamTick], None] | None = None) -> int:
+                 on_chunk: Callable[[StreamTick], bool | None] | None = None) -> int:
     """Stream ``schedule`` (times relative to its start) through the rig's StepStreamer after
     anything still queued, and wait until it has been emitted.
 
-    on_chunk(tick) runs after every refill (tick.t0: the schedule's start on the rig clock).
+    on_chunk(tick) runs after every refill (tick.t0: the schedule's start on the rig clock); when
+    it returns True the output stops there (the rest of the schedule is not played).
     Returns the net steps commanded. Raises RigStopped on an e-stop, alarm or limit switch
     and CalibrationStopped on ``stop_event`` (the output is stopped first in every case)."""
     streamer = StepStreamer.for_rig(rig, chunk_s=poll_s)
@@ -51,9 +52,7 @@ def run_schedule(rig: Rig, schedule: StepSchedule, *, poll_s: float = 0.025,
             raise CalibrationStopped(f"{what}: stopped by the operator; nothing saved")
 
     def tick(t: StreamTick) -> bool:
-        if on_chunk is not None:
-            on_chunk(t)
-        return False
+        return bool(on_chunk(t)) if on_chunk is not None else False
 
     streamer.stream(schedule.times_s, schedule.dirs, check=check, on_chunk=tick)
     return schedule.net_steps

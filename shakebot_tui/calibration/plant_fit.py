@@ -14,7 +14,7 @@ how much of the output the command explains.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import optimize, signal
@@ -23,7 +23,8 @@ from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.motion.dynamics import PlantModel
 
 BAND_HZ = (2.0, 80.0)
-MIN_COHERENCE = 0.9        # mean coherence in the band below this: refused
+MIN_COHERENCE = 0.9        # mean coherence where the model is used below this: refused
+COHERENCE_TOP_HZ = 50.0    # ... judged up to here (the compensation's reach), or the band's top
 MAX_RESIDUAL = 0.35        # relative RMS misfit of the response above this: refused
 MIN_SAMPLES = 400
 BAND_FLOOR = 0.5          # coherence below which the response is noise
@@ -119,20 +120,24 @@ def usable_band(r: Response, lo_hz: float, floor: float = BAND_FLOOR) -> float:
     return float(r.f_hz[-1])
 
 
+def band_coherence(fc: np.ndarray, c: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+    """(mean, min) of a coherence estimate over [lo, hi] Hz (0, 0 when it holds no bin)."""
+    sel = (fc >= lo) & (fc <= hi)
+    return (float(np.mean(c[sel])), float(np.min(c[sel]))) if sel.any() else (0.0, 0.0)
+
+
 def fit_plant(r: Response, *, min_coherence: float = MIN_COHERENCE, max_residual: float = MAX_RESIDUAL,
-              min_band_hz: float = MIN_BAND_HZ, samples: int = 0) -> PlantModel:
+              min_band_hz: float = MIN_BAND_HZ, samples: int = 0, gate: bool = True) -> PlantModel:
     """Fit the PlantModel to a measured response (multi-start least squares) over the band the
-    coherence supports; CalibrationError when that band is too narrow, its mean coherence too low
-    or the residual out of tolerance (the caller saves nothing)."""
-    top = usable_band(r, float(r.f_hz[0]))
+    coherence supports (at least to min_band_hz); CalibrationError when that band is too narrow or
+    its mean coherence up to COHERENCE_TOP_HZ too low (gate=False: the caller judges, see judged),
+    or the residual is out of tolerance (the caller saves nothing)."""
+    supported = usable_band(r, float(r.f_hz[0]))
+    top = supported if gate else max(supported, min(min_band_hz, float(r.f_hz[-1])))
     band = (float(r.f_hz[0]), top)
-    sel = (r.coherence_f_hz >= band[0]) & (r.coherence_f_hz <= band[1])
-    coh_mean = float(np.mean(r.coherence[sel])) if sel.any() else 0.0
-    coh_min = float(np.min(r.coherence[sel])) if sel.any() else 0.0
-    if not (coh_mean >= min_coherence and top >= min_band_hz):
-        raise CalibrationError(f"identify: the accelerometer does not follow the command (mean coherence "
-                               f"{coh_mean:.2f} up to {top:.0f} Hz; at least {min_coherence:.2f} up to "
-                               f"{min_band_hz:.0f} Hz is needed): check its mounting and cable; nothing saved")
+    coh_mean, coh_min = band_coherence(r.coherence_f_hz, r.coherence, band[0], min(top, COHERENCE_TOP_HZ))
+    if gate and not (coh_mean >= min_coherence and top >= min_band_hz):
+        raise CalibrationError(coherence_text(coh_mean, top, min_coherence, min_band_hz))
     keep = r.f_hz <= top
     r = Response(r.f_hz[keep], r.H[keep], r.weight[keep], r.coherence_f_hz, r.coherence)
     w = r.weight / np.max(r.weight)
@@ -162,26 +167,72 @@ def fit_plant(r: Response, *, min_coherence: float = MIN_COHERENCE, max_residual
                       method="exponential sweep; staircase input; weighted output-error fit")
 
 
+def coherence_text(coh: float, top: float, min_coherence: float = MIN_COHERENCE,
+                   min_band_hz: float = MIN_BAND_HZ) -> str:
+    return (f"identify: the accelerometer does not follow the command (mean coherence {coh:.2f} up to "
+            f"{min(top, COHERENCE_TOP_HZ):.0f} Hz; at least {min_coherence:.2f} up to {min_band_hz:.0f} Hz is "
+            f"needed): check its mounting and cable; nothing saved")
+
+
+def predicted_acceleration(model: PlantModel, times_s: np.ndarray, dirs: np.ndarray, step_m: float,
+                           t_acc: np.ndarray) -> np.ndarray:
+    """The bed-axis acceleration `model` predicts at the accelerometer's times for the staircase
+    (through its dead band, gain and delay; mean removed)."""
+    from shakebot_tui.motion.achievable import staircase_response
+    from shakebot_tui.motion.stepgen import StepSchedule
+
+    t = np.asarray(t_acc, dtype=float)
+    sched = StepSchedule(np.asarray(times_s, dtype=float) - t[0], np.asarray(dirs, dtype=np.int8), step_m)
+    span = float(t[-1] - t[0])
+    tg, _, _, a = staircase_response(sched, model, gamma=1.0, duration_s=span + 0.05, tail_s=0.0)
+    out: np.ndarray = model.gain * np.interp(t - t[0] - model.delay_s, tg, a)
+    return out - float(np.mean(out))
+
+
+def judged(model: PlantModel, r: Response, times_s: np.ndarray, dirs: np.ndarray, step_m: float,
+           t_acc: np.ndarray, y: np.ndarray, *, gate: bool = True, min_coherence: float = MIN_COHERENCE,
+           min_band_hz: float = MIN_BAND_HZ) -> PlantModel:
+    """The model with its coherence where it is used: the linear coherence of the measurement, and
+    the coherence between the model's own prediction (dead band included) and the measurement,
+    each over [band, COHERENCE_TOP_HZ]. A belt's dead band eats the sweep's small high-frequency
+    strokes, so the linear coherence can fall where the model still explains what happened.
+    CalibrationError (gate) unless one of them reaches min_coherence up to min_band_hz at least."""
+    t = np.asarray(t_acc, dtype=float)
+    rate = (t.size - 1) / float(t[-1] - t[0])
+    pred = predicted_acceleration(model, times_s, dirs, step_m, t)
+    yy = np.asarray(y, dtype=float) - float(np.mean(y))
+    nper = int(min(256, max(32, t.size // 8)))
+    fc, coh = signal.coherence(pred, yy, fs=rate, nperseg=nper)
+    lo = float(r.f_hz[0])
+    m_top = usable_band(Response(r.f_hz, r.H, r.weight, fc, coh), lo)
+    m_mean, m_min = band_coherence(fc, coh, lo, min(m_top, COHERENCE_TOP_HZ))
+    l_top = usable_band(r, lo)
+    l_mean, l_min = band_coherence(r.coherence_f_hz, r.coherence, lo, min(l_top, COHERENCE_TOP_HZ))
+    linear_ok = l_mean >= min_coherence and l_top >= min_band_hz
+    model_ok = m_mean >= min_coherence and m_top >= min_band_hz
+    if gate and not (linear_ok or model_ok):
+        best_top, best = (m_top, m_mean) if m_mean >= l_mean else (l_top, l_mean)
+        raise CalibrationError(coherence_text(best, best_top, min_coherence, min_band_hz))
+    use_model = model_ok and not linear_ok
+    band = (model.band_hz[0], m_top if use_model else l_top)
+    return replace(model, band_hz=band, coherence=m_mean if use_model else l_mean,
+                   coherence_min=m_min if use_model else l_min,
+                   extra={**model.extra, "model_coherence": m_mean, "linear_coherence": l_mean,
+                          "judged_by": "model" if use_model else "linear"})
+
+
 def refine_in_time(model: PlantModel, times_s: np.ndarray, dirs: np.ndarray, step_m: float,
                    t_acc: np.ndarray, y: np.ndarray, *, max_residual: float = MAX_RESIDUAL) -> PlantModel:
     """Refine the frequency-domain fit, and identify the belt's backlash, by fitting the measured
     acceleration in time: the model (through its dead band) driven by the exact staircase,
     sampled at the accelerometer's own times. The sweep's small high-frequency strokes make the
     dead band plain. CalibrationError when the relative RMS misfit exceeds max_residual."""
-    from shakebot_tui.motion.achievable import staircase_response
-    from shakebot_tui.motion.stepgen import StepSchedule
-
     t = np.asarray(t_acc, dtype=float)
     yy = np.asarray(y, dtype=float) - float(np.mean(y))
-    sched = StepSchedule(np.asarray(times_s, dtype=float) - t[0], np.asarray(dirs, dtype=np.int8), step_m)
-    span = float(t[-1] - t[0])
-    rel = t - t[0]
 
     def predicted(p: np.ndarray) -> np.ndarray:
         m = PlantModel(float(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4]), float(p[5]))
-        tg, _, _, a = staircase_response(sched, m, gamma=1.0, duration_s=span + 0.05, tail_s=0.0)
-        out: np.ndarray = m.gain * np.interp(rel - m.delay_s, tg, a)
-        return out - float(np.mean(out))
+        return predicted_acceleration(m, times_s, dirs, step_m, t)
 
     p0 = np.array([model.natural_freq_hz, model.damping_ratio, model.lag_s, model.delay_s, model.gain, 1e-5])
     lo = [5.0, 0.005, 0.0, -0.02, 0.2, 0.0]

@@ -2,9 +2,12 @@
 plant's dynamics), into one record.
 
 ``run_calibration(rig, "all" | "intrinsics" | "steps" | "sigma" | "gamma" | "identify", ...)`` runs
-the asked procedures ("all" skips identify, with a message, on a rig without an accelerometer); values it does not measure are carried over from the rig's latest record (or the
-nominal values). The record is saved only when every procedure succeeded and it passes its
-tolerance checks (else CalibrationError and nothing is written).
+the asked procedures ("all" skips identify, with a message, on a rig without an accelerometer);
+values it does not measure are carried over from the rig's latest record (or the nominal values).
+The record is saved only when every procedure succeeded and it passes its tolerance checks (else
+CalibrationError and nothing is written), with one exception: an identification that fails for
+a measurement reason after other procedures ran does not throw their results away; the record is
+saved with the plant marked unidentified and why (a warning says so).
 """
 
 from __future__ import annotations
@@ -170,6 +173,25 @@ def _steps(rig: Rig, s: CalibrationSettings, base: CalibrationRecord, intrinsics
     return replace(travel, camera=check)
 
 
+def _identify(rig: Rig, todo: tuple[str, ...], *, warnings: list[str], **kw: object) -> tuple[IdentifyResult | None, str | None]:
+    """(the identification, None) or, when it failed for a measurement reason and other procedures
+    ran before it, (None, why): the rest is kept and saved, the plant marked unidentified. Alone, or
+    stopped (e-stop, alarm, operator, a stuck switch), the failure is raised as it is."""
+    from shakebot_tui.calibration.errors import CalibrationStopped, HomingError, RigStopped
+
+    try:
+        return identify_plant(rig, **kw), None   # type: ignore[arg-type]
+    except (CalibrationStopped, HomingError, RigStopped):
+        raise
+    except CalibrationError as exc:
+        if todo == ("identify",):
+            raise
+        why = str(exc).removeprefix("identify: ").removesuffix("; nothing saved")
+        warnings.append(f"the plant was not identified ({why}); the other results are saved and trials run "
+                        f"uncompensated until `shakebot calibrate identify` succeeds")
+        return None, why
+
+
 def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
                     settings: CalibrationSettings | None = None, base: CalibrationRecord | None = None,
                     save_record: bool = True, progress: Progress | None = None,
@@ -207,17 +229,17 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
                               seed=None if seed is None else seed + 2, home_first=not homed, frames=s.frames,
                               progress=_share(bar, todo, "gamma"), stop_event=stop_event)
         homed = True
-    ident = None
+    ident, unidentified = None, None
     if "identify" in todo:
         if rig.accel is None and what == "all":
             bar(1.0, "identify skipped: this rig has no accelerometer (trials run uncompensated)")
         else:
-            ident = identify_plant(rig, step_m=step_m, gamma=gam.gamma if gam else base.gamma,
-                                   home_first=not homed, progress=_share(bar, todo, "identify"),
-                                   stop_event=stop_event)
+            ident, unidentified = _identify(rig, todo, step_m=step_m, gamma=gam.gamma if gam else base.gamma,
+                                            home_first=not homed, progress=_share(bar, todo, "identify"),
+                                            stop_event=stop_event, warnings=warnings)
     record = base.updated(step=travel.fit() if travel else None, sigma=sig.fit() if sig else None,
                           gamma=gam.fit() if gam else None, intrinsics=intr_res.fit if intr_res else None,
-                          dynamics=ident.model if ident else None)
+                          dynamics=ident.model if ident else None, unidentified=unidentified)
     record.check()
     if save_record:
         if data_dir is None:

@@ -28,6 +28,7 @@ from shakebot_tui.calibration.errors import CalibrationError
 from shakebot_tui.storage.atomic import atomic_write_bytes
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.storage.paths import slug
+from shakebot_tui.storage.tomlvalues import plain
 
 FORMAT_VERSION = 1
 
@@ -169,6 +170,7 @@ class CalibrationRecord:
     gamma_fit: Fit | None = None
     intrinsics: IntrinsicsFit | None = None
     dynamics: PlantModel | None = None   # identified plant (None: not identified, no compensation)
+    unidentified: str | None = None      # why the last identification failed (dynamics then None)
     nominal: bool = False
     based_on: str | None = None      # id of the record the unmeasured values were carried over from
     path: Path | None = field(default=None, compare=False)  # where it was loaded from / saved to
@@ -183,8 +185,11 @@ class CalibrationRecord:
                    nominal=True)
 
     def updated(self, *, step: Fit | None = None, sigma: Fit | None = None, gamma: Fit | None = None,
-                intrinsics: IntrinsicsFit | None = None, dynamics: PlantModel | None = None) -> "CalibrationRecord":
-        """A new (unsaved) record with the given fits replacing this one's; the rest carried over."""
+                intrinsics: IntrinsicsFit | None = None, dynamics: PlantModel | None = None,
+                unidentified: str | None = None) -> "CalibrationRecord":
+        """A new (unsaved) record with the given fits replacing this one's; the rest carried over.
+        unidentified: the identification failed for this reason (the plant is then not carried
+        over: trials run uncompensated, and the record says why)."""
         now = datetime.now().astimezone().replace(microsecond=0)
         kw: dict[str, Any] = {}
         if step is not None:
@@ -196,7 +201,9 @@ class CalibrationRecord:
         if intrinsics is not None:
             kw.update(intrinsics=intrinsics)
         if dynamics is not None:
-            kw.update(dynamics=dynamics)
+            kw.update(dynamics=dynamics, unidentified=None)
+        elif unidentified is not None:
+            kw.update(dynamics=None, unidentified=str(unidentified))
         # carried over from the last SAVED record: an update of an update never saved (the wizard
         # accepting step after step) still names the record on disk, not one that never existed
         based = self.based_on if self.path is None else self.id
@@ -254,7 +261,7 @@ class CalibrationRecord:
                     "residuals_m": [float(r) for r in fit.residuals],
                 }
                 if fit.inputs:
-                    t["inputs"] = _plain(fit.inputs)
+                    t["inputs"] = plain(fit.inputs)
                 d[name] = t
         if self.intrinsics is not None:
             i = self.intrinsics
@@ -263,22 +270,9 @@ class CalibrationRecord:
                                "views": i.views}
         if self.dynamics is not None:
             d["dynamics"] = dynamics_to_toml(self.dynamics)
+        if self.unidentified:
+            d["unidentified"] = self.unidentified
         return d
-
-
-def _plain(v: Any) -> Any:
-    """Mapping/sequence/numpy values -> TOML-serialisable plain Python."""
-    if isinstance(v, Mapping):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_plain(x) for x in v]
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating,)):
-        return float(v)
-    if isinstance(v, (bool, int, float, str)):
-        return v
-    return str(v)
 
 
 # ---- saving ----------------------------------------------------------------------------------
@@ -358,11 +352,12 @@ def load(path: str | Path) -> CalibrationRecord:
     based = root.raw("based_on", None)
     if based is not None and not isinstance(based, str):
         raise ConfigError(p, "based_on", based, "must be a record id string")
+    unidentified = root.string("unidentified") if "unidentified" in data else None
     rec = CalibrationRecord(
         id=root.string("id"), created_at=created, rig_name=root.string("rig_name"),
         software_version=root.string("software_version"), step_m=step_m, sigma=sigma, gamma=gamma,
         step_fit=step_fit, sigma_fit=sigma_fit, gamma_fit=gamma_fit, intrinsics=intr, dynamics=dyn, nominal=False,
-        based_on=based, path=p)
+        based_on=based, path=p, unidentified=unidentified)
     root.finish()
     try:
         rec.check()

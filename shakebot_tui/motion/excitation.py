@@ -9,7 +9,7 @@ frequency, constant velocity or displacement at low frequency), faded in and out
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -55,8 +55,11 @@ def _from_phase(t: np.ndarray, amp: np.ndarray, phase: np.ndarray, kind_meta: di
 
 
 def sine_sweep(f0_hz: float, f1_hz: float, duration_s: float, *, accel_mps2: float, v_max_mps: float,
-               x_max_m: float, taper_s: float = 0.5, dt: float = EXCITATION_DT) -> Trajectory:
-    """Exponential sweep from f0 to f1 (Hz) over duration_s (s), bounded as in the module doc."""
+               x_max_m: float, taper_s: float = 0.5, dt: float = EXCITATION_DT,
+               gain: Callable[[np.ndarray], np.ndarray] | None = None) -> Trajectory:
+    """Exponential sweep from f0 to f1 (Hz) over duration_s (s), bounded as in the module doc;
+    gain(f) in (0, 1] lowers the amplitude where it is below 1 (e.g. at a known resonance, so the
+    bed's own acceleration stays bounded there)."""
     f0 = _check("f0_hz", f0_hz, 0.1, 200.0, "Hz")
     f1 = _check("f1_hz", f1_hz, f0, 200.0, "Hz")
     T = _check("duration_s", duration_s, 1.0, 120.0, "s")
@@ -68,6 +71,8 @@ def sine_sweep(f0_hz: float, f1_hz: float, duration_s: float, *, accel_mps2: flo
     f = f0 * np.exp(k * t)
     phase = 2.0 * np.pi * f0 * (np.exp(k * t) - 1.0) / k if k > 0 else 2.0 * np.pi * f0 * t
     amp = _amplitude(f, accel_mps2, v_max_mps, x_max_m) * _taper(t, T, taper)
+    if gain is not None:
+        amp = amp * np.clip(np.asarray(gain(f), dtype=float), 1e-3, 1.0)
     return _from_phase(t, amp, phase, {"excitation": "sweep", "f0_hz": f0, "f1_hz": f1, "duration_s": T})
 
 
