@@ -67,10 +67,11 @@ def test_an_accepted_compensated_motion_is_within_the_rigs_raw_limits(req, model
     assert np.max(np.abs(bed.a)) <= min(_torque_limit(mass), MECH.max_acceleration_mps2)
     if p.shaped:   # shaped against the plant: the bed-side reference within its bound, back at the end
         from shakebot_tui.motion.backlash import first_direction
-        from shakebot_tui.motion.shaping import MAX_ERROR_STEPS, shaped_steps
+        from shakebot_tui.motion.shaping import TORQUE_SHARE, shaped_steps
 
         sched = shaped_steps(p.drive, MECH.step_m, model, gamma=gamma,
-                             first_dir=first_direction(p.drive, model.backlash_m) or 1)
+                             first_dir=first_direction(p.drive, model.backlash_m) or 1,
+                             accel_limit_mps2=gamma * TORQUE_SHARE * MECH.torque_acceleration_for(mass))
     else:
         sched = generate_steps(backlash_corrected(p.drive, model.backlash_m), MECH.step_m, gamma=gamma,
                                merge_s=merge_window_s(CFG))

@@ -1,5 +1,6 @@
 """Drive iteration on simulated tables with a mis-identified plant (26 Hz / 0.15 / 6 ms for a
-true 30 Hz / 0.06 / 4 ms, and others): it converges (the true bed PGA, read from the simulator,
+true 30 Hz / 0.06 / 4 ms, and others; the steps rounded, [fidelity] shaping = false, so a first
+pass misses as it did before shaping made most first passes land within): it converges (the true bed PGA, read from the simulator,
 ends within the fidelity tolerance), stops (within tolerance or out of passes), keeps the best
 pass last (never worse than the first), keeps every iterated drive in the session, and a kept
 drive replays as it was played."""
@@ -19,6 +20,7 @@ from shakebot_tui.storage.session import read_timeseries
 from simrig import sim_rig
 
 MOTION = MotionRequest("pulse", pga_g=0.6, pgv_pga_s=0.03)
+ROUNDED = {"shaping": False}
 
 
 def true_pga_ratio(rig, t0: float, t1: float, motion: MotionRequest = MOTION) -> float:
@@ -59,7 +61,7 @@ def _table(tmp_path, rig, model: PlantModel, motion: MotionRequest = MOTION):
 
 @pytest.fixture
 def setup(tmp_path):
-    rig = sim_rig(0.03)
+    rig = sim_rig(0.03, fidelity=ROUNDED)
     eng, cal, one, truth = _table(tmp_path, rig, PlantModel(26.0, 0.15, 0.006, backlash_m=3e-5))
     yield rig, eng, cal, one, truth
     eng.shutdown()
@@ -68,17 +70,18 @@ def setup(tmp_path):
 
 @pytest.mark.parametrize("plant, model, motion", [
     ((30.0, 0.06, 0.004), PlantModel(26.0, 0.3, 0.008, backlash_m=3e-5), MOTION),
-    ((38.0, 0.2, 0.002), PlantModel(34.0, 0.35, 0.004, backlash_m=3e-5), MotionRequest("pulse", pga_g=0.3, pgv_pga_s=0.1)),
+    ((38.0, 0.2, 0.002), PlantModel(32.0, 0.45, 0.005, backlash_m=3e-5), MotionRequest("pulse", pga_g=0.6, pgv_pga_s=0.03)),
     ((22.0, 0.05, 0.006), PlantModel(25.0, 0.12, 0.008, backlash_m=3e-5), MotionRequest("pulse", pga_g=0.8, pgv_pga_s=0.03)),
 ])
 def test_iteration_converges_on_a_table_the_model_misjudges(tmp_path, plant, model, motion):
-    """Hidden plants the model is 10-15 % off in resonance (and far off in damping and lag): pass 1
+    """Hidden plants the model is 10-16 % off in resonance (and far off in damping and lag): pass 1
     misses, the refitted model brings the pass within tolerance in at most 3 passes, and the
     simulator's true bed PGA is then within the bench's 3 % (and closer than pass 1's)."""
     from drivers.rig import build_rig
     from shakebot_tui.benchmarks.fidelity import rig_config
 
-    rig = build_rig(rig_config(*plant), realtime=False)
+    cfg = rig_config(*plant)
+    rig = build_rig(dataclasses.replace(cfg, fidelity=dataclasses.replace(cfg.fidelity, shaping=False)), realtime=False)
     eng, cal, one, truth = _table(tmp_path, rig, model, motion)
     try:
         res = iterate(one, motion, rig.config, cal, Path(eng.session.path), passes=3)
@@ -136,8 +139,12 @@ def test_run_motion_iterate_reports_its_passes(tmp_path, capsys):
     step = Fit(value=cfg.mechanics.step_m * 1.0037, residuals=(0.0,) * 3, samples=3, tolerance_m=5e-4)
     save(dataclasses.replace(base.updated(step=step), dynamics=PlantModel(26.0, 0.15, 0.006, backlash_m=3e-5)),
          tmp_path)
+    from drivers.rigconfig import DEFAULT_RIG
+
+    rig_file = tmp_path / "rig.toml"          # rounded steps: the first pass misses (module doc)
+    rig_file.write_text(DEFAULT_RIG.read_text().replace("shaping = true ", "shaping = false"))
     rc = cli.main(["run-motion", "pulse", "--pga", "0.6", "--pgv-pga", "0.03", "--iterate", "1", "--json",
-                   "--data", str(tmp_path), "--no-camera"])
+                   "--data", str(tmp_path), "--no-camera", "--rig", str(rig_file)])
     out = json.loads(capsys.readouterr().out)
     assert rc == 3 and not out["converged"] and len(out["passes"]) == 1
     assert out["row"]["compensation"] == "identified"
@@ -216,7 +223,7 @@ def test_a_pass_without_accelerometer_data_ends_the_iteration_with_its_reason(tm
     from shakebot_tui.experiments.iterate import Iteration
     from simrig import sim_rig
 
-    rig = sim_rig(0.03)
+    rig = sim_rig(0.03, fidelity=ROUNDED)
     try:
         cal = dataclasses.replace(CalibrationRecord.nominal_for(rig.config), dynamics=PlantModel(30.0, 0.06, 0.004))
         it = Iteration(MOTION, rig.config, cal, tmp_path, passes=3)

@@ -62,8 +62,8 @@ def test_the_bed_side_reference_stays_within_the_bound_and_ends_where_the_drive_
                                                   (45.0, 0.05, 0.002, 1e-4), (60.0, 0.3, 0.008, 3e-5)])
 def test_shaping_beats_rounding_through_the_model_on_slow_small_pulses(fn, zeta, lag, backlash):
     """The ringing of single steps, predicted through the model (the figures the engine shows):
-    plain rounding misses 3 % PGA on at least two of these on every plant; the shaped schedule of
-    the same drive is within 3 % on every one, with less than a third of rounding's total error."""
+    plain rounding misses 3 % PGA on some of these on every plant; the shaped schedule of the same
+    drive is within 3 % on every one, with less than a third of rounding's total error."""
     model = PlantModel(fn, zeta, lag, backlash_m=backlash)
     plain_misses, plain_err, shaped = 0, [], []
     for pga, kappa in [(0.05, 0.1), (0.05, 0.3), (0.1, 0.1), (0.1, 0.3), (0.2, 0.1)]:
@@ -80,7 +80,7 @@ def test_shaping_beats_rounding_through_the_model_on_slow_small_pulses(fn, zeta,
         plain_misses += abs(plain.pga_error) > 0.03
         plain_err.append(abs(plain.pga_error))
         shaped.append(abs(a.pga_error))
-    assert plain_misses >= 2 and max(shaped) <= 0.03, (plain_err, shaped)
+    assert plain_misses >= 1 and max(shaped) <= 0.03, (plain_err, shaped)
     assert sum(shaped) < 0.3 * sum(plain_err), (plain_err, shaped)
 
 

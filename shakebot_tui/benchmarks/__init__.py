@@ -28,7 +28,7 @@ class BenchResult:
 # under shakebot_tui.benchmarks, except those in ELSEWHERE (the console's, which needs Textual and
 # so lives in ui/: nothing below ui imports it).
 MODULES = ("stepgen", "sim", "detection", "corners", "realism", "fusion", "engine", "rocking", "fidelity",
-           "adaptive", "cpu", "ui")
+           "coverage", "adaptive", "cpu", "ui")
 ELSEWHERE = {"ui": "shakebot_tui.ui.benchmark"}
 
 

@@ -29,7 +29,9 @@ from drivers.rigtypes import Rig
 from shakebot_tui.benchmarks import BenchResult
 from shakebot_tui.calibration.identify import identify_plant
 from shakebot_tui.calibration.moves import move_to, run_schedule, settle
-from shakebot_tui.motion.dynamics import COMPARE_LOWPASS_HZ, PlantModel, target_acceleration_on, zero_phase_lowpass
+from shakebot_tui.motion.dynamics import (
+    COMPARE_LOWPASS_HZ, PlantModel, ring_down_s, target_acceleration_on, zero_phase_lowpass,
+)
 from shakebot_tui.motion.plan import Plan, PlanError, merge_window_s, plan_motion
 from shakebot_tui.motion.request import MotionRequest
 
@@ -69,11 +71,17 @@ class PlantRun:
     baseline: list[Outcome] = field(default_factory=list)
 
 
-def rig_config(fn: float, zeta: float, lag: float) -> RigConfig:
+def rig_config(fn: float, zeta: float, lag: float, *, backlash_m: float | None = None,
+               torque_capacity: float | None = None) -> RigConfig:
+    """The shipped sim rig on a hidden plant (belt factor 1, camera off, the bed near the left)."""
     with open(DEFAULT_RIG, "rb") as fh:
         data = tomllib.load(fh)
     data["sim"]["start_position_m"] = 0.03
     data["sim"]["truth"].update(natural_freq_hz=fn, damping_ratio=zeta, driver_lag_s=lag, belt_factor=1.0)
+    if backlash_m is not None:
+        data["sim"]["truth"]["backlash_m"] = backlash_m
+    if torque_capacity is not None:
+        data["sim"]["truth"]["torque_capacity"] = torque_capacity
     data["camera"]["enabled"] = False
     return parse_rig(data, DEFAULT_RIG)
 
@@ -122,7 +130,7 @@ def play(rig: Rig, req: MotionRequest, dynamics: PlantModel | None, step_m: floa
     if up and (np.sign(p.start_m - here) != np.sign(up) or abs(p.start_m - here) < abs(up)):
         move_to(rig, p.start_m - up, step_m, what="fidelity")
     move_to(rig, p.start_m, step_m, what="fidelity")
-    settle(rig, 0.4)
+    settle(rig, max(0.4, ring_down_s(dynamics)))     # the approach's ringing waited out, as the engine does
     t0: list[float] = []
     run_schedule(rig, p.schedule, what="fidelity", on_chunk=lambda t: t0.append(t.t0) if not t0 else None)
     settle(rig, 0.7)

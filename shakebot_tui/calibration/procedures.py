@@ -240,6 +240,7 @@ def run_calibration(rig: Rig, what: str = "all", *, data_dir: str | Path | None,
     record = base.updated(step=travel.fit() if travel else None, sigma=sig.fit() if sig else None,
                           gamma=gam.fit() if gam else None, intrinsics=intr_res.fit if intr_res else None,
                           dynamics=ident.model if ident else None, unidentified=unidentified)
+    record = replace(record, pulses_per_rev=rig.config.mechanics.pulses_per_rev)   # what step_m is per pulse of
     record.check()
     if save_record:
         if data_dir is None:

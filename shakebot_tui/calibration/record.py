@@ -17,7 +17,6 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
 import tomli_w
 
 from drivers.rigconfig import RigConfig
@@ -25,26 +24,16 @@ from drivers.validate import ConfigError, Section, load_toml
 from shakebot_tui import __version__
 from shakebot_tui.calibration.dynamics_record import check_dynamics, dynamics_to_toml, load_dynamics
 from shakebot_tui.calibration.errors import CalibrationError
+from shakebot_tui.calibration.fits import (  # noqa: F401 - re-exported for the record's users
+    GAMMA_TOLERANCE_M, INTRINSICS_TOLERANCE_PX, MAX_TOLERANCE_M, MAX_TOLERANCE_PX, SCALE_RANGE, SIGMA_TOLERANCE_M,
+    STEP_RANGE_M, STEP_TOLERANCE_M, Fit, IntrinsicsFit,
+)
 from shakebot_tui.storage.atomic import atomic_write_bytes
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.storage.paths import slug
 from shakebot_tui.storage.tomlvalues import plain
 
 FORMAT_VERSION = 1
-
-# Default tolerances (a fit is refused when its RMS residual exceeds them).
-STEP_TOLERANCE_M = 0.5e-3       # pass-to-pass spread of the switch-to-switch travel, m
-SIGMA_TOLERANCE_M = 0.5e-3      # RMS of D - sigma d over the bed positions, m
-GAMMA_TOLERANCE_M = 0.5e-3      # RMS of D' - gamma D over the half-cosine moves, m
-INTRINSICS_TOLERANCE_PX = 1.0   # reprojection RMS, px
-
-# Hard caps: no record may declare a looser tolerance than these.
-MAX_TOLERANCE_M = 2e-3
-MAX_TOLERANCE_PX = 3.0
-
-# Plausible value ranges (a value outside them means a wrong setup, not a calibration).
-STEP_RANGE_M = (1e-7, 1e-2)
-SCALE_RANGE = (0.5, 2.0)        # sigma and gamma
 
 _STAMP = "%Y%m%d-%H%M%S"
 _NAME_RE = re.compile(r"^(\d{8}-\d{6})(?:_(\d{2,}))?\.toml$")
@@ -53,98 +42,6 @@ _NAME_RE = re.compile(r"^(\d{8}-\d{6})(?:_(\d{2,}))?\.toml$")
 def calibrations_dir(data_dir: str | Path, rig_name: str) -> Path:
     """``<data>/calibrations/<rig-name-slug>/`` (lower case; see storage.paths.slug)."""
     return Path(data_dir) / "calibrations" / slug(rig_name, "rig", fold=True)
-
-
-@dataclass(frozen=True)
-class Fit:
-    """One calibrated scalar with the evidence behind it.
-
-    ``residuals`` are in metres (sigma, gamma: measured minus fitted displacement; step: each pass's
-    switch-to-switch travel minus the mean, at the calibrated step size).
-    """
-
-    value: float
-    residuals: tuple[float, ...]
-    samples: int                    # samples kept in the fit
-    tolerance_m: float              # refused when rms_m > tolerance_m
-    rejected: int = 0               # samples dropped as outliers
-    inputs: Mapping[str, Any] = field(default_factory=dict)  # settings / raw inputs (TOML-able)
-
-    @property
-    def rms_m(self) -> float:
-        r = np.asarray(self.residuals, dtype=float)
-        return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
-
-    def check(self, name: str, value_range: tuple[float, float]) -> None:
-        """Raise CalibrationError when this fit may not be saved."""
-        lo, hi = value_range
-        if not (math.isfinite(self.value) and lo <= self.value <= hi):
-            raise CalibrationError(f"{name} = {self.value!r} is implausible (allowed {lo:g}..{hi:g}); "
-                                   f"check the rig setup and repeat the calibration")
-        if self.samples < 1:
-            raise CalibrationError(f"{name}: no samples")
-        if not (0 < self.tolerance_m <= MAX_TOLERANCE_M):
-            raise CalibrationError(f"{name}: tolerance {self.tolerance_m!r} m is outside (0, {MAX_TOLERANCE_M:g}] m")
-        if not all(math.isfinite(r) for r in self.residuals):
-            raise CalibrationError(f"{name}: residuals are not finite")
-        if self.rms_m > self.tolerance_m:
-            raise CalibrationError(
-                f"{name}: RMS residual {self.rms_m * 1e3:.3f} mm exceeds the tolerance "
-                f"{self.tolerance_m * 1e3:.3f} mm over {self.samples} samples; refused, nothing saved")
-
-
-@dataclass(frozen=True)
-class IntrinsicsFit:
-    """Pinhole camera intrinsics from cv2.calibrateCamera (pixels)."""
-
-    K: tuple[tuple[float, float, float], ...]   # 3x3 camera matrix
-    dist: tuple[float, ...]                      # OpenCV distortion coefficients (k1 k2 p1 p2 k3 ...)
-    rms_px: float                                # reprojection RMS
-    width: int
-    height: int
-    views: int                                   # board views used
-    tolerance_px: float = INTRINSICS_TOLERANCE_PX
-
-    @classmethod
-    def from_arrays(cls, K: np.ndarray, dist: np.ndarray, rms_px: float, width: int, height: int,
-                    views: int, tolerance_px: float = INTRINSICS_TOLERANCE_PX) -> "IntrinsicsFit":
-        k = np.asarray(K, dtype=float).reshape(3, 3)
-        return cls(K=tuple((float(r[0]), float(r[1]), float(r[2])) for r in k),
-                   dist=tuple(float(v) for v in np.asarray(dist, dtype=float).ravel()),
-                   rms_px=float(rms_px), width=int(width), height=int(height), views=int(views),
-                   tolerance_px=float(tolerance_px))
-
-    @property
-    def camera_matrix(self) -> np.ndarray:
-        return np.array(self.K, dtype=float)
-
-    @property
-    def dist_coeffs(self) -> np.ndarray:
-        return np.array(self.dist, dtype=float)
-
-    @property
-    def fx(self) -> float:
-        return self.K[0][0]
-
-    @property
-    def fy(self) -> float:
-        return self.K[1][1]
-
-    def check(self) -> None:
-        k = self.camera_matrix
-        if not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0 or k[2, 2] != 1.0:
-            raise CalibrationError(f"intrinsics: camera matrix {k.tolist()} is not a valid pinhole matrix")
-        if not (0 < self.tolerance_px <= MAX_TOLERANCE_PX):
-            raise CalibrationError(f"intrinsics: tolerance {self.tolerance_px!r} px is outside (0, {MAX_TOLERANCE_PX:g}]")
-        if not (math.isfinite(self.rms_px) and self.rms_px <= self.tolerance_px):
-            raise CalibrationError(f"intrinsics: reprojection RMS {self.rms_px:.3f} px exceeds the tolerance "
-                                   f"{self.tolerance_px:.3f} px; refused, nothing saved")
-
-    def to_camera_intrinsics(self):
-        """As perception's CameraIntrinsics (K, dist, width, height)."""
-        from shakebot_tui.perception.intrinsics import CameraIntrinsics
-
-        return CameraIntrinsics(K=self.camera_matrix, dist=self.dist_coeffs, width=self.width, height=self.height)
 
 
 @dataclass(frozen=True)
@@ -171,6 +68,8 @@ class CalibrationRecord:
     intrinsics: IntrinsicsFit | None = None
     dynamics: PlantModel | None = None   # identified plant (None: not identified, no compensation)
     unidentified: str | None = None      # why the last identification failed (dynamics then None)
+    pulses_per_rev: int | None = None    # the driver's setting step_m was measured at (None: not recorded)
+    rescaled_from: int | None = field(default=None, compare=False)   # for_rig scaled step_m from this setting
     nominal: bool = False
     based_on: str | None = None      # id of the record the unmeasured values were carried over from
     path: Path | None = field(default=None, compare=False)  # where it was loaded from / saved to
@@ -182,7 +81,7 @@ class CalibrationRecord:
         now = datetime.now().astimezone().replace(microsecond=0)
         return cls(id=f"nominal-{now.strftime(_STAMP)}", created_at=now, rig_name=rig_cfg.name,
                    software_version=__version__, step_m=rig_cfg.mechanics.step_m, sigma=1.0, gamma=1.0,
-                   nominal=True)
+                   pulses_per_rev=rig_cfg.mechanics.pulses_per_rev, nominal=True)
 
     def updated(self, *, step: Fit | None = None, sigma: Fit | None = None, gamma: Fit | None = None,
                 intrinsics: IntrinsicsFit | None = None, dynamics: PlantModel | None = None,
@@ -272,6 +171,8 @@ class CalibrationRecord:
             d["dynamics"] = dynamics_to_toml(self.dynamics)
         if self.unidentified:
             d["unidentified"] = self.unidentified
+        if self.pulses_per_rev is not None:
+            d["pulses_per_rev"] = int(self.pulses_per_rev)
         return d
 
 
@@ -353,11 +254,12 @@ def load(path: str | Path) -> CalibrationRecord:
     if based is not None and not isinstance(based, str):
         raise ConfigError(p, "based_on", based, "must be a record id string")
     unidentified = root.string("unidentified") if "unidentified" in data else None
+    ppr = root.integer("pulses_per_rev", 1, 1_000_000) if "pulses_per_rev" in data else None
     rec = CalibrationRecord(
         id=root.string("id"), created_at=created, rig_name=root.string("rig_name"),
         software_version=root.string("software_version"), step_m=step_m, sigma=sigma, gamma=gamma,
         step_fit=step_fit, sigma_fit=sigma_fit, gamma_fit=gamma_fit, intrinsics=intr, dynamics=dyn, nominal=False,
-        based_on=based, path=p, unidentified=unidentified)
+        based_on=based, path=p, unidentified=unidentified, pulses_per_rev=ppr)
     root.finish()
     try:
         rec.check()
@@ -379,15 +281,38 @@ def record_paths(data_dir: str | Path, rig_name: str) -> list[Path]:
     return [p for _, p in sorted(found)]
 
 
-def load_latest(data_dir: str | Path, rig_name: str) -> CalibrationRecord | None:
-    """The newest saved record of the rig, or None if it was never calibrated.
+def load_latest(data_dir: str | Path, rig_name: str, cfg: RigConfig | None = None) -> CalibrationRecord | None:
+    """The newest saved record of the rig, or None if it was never calibrated; with the rig's
+    config, its step scaled to the rig's microstep setting (for_rig).
 
     A corrupt newest file raises ConfigError (it is never silently skipped)."""
     paths = record_paths(data_dir, rig_name)
-    return load(paths[-1]) if paths else None
+    rec = load(paths[-1]) if paths else None
+    return for_rig(rec, cfg) if rec is not None and cfg is not None else rec
+
+
+def for_rig(rec: CalibrationRecord, cfg: RigConfig) -> CalibrationRecord:
+    """`rec` for the rig's present microstep setting: a step measured at another pulses-per-rev
+    setting is scaled by their ratio (the belt and pulley are the same; rescaled_from says so,
+    and `calibrate steps` measures it again)."""
+    ppr = cfg.mechanics.pulses_per_rev
+    if rec.nominal or rec.pulses_per_rev is None or rec.pulses_per_rev == ppr:
+        return rec
+    k = rec.pulses_per_rev / ppr
+    fit = replace(rec.step_fit, value=rec.step_fit.value * k) if rec.step_fit is not None else None
+    return replace(rec, step_m=rec.step_m * k, step_fit=fit, pulses_per_rev=ppr, rescaled_from=rec.pulses_per_rev)
+
+
+def rescale_note(rec: CalibrationRecord | None) -> str | None:
+    """The warning for a record whose step was scaled to a new microstep setting (None: it was not)."""
+    if rec is None or rec.rescaled_from is None:
+        return None
+    return (f"the calibration's step was measured at {rec.rescaled_from} pulses/rev and the rig is set to "
+            f"{rec.pulses_per_rev}: it is scaled to {rec.step_m * 1e6:.2f} um; run `shakebot calibrate steps` "
+            f"to measure it at this setting")
 
 
 def load_or_nominal(data_dir: str | Path, rig_cfg: RigConfig) -> CalibrationRecord:
     """The newest record of the rig, else its nominal values (``nominal=True``)."""
-    rec = load_latest(data_dir, rig_cfg.name)
+    rec = load_latest(data_dir, rig_cfg.name, rig_cfg)
     return rec if rec is not None else CalibrationRecord.nominal_for(rig_cfg)

@@ -21,6 +21,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quick", action="store_true", help="short run (smaller inputs, fewer repeats)")
     parser.add_argument("--only", metavar="NAME", action="append",
                         help="run only this benchmark module (repeatable)")
+    parser.add_argument("names", metavar="NAME", nargs="*",
+                        help="benchmark modules to run, as --only does (e.g. `shakebot bench coverage`)")
+    parser.add_argument("--markdown", action="store_true",
+                        help="print the results as a Markdown table (for docs: no figure typed by hand)")
 
 
 def machine_info() -> dict:
@@ -76,7 +80,7 @@ def _ratio(v: float | None) -> str:
 
 def run(args) -> int:
     try:
-        mods = list(_modules(args.only))
+        mods = list(_modules((args.only or []) + list(getattr(args, "names", []) or []) or None))
     except ValueError as exc:
         print(f"shakebot bench: {exc}", file=sys.stderr)
         return 1
@@ -94,6 +98,9 @@ def run(args) -> int:
         print(json.dumps({"machine": machine_info(), "quick": bool(args.quick), "benchmarks": rows},
                          indent=2))
         return 0
+    if getattr(args, "markdown", False):
+        print(markdown_table(results))
+        return 0
     from rich.console import Console, JustifyMethod
     from rich.table import Table
 
@@ -108,3 +115,12 @@ def run(args) -> int:
                       _ratio(r.ratio), r.note)
     Console(file=sys.stdout, width=160).print(table)
     return 0
+
+
+def markdown_table(results: list) -> str:
+    """The results as a Markdown table (name, value, unit, baseline, ratio, note)."""
+    lines = ["| benchmark | value | unit | baseline | baseline value | note |", "|---|---|---|---|---|---|"]
+    for r in results:
+        cells = (r.name, _fmt(r.value), r.unit, r.baseline or "", _fmt(r.baseline_value), r.note)
+        lines.append("| " + " | ".join(str(c).replace("|", "/") for c in cells) + " |")
+    return "\n".join(lines)

@@ -25,14 +25,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_clock_flags(parser, console=True)
 
 
-def _load_calibration(data_dir: Path, rig_name: str):
-    from shakebot_tui.calibration.record import load_latest
+def _load_calibration(data_dir: Path, cfg: Any):
+    from shakebot_tui.calibration.record import load_latest, rescale_note
 
     try:
-        return load_latest(data_dir, rig_name)
+        rec = load_latest(data_dir, cfg.name, cfg)
     except Exception as exc:  # noqa: BLE001 - a bad record must not stop the console
         print(f"shakebot: ignoring the saved calibration: {exc}", file=sys.stderr)
         return None
+    note = rescale_note(rec)
+    if note:
+        print(f"shakebot: warning: {note}", file=sys.stderr)
+    return rec
 
 
 class _SetupError(Exception):
@@ -113,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     except _SetupError as exc:
         print(f"shakebot: {exc}", file=sys.stderr)
         return 1
-    calibration = _load_calibration(data_dir, cfg.name)
+    calibration = _load_calibration(data_dir, cfg)
     app = ShakebotApp(None, None, data_dir=data_dir, calibration=calibration, config=cfg,
                       connect=_connector(cfg, args.fast, data_dir, calibration), start_screen=start_screen,
                       start_profile=start_profile, make_engine=lambda **kw: Engine(app.rig, data_dir=data_dir, **kw))

@@ -83,7 +83,28 @@ def check_steps(rig: Any) -> list[Check]:
     err = getattr(steps, "error", None)
     if err is not None:
         out.append(Check("step output", "feeder thread", FAIL, str(err), "restart the console"))
+    out.append(check_microsteps(cfg))
     return out
+
+
+def check_microsteps(cfg: Any) -> Check:
+    """The driver's pulses-per-revolution setting (the rig file's, which the driver's DIP switches
+    must match): the step it makes and whether the step rate of the rig's top speed fits."""
+    from shakebot_tui.motion.remedies import MICROSTEP_SETTINGS, max_step_rate_hz
+
+    m = cfg.mechanics
+    need = m.max_velocity_mps / m.step_m
+    limit = max_step_rate_hz(cfg)
+    detail = (f"{m.pulses_per_rev} pulses/rev: {m.step_m * 1e6:.1f} um steps; {m.max_velocity_mps:g} m/s needs "
+              f"{need:,.0f} steps/s of the {limit:,.0f} the driver and step output give")
+    if m.pulses_per_rev not in MICROSTEP_SETTINGS:
+        return Check("step output", "microstep setting", WARN, detail + " (not a CL86T setting)",
+                     f"set mechanics.pulses_per_rev to the driver's DIP-switch setting: one of "
+                     f"{', '.join(map(str, MICROSTEP_SETTINGS))}")
+    if need > limit:
+        return Check("step output", "microstep setting", FAIL, detail,
+                     "choose fewer pulses per revolution (mechanics.pulses_per_rev and the driver's switches)")
+    return Check("step output", "microstep setting", PASS, detail)
 
 
 def check_inputs(rig: Any) -> list[Check]:

@@ -238,8 +238,16 @@ def plan(args) -> tuple[dict, object, object]:
         "refusal": refusal,                # else the engine's reason
         "needs_acceptance": p.needs_acceptance and refusal is None,   # played once the miss is accepted
         "miss": p.miss,                    # the predicted miss in words (None: within or not predicted)
+        "remedies": _remedies(p, rig, cal_step or rig.mechanics.step_m),
     }
     return out, p.desired, p.schedule
+
+
+def _remedies(p: Plan, rig: Any, step_m: float) -> list[str]:
+    """What would do better than a predicted miss (motion.remedies), best first; [] without one."""
+    from shakebot_tui.motion.remedies import remedies
+
+    return remedies(p, rig, step_m=step_m) if p.miss is not None and p.ok else []
 
 
 def _motion_fields(p: Plan, req: Any, args: Any) -> dict:
@@ -326,6 +334,8 @@ def _table(out: dict) -> None:
     elif out["needs_acceptance"]:
         t.add_row("engine", f"[yellow]{out['miss']}: played once accepted (console confirmation, "
                   f"--accept-miss, a profile's accept_miss = true)[/]")
+    for i, r in enumerate(out["remedies"]):
+        t.add_row("to do better" if i == 0 else "", r)
     Console(file=sys.stdout).print(t)  # the terminal's width (80 columns over SSH)
 
 

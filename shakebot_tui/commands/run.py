@@ -82,7 +82,6 @@ def _calibration_kw(cal: Any) -> dict[str, Any]:
 
 def _headless(args: argparse.Namespace, profile, cfg) -> int:
     from drivers.rig import build_rig
-    from shakebot_tui.calibration.record import load_latest
     from shakebot_tui.engine import signals
     from shakebot_tui.engine.api import Engine
     from shakebot_tui.experiments.resume import ResumeError
@@ -103,13 +102,9 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
         return _err(f"cannot build the rig: {exc}")
     say = (lambda s: print(s, file=sys.stderr, flush=True))
     try:
-        try:
-            cal = load_latest(data, cfg.name)
-        except ValueError as exc:
-            return _err(f"the rig's calibration cannot be read: {exc}")
-        if (cal is None or cal.nominal) and not args.accept_nominal:
-            return _err(f"the rig {cfg.name!r} has no calibration in {data}: run `shakebot calibrate` first, "
-                        f"or pass --accept-nominal to run on nominal values (recorded in every trial row)")
+        cal, why = _calibration(data, cfg, args, say)
+        if why:
+            return _err(why)
         name = args.session or profile.name
         refusal = _session_in_use(data, name, args)
         if refusal:
@@ -140,6 +135,23 @@ def _headless(args: argparse.Namespace, profile, cfg) -> int:
     finally:
         rig.close()
     return _report(args, responder, result, say)
+
+
+def _calibration(data: Path, cfg: Any, args: argparse.Namespace, say: Callable[[str], None]) -> tuple[Any, str | None]:
+    """(the rig's calibration or None, why the run may not start): a record that cannot be read,
+    or none without --accept-nominal; a step scaled to a new microstep setting is said."""
+    from shakebot_tui.calibration.record import load_latest, rescale_note
+
+    try:
+        cal = load_latest(data, cfg.name, cfg)
+    except ValueError as exc:
+        return None, f"the rig's calibration cannot be read: {exc}"
+    if rescale_note(cal):
+        say(f"warning: {rescale_note(cal)}")
+    if (cal is None or cal.nominal) and not args.accept_nominal:
+        return None, (f"the rig {cfg.name!r} has no calibration in {data}: run `shakebot calibrate` first, or "
+                      f"pass --accept-nominal to run on nominal values (recorded in every trial row)")
+    return cal, None
 
 
 def _session_in_use(data: Path, name: str, args: argparse.Namespace) -> str | None:

@@ -190,9 +190,13 @@ def run(args: argparse.Namespace) -> int:
         from shakebot_tui.calibration.record import load_latest
 
         try:
-            cal = load_latest(data, rig.config.name)
+            cal = load_latest(data, rig.config.name, rig.config)
         except (ConfigError, ValueError) as exc:
             return _err(f"the rig's calibration cannot be read: {exc}")
+        from shakebot_tui.calibration.record import rescale_note
+
+        if rescale_note(cal):
+            _say(args, f"warning: {rescale_note(cal)}")
         try:
             engine = Engine(rig, data_dir=data, session_name=args.session, calibration=cal,
                             use_camera=False if args.no_camera else None)

@@ -80,7 +80,10 @@ def plan_trial(req: MotionRequest, specimen: SpecimenInfo, rig_cfg: RigConfig, *
     if not p.ok:
         raise PreflightError(p.refusal or "the motion does not fit the rig", plan=p)
     if p.needs_acceptance and not accept_miss:
-        raise PreflightError(f"not accepted: the motion is {p.miss}; to play it anyway, {ACCEPT_HOW}", plan=p)
+        from shakebot_tui.motion.remedies import remedy_text
+
+        better = remedy_text(p, rig_cfg, step_m=step_m) if step_m is not None else ""
+        raise PreflightError(f"not accepted: the motion is {p.miss}; to play it anyway, {ACCEPT_HOW}{better}", plan=p)
     return TrialPlan(req, specimen, p.desired, p.commanded, p.start_m, p.scale, dict(p.info), p)
 
 

@@ -186,6 +186,7 @@ def focus_warning(calibration: CalibrationRecord, now: Focus | None) -> str | No
 
 def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
     """Move to the start, baseline, motion, settle, return. Any interruption is kept, not raised."""
+    from shakebot_tui.motion.dynamics import ring_down_s
     from shakebot_tui.motion.stepgen import generate_steps
 
     out = _Shake()
@@ -197,7 +198,9 @@ def _shake(w: Host, cmd: RunTrial, plan: TrialPlan) -> _Shake:
         out.rec = rec = Recorder(t_begin=w.clock.now(), axis=accel_axis(w.calibration_record))
         w.sensors.expect = _constant(plan.start_m)
         w.sensors.start_perception(plan.start_m, w.calibration_record)
-        mover.still(w.policy.baseline_s, phase="baseline", rec=rec)
+        # the still baseline lasts until the approach's ringing has died down (motion.dynamics)
+        ring = ring_down_s(w.calibration_record.dynamics)
+        mover.still(max(w.policy.baseline_s, ring), phase="baseline", rec=rec)
         rec.take_bias()
         # the plan's own schedule (the one `plan --steps-out` writes and the preflight judged)
         out.sched = plan.plan.schedule if plan.plan is not None and plan.plan.schedule is not None else \

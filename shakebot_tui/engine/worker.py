@@ -47,12 +47,12 @@ class Worker:
                  calibration: CalibrationRecord | None, clock: Clock, policy: InterlockPolicy,
                  session_dir: str | Path | None, profile: dict[str, Any],  # Any: session.toml [profile]
                  use_camera: bool | None = None, homed: bool = False, new_session: bool = False) -> None:
-        from shakebot_tui.calibration.record import CalibrationRecord
+        from shakebot_tui.calibration.record import CalibrationRecord, for_rig
 
         self.rig, self.clock, self.policy = rig, clock, policy
         self.data_dir = Path(data_dir)
-        self.calibration_record = calibration if calibration is not None else CalibrationRecord.nominal_for(
-            rig.config)
+        self.calibration_record = for_rig(calibration, rig.config) if calibration is not None else \
+            CalibrationRecord.nominal_for(rig.config)
         self.step_m = float(self.calibration_record.step_m)
         self.gamma = float(self.calibration_record.gamma)
         self.telemetry = Telemetry()

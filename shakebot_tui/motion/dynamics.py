@@ -106,6 +106,15 @@ class Compensation:
     pass_hz: float = 30.0
     stop_hz: float = 50.0
 
+    @classmethod
+    def for_model(cls, model: PlantModel) -> "Compensation":
+        """The band for an identified table: 30-50 Hz, reaching up to its resonance on a stiff
+        one (pass = the resonance up to 50 Hz, stop 30 Hz above): below the resonance the inverse
+        stays gentle, and a 0.01 s pulse's end jumps on a 48 Hz table were 3 % off in PGV with
+        the soft table's 30-50 Hz (benchmarks.coverage)."""
+        p = min(50.0, max(30.0, float(model.natural_freq_hz)))
+        return cls(p, p + (20.0 if p <= 30.0 else 30.0))
+
     def window(self, f_hz: np.ndarray) -> np.ndarray:
         f = np.abs(np.asarray(f_hz, dtype=float))
         w: np.ndarray = np.ones(f.shape)
@@ -160,7 +169,7 @@ def compensate(target: Trajectory, model: PlantModel, comp: Compensation | None 
     a long stroke is never multiplied by a kernel's truncation error. Returns a trajectory of the
     same kind that starts at rest meta['lead_s'] seconds before the target does (W is non-causal)
     and ends at the target's final position; step_m (m) sets how closely lead-in and tail are trimmed."""
-    comp = comp or Compensation()
+    comp = comp or Compensation.for_model(model)
     if not (0.0 < comp.pass_hz < comp.stop_hz):
         raise ValueError(f"compensation band {comp.pass_hz}..{comp.stop_hz} Hz: need 0 < pass < stop")
     half = int(round(KERNEL_S / dt))
@@ -220,6 +229,21 @@ class Predicted:
         a = self.a if lowpass_hz is None else zero_phase_lowpass(self.a, 1.0 / float(self.t[1] - self.t[0]), lowpass_hz)
         return {"pga_mps2": float(np.max(np.abs(a))), "pgv_mps": float(np.max(np.abs(self.v))),
                 "pgd_m": float(np.max(np.abs(self.x)))}
+
+
+RING_DOWN_MAX_S = 3.0       # a ring-down wait is never longer than this, s
+
+
+def ring_down_s(model: PlantModel | None, fraction: float = 0.002) -> float:
+    """How long the table rings after a move until its resonance has decayed to `fraction`
+    (ln(1 / fraction) / (zeta wn), s; 0 without a model; at most RING_DOWN_MAX_S). A motion started
+    sooner carries the last move's ringing into its own peak: 0.3 s after a positioning move a
+    17 Hz / 0.04 table still rings at a quarter of it, and at 5 % (0.7 s) it still added 3-4 % to
+    a 0.1 g pulse's PGA on the simulator's true bed (benchmarks.coverage); at 0.2 % (1.45 s) 0.5 %."""
+    if model is None or not (model.damping_ratio > 0 and model.natural_freq_hz > 0):
+        return 0.0
+    t = math.log(1.0 / fraction) / (model.damping_ratio * 2.0 * math.pi * model.natural_freq_hz)
+    return float(min(RING_DOWN_MAX_S, t))
 
 
 def target_acceleration_on(t: np.ndarray, target: Trajectory) -> np.ndarray:

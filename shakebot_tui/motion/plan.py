@@ -41,7 +41,7 @@ from shakebot_tui.motion.envelope import (
     EnvelopeResult, Violation, check_envelope, fit_scale, scale_limits, start_position_for,
 )
 from shakebot_tui.motion.request import EXCITATION_KINDS, MotionRequest
-from shakebot_tui.motion.shaping import shaped_steps
+from shakebot_tui.motion.shaping import TORQUE_SHARE, shaped_steps
 from shakebot_tui.motion.stepgen import MERGE_S, StepLimitError, StepSchedule, generate_steps
 from shakebot_tui.motion.trajectory import Trajectory
 
@@ -334,16 +334,17 @@ def plan_motion(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: floa
         max_scale = min(scale_limits(commanded, mech, start_m=None, specimen_mass_kg=mass_kg, bed=bed).values())
     info["duration_s"] = desired.duration_s
     info["lead_s"] = lead_s(drive)
+    torque = g * TORQUE_SHARE * mech.torque_acceleration_for(mass_kg)   # commanded (gamma) units
     sched, estimate, ach = (None, None, None) if step_m is None else _stepping(
-        desired, drive, dynamics, step_m, g, merge_s, env.ok, fidelity, shaping)
+        desired, drive, dynamics, step_m, g, merge_s, env.ok, fidelity, shaping, torque)
     shaped = bool(shaping and dynamics is not None and env.ok and sched is not None)
     return Plan(request, desired, commanded, g, scale, start, float(mass_kg), mech, env, max_scale,
                 info, sched, estimate, drive, dynamics, ach, bool(strict), shaped)
 
 
 def _stepping(desired: Trajectory, drive: Trajectory, dynamics: PlantModel | None, step_m: float, g: float,
-              merge_s: float | None, ok: bool, fidelity: FidelityLimits | None,
-              shaping: bool) -> tuple[StepSchedule | None, float | None, Achievability | None]:
+              merge_s: float | None, ok: bool, fidelity: FidelityLimits | None, shaping: bool,
+              accel_limit_mps2: float = math.inf) -> tuple[StepSchedule | None, float | None, Achievability | None]:
     """(schedule, step estimate when none was made, predicted fidelity) of the drive: shaped against
     the identified plant (motion.shaping) when there is one, the motion fits and shaping is on;
     else rounded to the nearest step, the dead band switched at every turning point."""
@@ -351,7 +352,8 @@ def _stepping(desired: Trajectory, drive: Trajectory, dynamics: PlantModel | Non
         return (*_schedule(drive, step_m, g, merge_s, ok), None)
     first = first_direction(drive, dynamics.backlash_m) or 1
     if ok and shaping:
-        sched: StepSchedule | None = shaped_steps(drive, step_m, dynamics, gamma=g, first_dir=first)
+        sched: StepSchedule | None = shaped_steps(drive, step_m, dynamics, gamma=g, first_dir=first,
+                                                  accel_limit_mps2=accel_limit_mps2)
         estimate = None
     else:
         sched, estimate = _schedule(backlash_corrected(drive, dynamics.backlash_m), step_m, g, merge_s, ok)

@@ -41,6 +41,7 @@ class Preview:
     max_scale: float | None = None
     trajectory: object = field(default=None, repr=False, compare=False)
     plan: Plan | None = field(default=None, repr=False, compare=False)
+    remedies: tuple[str, ...] = ()      # what would do better than a predicted miss (motion.remedies)
 
     @property
     def miss(self) -> str | None:
@@ -109,7 +110,16 @@ def motion_preview(request: MotionRequest, rig: Any, *, gamma: float, mass_kg: f
                    pga_mps2=pulse.get("pga_mps2", d.peak_acceleration_mps2),
                    peak_disp_m=float(d.peak_displacement_m), duration_s=d.duration_s,
                    start_m=plan.start_m, span_m=plan.span_m, max_pga_g=plan.max_pga_g,
-                   max_scale=plan.max_scale, trajectory=d, plan=plan)
+                   max_scale=plan.max_scale, trajectory=d, plan=plan, remedies=_remedies(plan, rig, step_m))
+
+
+def _remedies(plan: Plan, rig: Any, step_m: float | None) -> tuple[str, ...]:
+    from drivers.rigconfig import RigConfig
+    from shakebot_tui.motion.remedies import remedies
+
+    if not (plan.needs_acceptance and isinstance(rig, RigConfig)):
+        return ()
+    return tuple(remedies(plan, rig, step_m=step_m or rig.mechanics.step_m))
 
 
 def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0,
