@@ -58,8 +58,9 @@ def test_a_predicted_miss_is_shown_confirmed_without_a_default_and_recorded(tmp_
                 assert not scr.query_one("#run-btn").disabled
                 await pilot.press("enter")
                 assert await wait_for(pilot, lambda: isinstance(app.screen, ConfirmNoDefaultScreen), 10)
-                assert await wait_for(pilot, lambda: "accepts that; the prediction is recorded" in screen_text(app)
-                                      and "predicted to miss: PGA +" in screen_text(app), 10)
+                assert await wait_for(pilot, lambda: "accepts that (recorded)" in screen_text(app)
+                                      and "predicted to miss: PGA +" in screen_text(app)
+                                      and "Better: " in screen_text(app) and "Shake (y)" in screen_text(app), 10)
                 await pilot.press("enter")                 # no default button: Enter does not shake
                 await pilot.pause()
                 assert isinstance(app.screen, ConfirmNoDefaultScreen)

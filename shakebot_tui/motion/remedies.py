@@ -39,6 +39,9 @@ class Microstep:
                 f"mechanics.pulses_per_rev, then run `shakebot calibrate steps`): predicted {self.figures}, "
                 f"{self.step_m * 1e6:.1f} um steps, up to {self.peak_rate_hz:,.0f} steps/s")
 
+    def short(self) -> str:
+        return f"{self.pulses_per_rev} pulses/rev on the driver (then calibrate steps): predicted {self.figures}"
+
 
 def max_step_rate_hz(cfg: RigConfig) -> float:
     """The fastest step rate the driver and the step output can both give, steps/s."""
@@ -92,16 +95,19 @@ def larger_pga(plan: Plan, cfg: RigConfig, *, step_m: float, factors: tuple[floa
     return None
 
 
-def remedies(plan: Plan, cfg: RigConfig, *, step_m: float) -> list[str]:
-    """What would make a predicted miss better, best first, each with its numbers."""
+def remedies(plan: Plan, cfg: RigConfig, *, step_m: float, short: bool = False) -> list[str]:
+    """What would make a predicted miss better, best first, each with its numbers (short: one
+    line each, for a dialog at 80x24)."""
     out: list[str] = []
     fine = finer_microstep(plan, cfg, step_m=step_m)
     if fine is not None:
-        out.append(fine.text(cfg.mechanics.pulses_per_rev))
+        out.append(fine.short() if short else fine.text(cfg.mechanics.pulses_per_rev))
     bigger = larger_pga(plan, cfg, step_m=step_m)
     if bigger is not None:
-        out.append(f"a larger PGA: {bigger[0]:.3g} g at this PGV/PGA is predicted {bigger[1]}")
-    out.append("drive iteration: passes with a glued or dummy specimen correct what the model misses "
+        out.append(f"{bigger[0]:.3g} g: predicted {bigger[1]}" if short else
+                   f"a larger PGA: {bigger[0]:.3g} g at this PGV/PGA is predicted {bigger[1]}")
+    out.append("drive iteration (a glued or dummy specimen)" if short else
+               "drive iteration: passes with a glued or dummy specimen correct what the model misses "
                "(run-motion --iterate 2, a profile's iterate = 2, ctrl+t on the record screen)")
     return out
 

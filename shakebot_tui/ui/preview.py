@@ -119,7 +119,7 @@ def _remedies(plan: Plan, rig: Any, step_m: float | None) -> tuple[str, ...]:
 
     if not (plan.needs_acceptance and isinstance(rig, RigConfig)):
         return ()
-    return tuple(remedies(plan, rig, step_m=step_m or rig.mechanics.step_m))
+    return tuple(remedies(plan, rig, step_m=step_m or rig.mechanics.step_m, short=True))
 
 
 def pulse_preview(pga_text: str, kappa_text: str, rig: Any, *, gamma: float, mass_kg: float = 0.0,

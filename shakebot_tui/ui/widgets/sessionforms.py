@@ -129,9 +129,9 @@ def placement_message(specimen_name: str, pga_g: float, pgv_pga_s: float, p: Pre
             f"then confirm.\n\nMotion: pulse PGA {pga_g:g} g, PGV/PGA {pgv_pga_s:g} s "
             f"(A {p.amplitude_m * 1000:.1f} mm, {p.duration_s:.2f} s).")
     first = before_shaking(homed=homed, nominal=nominal)
-    better = "".join(f"\n - {r}" for r in p.remedies[:2])
-    miss = (f"\n\nThe table is {p.miss}. Shaking accepts that; the prediction is recorded with the trial."
-            + (f"\nTo do better:{better}" if better else "") if p.miss else "")
+    better = p.remedies[0] if p.remedies else ""
+    miss = (f"\n\nThe table is {p.miss}. Shaking accepts that (recorded)."
+            + (f"\nBetter: {better}" if better else "") if p.miss else "")
     return (body + (f"\n{first}" if first else "") + miss
             + "\n\nKeep clear of the table. F1 or Esc Esc stops it at once.")
 
