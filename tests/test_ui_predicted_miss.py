@@ -15,6 +15,7 @@ from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
 from shakebot_tui.ui.screens.session import SessionScreen
 from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
+from test_ui_session import _type   # typing into a field key by key, as an operator would
 
 PLANT = PlantModel(30.0, 0.06, 0.004, backlash_m=3e-5)   # the shipped sim's truth, as identified
 
@@ -28,14 +29,6 @@ def _app(tmp_path):
     step = Fit(value=cfg.mechanics.step_m * 1.0037, residuals=(0.0,) * 3, samples=3, tolerance_m=5e-4)
     cal = dataclasses.replace(CalibrationRecord.nominal_for(cfg).updated(step=step), dynamics=PLANT)
     return sim_app(tmp_path, rig_file=rig_file, calibration=cal)
-
-
-async def _type(pilot, widget_id: str, text: str) -> None:
-    inp = pilot.app.screen.query_one(f"#{widget_id}")
-    inp.focus()
-    inp.value = ""
-    await pilot.pause()
-    await pilot.press(*text)
 
 
 def test_a_predicted_miss_is_shown_confirmed_without_a_default_and_recorded(tmp_path):

@@ -48,9 +48,12 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from shakebot_tui.commands.plan_map import add_map_parser
+
     one_line_errors(parser)
     sub = parser.add_subparsers(dest="motion", metavar="MOTION")
     sub.required = True
+    add_map_parser(sub, _common)
     pp = sub.add_parser("pulse", help="single-pulse cosine from PGA and PGV/PGA",
                         description="Single-pulse cosine d(t) = A - A cos(2 pi f t), f = 1/(2 pi PGV/PGA).")
     pp.add_argument("--pga", type=float, required=True, metavar="G", help="peak ground acceleration, g")
@@ -343,6 +346,17 @@ def run(args) -> int:
     from drivers.validate import ConfigError
     from shakebot_tui.motion.records import RecordError
 
+    if args.motion == "map":
+        from shakebot_tui.commands.plan_map import run_map
+
+        try:
+            return run_map(args, _calibration(args))
+        except (ConfigError, ValueError) as exc:
+            print(f"shakebot plan map: error: {exc}", file=sys.stderr)
+            return 1
+        except OSError as exc:
+            print(f"shakebot plan map: error: cannot write: {exc.strerror or exc}", file=sys.stderr)
+            return 1
     try:
         out, traj, sched = plan(args)
         if args.steps_out and sched is None:
