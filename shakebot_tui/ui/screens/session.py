@@ -30,6 +30,7 @@ class SessionScreen(ConsoleScreen):
     BINDINGS = [
         Binding("ctrl+r", "run_trial", "Run"),
         Binding("m", "app.report", "Report"),
+        Binding("g", "acceptance_map", "Acceptance map", show=False),   # the footer is full at 80 columns
         Binding("ctrl+f", "finish", "Finish"),
         Binding("h", "app.home", "Home bed", show=False),
         Binding("a", "app.abort", "Abort", show=False),
@@ -250,6 +251,13 @@ class SessionScreen(ConsoleScreen):
             "Finish the session?",
             f"{len(self.rows)} trial(s) are saved in\n{folder}\n\nOpen Results (s on Home) to see "
             f"them again.", go="Finish"), done)
+
+    def action_acceptance_map(self) -> None:
+        """Where this rig plays pulses, and how well, for the session's specimen (ui.screens.mapview)."""
+        from shakebot_tui.ui.screens.mapview import MapScreen
+
+        if self.view == "plan":
+            self.app.push_screen(MapScreen(self.specimen.mass_kg if self.specimen else 0.0))
 
     def _session_dir(self) -> str:
         s = getattr(self.app.engine, "session", None)
