@@ -10,9 +10,8 @@ import dataclasses
 from shakebot_tui.calibration.record import CalibrationRecord, Fit
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.ui.screens.mapview import MapScreen
-from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, sim_app, wait_for
-from test_ui_session import _type
+from shakebot_tui.ui.testing import close_sim_app, quick_rig_file, sim_app, wait_for
+from test_ui_session import start_session
 
 
 def test_g_shows_where_the_rig_plays_pulses_and_how_well(tmp_path):
@@ -29,12 +28,7 @@ def test_g_shows_where_the_rig_plays_pulses_and_how_well(tmp_path):
         try:
             async with app.run_test(size=(80, 24)) as pilot:
                 app.replace_engine()
-                await pilot.press("p")
-                scr = await on_screen(pilot, SessionScreen)
-                await _type(pilot, "spec-name", "granite A")
-                await _type(pilot, "spec-mass", "0.3")
-                await pilot.press("enter")
-                assert await wait_for(pilot, lambda: scr.view == "plan")
+                scr = await start_session(pilot, "granite A", "0.3")
                 await pilot.press("g")
                 assert await wait_for(pilot, lambda: isinstance(app.screen, MapScreen), 10)
                 m = app.screen

@@ -13,9 +13,8 @@ from shakebot_tui.calibration.record import CalibrationRecord, Fit
 from shakebot_tui.motion.dynamics import PlantModel
 from shakebot_tui.storage.session import read_trials
 from shakebot_tui.ui.screens.modals import ConfirmNoDefaultScreen, ResponseScreen
-from shakebot_tui.ui.screens.session import SessionScreen
-from shakebot_tui.ui.testing import close_sim_app, on_screen, quick_rig_file, screen_text, sim_app, wait_for
-from test_ui_session import _type   # typing into a field key by key, as an operator would
+from shakebot_tui.ui.testing import close_sim_app, quick_rig_file, screen_text, sim_app, wait_for
+from test_ui_session import _type, start_session   # typing into a field key by key, as an operator would
 
 PLANT = PlantModel(30.0, 0.06, 0.004, backlash_m=3e-5)   # the shipped sim's truth, as identified
 
@@ -37,11 +36,7 @@ def test_a_predicted_miss_is_shown_confirmed_without_a_default_and_recorded(tmp_
         try:
             async with app.run_test(size=(80, 24)) as pilot:
                 app.replace_engine()
-                await pilot.press("p")
-                scr = await on_screen(pilot, SessionScreen)
-                await _type(pilot, "spec-name", "granite A")
-                await pilot.press("enter")
-                assert await wait_for(pilot, lambda: scr.view == "plan")
+                scr = await start_session(pilot, "granite A")
                 await _type(pilot, "pga", "0.05")
                 await _type(pilot, "kappa", "0.1")
                 assert await wait_for(pilot, lambda: scr.preview is not None and scr.preview.miss is not None, 10)

@@ -30,6 +30,18 @@ async def _type(pilot, widget_id: str, text: str) -> None:
     await pilot.press(*text)
 
 
+async def start_session(pilot, name: str, mass: str | None = None) -> SessionScreen:
+    """From Home: p, the specimen's name (and mass), Enter; the session screen at its trial form."""
+    await pilot.press("p")
+    scr = await on_screen(pilot, SessionScreen)
+    await _type(pilot, "spec-name", name)
+    if mass is not None:
+        await _type(pilot, "spec-mass", mass)
+    await pilot.press("enter")
+    assert await wait_for(pilot, lambda: scr.view == "plan")
+    return scr
+
+
 def test_full_pbr_session_writes_the_session_files(tmp_path):
     trials = [(0.2, 0.1, "b", "balanced"), (0.45, 0.1, "t", "toppled"), (0.3, 0.12, "s", "unknown")]
 
